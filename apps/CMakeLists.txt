@@ -1,0 +1,15 @@
+# apps/: thin executables. Wiring only: pick backends, load files through io, hand them to control.
+if(TS_SANITIZE)
+  set(TS_SANITIZE_BOOL true)
+else()
+  set(TS_SANITIZE_BOOL false)
+endif()
+configure_file(tissue-scan/build_info.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/build_info.hpp @ONLY)
+
+add_executable(tissue-scan
+  tissue-scan/main.cpp
+  tissue-scan/cmd_info.cpp)
+target_include_directories(tissue-scan PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
+target_link_libraries(tissue-scan PRIVATE ts_control ts_hal_mock ts_hal ts_io ts_kernels CLI11::CLI11
+                                          nlohmann_json::nlohmann_json)
+ts_target_defaults(tissue-scan)

@@ -1,0 +1,31 @@
+// The tissue-scan command line: subcommands, shared error conventions.
+//
+// Exit codes: 0 success; 1 runtime failure (bad file, device, fault); 2 usage error (unknown
+// subcommand or option, bad value). Messages go to stderr and name the argument or file and what
+// to do. `--json` everywhere means exactly one JSON object on stdout, everything else on stderr.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+#include <string>
+
+namespace ts::app {
+
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitFailure = 1;
+inline constexpr int kExitUsage = 2;
+
+/// A subcommand adds its options to `sub` and returns the action run after a successful parse.
+using Action = std::function<int()>;
+struct Subcommand {
+  const char* name;
+  const char* summary;
+  std::function<Action(CLI::App& sub)> setup;
+};
+
+/// One-line description of this build (version, git, build type, compiler, SIMD targets).
+[[nodiscard]] std::string version_line();
+
+Subcommand info_subcommand();
+
+}  // namespace ts::app

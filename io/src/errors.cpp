@@ -1,0 +1,23 @@
+#include "ts/io/errors.hpp"
+
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+namespace ts::io {
+
+std::string read_text_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    throw InputError("cannot open '" + path + "': " + std::strerror(errno) + " (check the path and its permissions)");
+  }
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) {
+    throw InputError("cannot read '" + path + "': " + std::strerror(errno));
+  }
+  return ss.str();
+}
+
+}  // namespace ts::io

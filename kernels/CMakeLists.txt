@@ -1,0 +1,12 @@
+# ts_kernels: pure compute on views (no I/O, no threads, no allocation in hot paths).
+# It also owns the project's core vocabulary (ts/core: images, poses, status, rates) because it is
+# the lowest layer and every other layer may include it.
+add_library(ts_kernels STATIC
+  src/core/pose.cpp
+  src/dispatch.cpp
+  src/color/gray.cpp)
+target_include_directories(ts_kernels
+  PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(ts_kernels PUBLIC Eigen3::Eigen hwy::hwy)
+ts_target_defaults(ts_kernels)

@@ -1,0 +1,12 @@
+# perf/: benchmarks that report ratios against a peer measured in the same run (JSON + table).
+find_package(benchmark REQUIRED)
+
+add_library(ts_perf_support STATIC support/peer_report.cpp)
+target_include_directories(ts_perf_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(ts_perf_support PUBLIC benchmark::benchmark ts_kernels nlohmann_json::nlohmann_json)
+ts_target_defaults(ts_perf_support)
+
+add_executable(bench_color bench_color.cpp)
+target_link_libraries(bench_color PRIVATE ts_perf_support ts_kernels ${OpenCV_LIBS})
+target_compile_definitions(bench_color PRIVATE TS_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
+ts_target_defaults(bench_color)

@@ -1,0 +1,88 @@
+#include "peer_report.hpp"
+
+#include <benchmark/benchmark.h>
+
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "ts/kernels/dispatch.hpp"
+
+namespace ts::perf {
+namespace {
+
+// Collects each run's time per iteration while the console reporter prints progress (stderr).
+class CollectingReporter : public benchmark::ConsoleReporter {
+ public:
+  std::map<std::string, double> ns_per_iter;
+  void ReportRuns(const std::vector<Run>& runs) override {
+    for (const auto& r : runs) {
+      if (r.run_type == Run::RT_Aggregate && r.aggregate_name != "median") {
+        continue;
+      }
+      const std::string name = r.run_name.function_name;
+      ns_per_iter[name] = r.GetAdjustedRealTime() * (1e9 / benchmark::GetTimeUnitMultiplier(r.time_unit));
+    }
+    ConsoleReporter::ReportRuns(runs);
+  }
+};
+
+}  // namespace
+
+int run_peer_benchmarks(int argc, char** argv, const std::string& suite, const std::vector<PeerPair>& pairs) {
+  std::string json_path;
+  std::vector<char*> args;
+  for (int i = 0; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--json" && i + 1 < argc) {
+      json_path = argv[++i];
+    } else if (a.rfind("--json=", 0) == 0) {
+      json_path = a.substr(7);
+    } else {
+      args.push_back(argv[i]);
+    }
+  }
+  int n = static_cast<int>(args.size());
+  benchmark::Initialize(&n, args.data());
+  if (benchmark::ReportUnrecognizedArguments(n, args.data())) {
+    return 2;
+  }
+  CollectingReporter reporter;
+  reporter.SetOutputStream(&std::cerr);
+  reporter.SetErrorStream(&std::cerr);
+  benchmark::RunSpecifiedBenchmarks(&reporter);
+  benchmark::Shutdown();
+
+  nlohmann::json rows = nlohmann::json::array();
+  std::printf("\n%s (SIMD target %s, single thread)\n", suite.c_str(), kernels::active_target().c_str());
+  std::printf("%-32s %12s %12s %-14s %8s\n", "case", "ours (us)", "peer (us)", "peer", "speedup");
+  for (const auto& p : pairs) {
+    const auto o = reporter.ns_per_iter.find(p.ours);
+    const auto q = reporter.ns_per_iter.find(p.peer);
+    if (o == reporter.ns_per_iter.end() || q == reporter.ns_per_iter.end()) {
+      continue;  // filtered out by --benchmark_filter
+    }
+    const double speedup = q->second / o->second;
+    std::printf("%-32s %12.2f %12.2f %-14s %7.2fx\n", p.label.c_str(), o->second * 1e-3, q->second * 1e-3,
+                p.peer_name.c_str(), speedup);
+    rows.push_back({{"case", p.label},
+                    {"ours_ns", o->second},
+                    {"peer_ns", q->second},
+                    {"peer", p.peer_name},
+                    {"speedup", speedup}});
+  }
+  if (!json_path.empty()) {
+    std::ofstream out(json_path);
+    if (!out) {
+      std::fprintf(stderr, "cannot write '%s'\n", json_path.c_str());
+      return 1;
+    }
+    out << nlohmann::json{{"suite", suite}, {"simd_target", kernels::active_target()}, {"results", rows}}.dump(2)
+        << '\n';
+  }
+  return 0;
+}
+
+}  // namespace ts::perf

@@ -1,0 +1,35 @@
+# Catch2 (v2, Debian's catch2 package) tests, one executable per layer, each test case registered
+# with CTest through catch_discover_tests.
+find_package(Catch2 2 REQUIRED)
+include(Catch)
+
+add_library(ts_test_main OBJECT support/catch_main.cpp)
+target_link_libraries(ts_test_main PUBLIC Catch2::Catch2)
+
+set(TS_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
+
+# ts_add_test_suite(<name> SOURCES ... LIBS ...)
+function(ts_add_test_suite name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES} $<TARGET_OBJECTS:ts_test_main>)
+  target_link_libraries(${name} PRIVATE Catch2::Catch2 ${ARG_LIBS})
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
+  target_compile_definitions(${name} PRIVATE TS_TEST_DATA_DIR="${TS_TEST_DATA_DIR}")
+  ts_target_defaults(${name})
+  catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES TIMEOUT 300)
+endfunction()
+
+ts_add_test_suite(test_kernels
+  SOURCES kernels/test_image.cpp kernels/test_pose.cpp kernels/test_status.cpp kernels/test_color.cpp
+  LIBS ts_kernels ${OpenCV_LIBS})
+ts_add_test_suite(test_firmware_bridge
+  SOURCES firmware_bridge/test_qla_registers.cpp firmware_bridge/test_crc.cpp
+  LIBS ts_firmware_bridge)
+ts_add_test_suite(test_io
+  SOURCES io/test_io_basics.cpp
+  LIBS ts_io)
+ts_add_test_suite(test_hal
+  SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp
+  LIBS ts_hal)
+
+add_subdirectory(cli)
