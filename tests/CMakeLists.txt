@@ -23,13 +23,30 @@ ts_add_test_suite(test_kernels
   SOURCES kernels/test_image.cpp kernels/test_pose.cpp kernels/test_status.cpp kernels/test_color.cpp
   LIBS ts_kernels ${OpenCV_LIBS})
 ts_add_test_suite(test_firmware_bridge
-  SOURCES firmware_bridge/test_qla_registers.cpp firmware_bridge/test_crc.cpp
-  LIBS ts_firmware_bridge)
+  SOURCES firmware_bridge/test_qla_registers.cpp firmware_bridge/test_crc.cpp firmware_bridge/test_codec.cpp
+          firmware_bridge/test_block_layout.cpp firmware_bridge/test_qla_board.cpp
+          firmware_bridge/test_board_emulator.cpp firmware_bridge/test_fuzz_regressions.cpp
+  LIBS ts_firmware_bridge ts_hal_mock)
 ts_add_test_suite(test_io
   SOURCES io/test_io_basics.cpp
   LIBS ts_io)
 ts_add_test_suite(test_hal
-  SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp
-  LIBS ts_hal)
+  SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp hal/mock/test_actuator_plant.cpp
+  LIBS ts_hal ts_hal_mock)
 
 add_subdirectory(cli)
+
+# Fuzzing (tests/fuzz): the seed writer is always built; the libFuzzer target needs clang
+# (scripts/fuzz.sh configures a separate build with TS_BUILD_FUZZ=ON).
+add_executable(make_fuzz_seeds fuzz/make_seeds.cpp)
+target_link_libraries(make_fuzz_seeds PRIVATE ts_firmware_bridge)
+ts_target_defaults(make_fuzz_seeds)
+option(TS_BUILD_FUZZ "Build the libFuzzer targets (clang only)" OFF)
+if(TS_BUILD_FUZZ)
+  add_executable(fuzz_codec fuzz/fuzz_codec.cpp)
+  target_include_directories(fuzz_codec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
+  target_compile_options(fuzz_codec PRIVATE -fsanitize=fuzzer)
+  target_link_options(fuzz_codec PRIVATE -fsanitize=fuzzer)
+  target_link_libraries(fuzz_codec PRIVATE ts_firmware_bridge)
+  ts_target_defaults(fuzz_codec)
+endif()

@@ -27,5 +27,6 @@ struct Subcommand {
 [[nodiscard]] std::string version_line();
 
 Subcommand info_subcommand();
+Subcommand board_emulator_subcommand();
 
 }  // namespace ts::app

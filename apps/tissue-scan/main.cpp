@@ -9,7 +9,9 @@
 
 namespace {
 
-std::vector<ts::app::Subcommand> all_subcommands() { return {ts::app::info_subcommand()}; }
+std::vector<ts::app::Subcommand> all_subcommands() {
+  return {ts::app::info_subcommand(), ts::app::board_emulator_subcommand()};
+}
 
 std::string subcommand_names(const std::vector<ts::app::Subcommand>& subs) {
   std::string names;

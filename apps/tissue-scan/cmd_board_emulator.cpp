@@ -1,0 +1,134 @@
+// `tissue-scan board-emulator`: FPGA1394/QLA boards on UDP in front of the PSM actuator plant.
+// Runs until SIGINT/SIGTERM (or --seconds), then prints a one-line summary on stdout.
+#include <csignal>
+#include <cstdio>
+#include <memory>
+#include <sstream>
+#include <thread>
+
+#include "cli.hpp"
+#include "ts/firmware_bridge/board_emulator.hpp"
+#include "ts/hal/mock/actuator_plant.hpp"
+#include "ts/io/errors.hpp"
+
+namespace ts::app {
+namespace {
+
+std::atomic<bool> g_stop{false};
+extern "C" void on_stop_signal(int /*sig*/) { g_stop.store(true); }
+
+std::vector<std::uint8_t> parse_board_list(const std::string& text) {
+  std::vector<std::uint8_t> ids;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    std::size_t used = 0;
+    int v = -1;
+    try {
+      v = std::stoi(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != item.size() || v < 0 || v > 15) {
+      throw CLI::ValidationError("--boards", "'" + item + "' is not a board id 0..15 (example: --boards 6,7)");
+    }
+    ids.push_back(static_cast<std::uint8_t>(v));
+  }
+  return ids;
+}
+
+/// A CLI11 validator from a parser that throws io::InputError: bad values are usage errors (exit 2).
+template <typename Parse>
+CLI::Validator parses_as(const char* description, Parse parse) {
+  return CLI::Validator(
+      [parse](std::string& value) {
+        try {
+          (void)parse(value);
+          return std::string();
+        } catch (const io::InputError& e) {
+          return std::string(e.what());
+        }
+      },
+      description);
+}
+
+struct Options {
+  std::string bind = "127.0.0.1";
+  int port = fw::kUdpPort;
+  std::string boards = "6,7";
+  int firmware = 8;
+  bool lockstep = false;
+  std::string fault;
+  double seconds = 0.0;
+  std::uint64_t seed = 1;
+};
+
+}  // namespace
+
+Subcommand board_emulator_subcommand() {
+  return {"board-emulator", "Emulate the dVRK FPGA1394/QLA boards of a PSM on UDP (runs until Ctrl-C)",
+          [](CLI::App& sub) -> Action {
+            auto o = std::make_shared<Options>();
+            sub.add_option("--bind", o->bind, "Unicast IPv4 address to serve on")
+                ->check(parses_as("IPV4", io::parse_ipv4))
+                ->capture_default_str();
+            sub.add_option("--port", o->port, "UDP port")->check(CLI::Range(1, 65535))->capture_default_str();
+            sub.add_option("--boards", o->boards, "Board ids in bus order (comma separated)")
+                ->check(parses_as("IDS", parse_board_list))
+                ->capture_default_str();
+            sub.add_option("--firmware", o->firmware, "Firmware revision: 8 (Ethernet/Firewire bridge) or 9")
+                ->check(CLI::IsMember({7, 8, 9}))
+                ->capture_default_str();
+            sub.add_flag("--lockstep", o->lockstep,
+                         "Advance time by one servo period per write cycle instead of real time (deterministic)");
+            sub.add_option("--fault", o->fault,
+                           "Fault injection, e.g. loss=0.05,delay_us=200,dup=0.01,corrupt=0.01,silent=7,seed=3")
+                ->check(parses_as("SPEC", fw::parse_fault_spec));
+            sub.add_option("--seconds", o->seconds, "Stop after this many seconds (0 = until interrupted)")
+                ->check(CLI::NonNegativeNumber);
+            sub.add_option("--seed", o->seed, "Seed of the plant's sensor noise")->capture_default_str();
+            return [o] {
+              fw::EmulatorConfig cfg;
+              cfg.bind = {io::parse_ipv4(o->bind), static_cast<std::uint16_t>(o->port)};
+              cfg.boards = parse_board_list(o->boards);
+              cfg.firmware = o->firmware;
+              cfg.lockstep = o->lockstep;
+              if (!o->fault.empty()) {
+                cfg.faults = fw::parse_fault_spec(o->fault);
+              }
+              const std::uint8_t board_a = cfg.boards.front();
+              const std::uint8_t board_b = cfg.boards.size() > 1 ? cfg.boards[1] : static_cast<std::uint8_t>(0xFF);
+              hal::mock::ActuatorPlant plant(board_a, board_b, o->seed);
+              fw::BoardEmulator emulator(cfg, plant);
+              emulator.open();
+              std::fprintf(stderr,
+                           "board-emulator: %zu QLA board(s) %s, firmware Rev %d (%s), on %s, %s; plant: Classic "
+                           "PSM actuators; Ctrl-C to stop\n",
+                           cfg.boards.size(), o->boards.c_str(), cfg.firmware,
+                           cfg.firmware >= 9 ? "Ethernet-only addressing" : "Ethernet/Firewire bridge",
+                           emulator.local().to_string().c_str(), cfg.lockstep ? "lockstep" : "real time");
+              g_stop.store(false);
+              std::signal(SIGINT, on_stop_signal);
+              std::signal(SIGTERM, on_stop_signal);
+              std::thread timer;
+              if (o->seconds > 0.0) {
+                timer = std::thread([s = o->seconds] {
+                  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(s);
+                  while (!g_stop.load() && std::chrono::steady_clock::now() < until) {
+                    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+                  }
+                  g_stop.store(true);
+                });
+              }
+              emulator.serve(g_stop);
+              if (timer.joinable()) {
+                timer.join();
+              }
+              std::printf("%s\n", emulator.summary().c_str());
+              std::fflush(stdout);
+              return kExitOk;
+            };
+          }};
+}
+
+}  // namespace ts::app
