@@ -13,6 +13,11 @@ if(TS_SANITIZE)
   add_link_options(${TS_SANITIZER_FLAGS})
 endif()
 
+if(TS_BUILD_FUZZ)
+  # Coverage feedback from every library the fuzz targets reach, not only the targets themselves.
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
 # ts_target_defaults(<target>): warnings as errors and the project's include conventions.
 function(ts_target_defaults target)
   get_target_property(type ${target} TYPE)

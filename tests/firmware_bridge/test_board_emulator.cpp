@@ -104,8 +104,13 @@ TEST_CASE("Emulator over UDP: discovery by broadcast, versions, node addressing"
 
   // 1. IP assignment by broadcast to reg 11 (reaches every board through the broadcast socket).
   h.write_quadlet(kBroadcastNode, 11, 0xA9FE0064u, &broadcast);
-  std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  CHECK(h.read_quadlet(0, 11) == 0xA9FE0064u);
+  // The broadcast arrives on another socket than the reads: wait until the hub shows it.
+  std::uint32_t ip = 0;
+  for (int i = 0; i < 100 && ip != 0xA9FE0064u; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    ip = h.read_quadlet(0, 11);
+  }
+  CHECK(ip == 0xA9FE0064u);
   CHECK(h.read_quadlet(1, 11) == 0xA9FE0064u);
 
   // 2. Broadcast read of the hardware version with NOFORWARD: answered by the hub, flag echoed.
@@ -140,7 +145,8 @@ TEST_CASE("Emulator over UDP: power sequence, real-time cycles, watchdog expiry"
   CHECK(st::amps_requested(h.read_quadlet(0, 0)) == 0);
 
   for (std::uint8_t node = 0; node < 2; ++node) {
-    h.write_quadlet(node, 3, *qla::watchdog::ticks_from_ns(30'000'000));
+    // 100 ms rather than the dVRK's 30 ms, so a loaded test machine cannot expire it by accident.
+    h.write_quadlet(node, 3, *qla::watchdog::ticks_from_ns(100'000'000));
     h.write_quadlet(node, 0, sw::safety_relay(true));
     h.write_quadlet(node, 0, sw::board_power(true));
     h.write_quadlet(node, 0, sw::kAllAmpsOn);
@@ -157,8 +163,8 @@ TEST_CASE("Emulator over UDP: power sequence, real-time cycles, watchdog expiry"
   CHECK(st::amps_on(s) == 0xF);
   CHECK(st::amps_on(h.read_quadlet(1, 0)) == 0xF);
 
-  // Silence for 60 ms: the watchdog (30 ms) turns every amplifier off and latches the flag.
-  std::this_thread::sleep_for(std::chrono::milliseconds(60));
+  // Silence for 250 ms: the watchdog (100 ms) turns every amplifier off and latches the flag.
+  std::this_thread::sleep_for(std::chrono::milliseconds(250));
   s = h.read_quadlet(0, 0);
   CHECK((s & st::kWatchdogTimeout) != 0);
   CHECK(st::amps_on(s) == 0);

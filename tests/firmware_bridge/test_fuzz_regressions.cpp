@@ -1,17 +1,16 @@
 // Replays every input kept in tests/data/fuzz/codec (seeds and past fuzzer findings) through the
-// same checks as the libFuzzer target, in the normal (and sanitizer) test builds.
-#include <array>
+// same invariants as the libFuzzer target, in the normal and sanitizer test builds.
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <string>
 #include <vector>
 
+#include "codec_fuzz_checks.hpp"
 #include "fake_plant.hpp"
-#include "ts/firmware_bridge/board_emulator.hpp"
-#include "ts/firmware_bridge/codec.hpp"
 
-TEST_CASE("Fuzz corpus and regressions decode safely and get well-formed replies", "[firmware_bridge][fuzz]") {
+TEST_CASE("Fuzz corpus and regressions keep the codec invariants", "[firmware_bridge][fuzz]") {
   const std::filesystem::path dir = std::filesystem::path(TS_TEST_DATA_DIR) / "fuzz" / "codec";
   REQUIRE(std::filesystem::is_directory(dir));
   ts::test::FakePlant plant;
@@ -26,20 +25,9 @@ TEST_CASE("Fuzz corpus and regressions decode safely and get well-formed replies
     std::ifstream f(entry.path(), std::ios::binary);
     const std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
     INFO(entry.path().filename().string());
-    const auto req = ts::fw::decode_request(bytes);
-    if (req && !req.value.block.empty()) {
-      CHECK(req.value.block.data() + req.value.block.size() <= bytes.data() + bytes.size());
-    }
-    const auto resp = ts::fw::decode_response(bytes);
-    if (resp) {
-      CHECK(resp.value.block.size() == resp.value.data_length);
-    }
-    std::array<std::uint8_t, ts::fw::kMaxDatagramBytes> reply{};
-    const std::size_t n = emulator.handle(bytes, reply);
-    if (n > 0) {
-      CHECK(ts::fw::decode_response({reply.data(), n}));
-    }
+    const char* failure = ts::test::check_codec_invariants(emulator, bytes);
+    CHECK(std::string(failure ? failure : "") == "");
     ++files;
   }
-  CHECK(files > 0);
+  CHECK(files >= 7);
 }

@@ -17,9 +17,22 @@ int main(int argc, char** argv) {
   using namespace ts::fw;
   std::array<std::uint8_t, kMaxDatagramBytes> b{};
   const std::string dir = argv[1];
-  auto put = [&](const char* name, std::size_t n) {
+  auto write = [&](const std::string& name, const std::uint8_t* bytes, std::size_t n) {
     std::ofstream(dir + "/" + name, std::ios::binary)
-        .write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(n));
+        .write(reinterpret_cast<const char*>(bytes), static_cast<std::streamsize>(n));
+  };
+  // Each request also as a variant with its CRC fields zeroed (accepted, like the boards' own zero
+  // CRCs), so that mutations are not all stopped by the CRC check.
+  auto put = [&](const std::string& name, std::size_t n) {
+    write(name, b.data(), n);
+    if (name.find("response") == std::string::npos) {
+      auto z = b;
+      store_be32(z.data() + (n == 18 ? 14 : 18), 0);  // header CRC after the prefix + 3 or 4 quadlets
+      if (n > 22) {
+        store_be32(z.data() + n - 4, 0);  // block write data CRC
+      }
+      write(name + "_zero_crc", z.data(), n);
+    }
   };
   put("seed_qread", encode_quadlet_read(b, {true, 1}, kBroadcastNode, 1, 4));
   put("seed_qwrite", encode_quadlet_write(b, {}, 0, 2, 0, 0x000C0000u));
