@@ -4,7 +4,10 @@
 add_library(ts_kernels STATIC
   src/core/pose.cpp
   src/dispatch.cpp
-  src/color/gray.cpp)
+  src/color/gray.cpp
+  src/geometry/delaunay.cpp
+  src/stereo/elas_kernels.cpp
+  src/stereo/elas.cpp)
 target_include_directories(ts_kernels
   PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

@@ -21,6 +21,8 @@ endfunction()
 
 ts_add_test_suite(test_kernels
   SOURCES kernels/test_image.cpp kernels/test_pose.cpp kernels/test_status.cpp kernels/test_color.cpp
+          kernels/stereo/test_elas_accuracy.cpp kernels/stereo/test_elas_kernels.cpp
+          kernels/geometry/test_delaunay.cpp
   LIBS ts_kernels ${OpenCV_LIBS})
 ts_add_test_suite(test_firmware_bridge
   SOURCES firmware_bridge/test_qla_registers.cpp firmware_bridge/test_crc.cpp firmware_bridge/test_codec.cpp

@@ -1,0 +1,66 @@
+// Delaunay triangulation of integer points (the ELAS support points: pixel coordinates).
+//
+// Incremental insertion with Lawson edge flips, point location by a visibility walk from the last
+// triangle. Predicates are exact: orientation in 64-bit and in-circle in 128-bit integer
+// arithmetic, so the result is a true Delaunay triangulation for any input (duplicates are
+// skipped, collinear and cocircular sets are handled; cocircular ties are broken by insertion
+// order). Points are enclosed in a super-triangle with vertices 2^24 away; triangles that touch it
+// are dropped, so for points far inside that bound the output is the triangulation of their convex
+// hull (a hull edge can only be missed if three hull points are collinear to within about 2^-12 of
+// a pixel, which integer points of an image cannot be).
+// Memory: reserve(n) allocates for n points once; triangulate() then never allocates for <= n points.
+// Never throws from triangulate() and never exits: coordinates outside [-2^20, 2^20] are skipped
+// and counted.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+namespace ts::kernels {
+
+struct IPoint {
+  std::int32_t x = 0;
+  std::int32_t y = 0;
+};
+
+/// Triangle as indices into the input points, counter-clockwise (in x-right, y-down image
+/// coordinates this is clockwise on screen; the orientation test is the mathematical one).
+using TriangleIdx = std::array<std::int32_t, 3>;
+
+class Delaunay {
+ public:
+  /// Preallocates for up to `max_points` points.
+  void reserve(std::size_t max_points);
+  /// Triangulates `points`; the result stays valid until the next call. Returns the triangles.
+  std::span<const TriangleIdx> triangulate(std::span<const IPoint> points);
+  /// Points skipped by the last call (duplicates or out of range).
+  [[nodiscard]] std::size_t skipped() const noexcept { return skipped_; }
+
+ private:
+  struct Tri {
+    std::array<std::int32_t, 3> v;  ///< vertex ids (point index, or super vertices n..n+2)
+    std::array<std::int32_t, 3> n;  ///< neighbour across the edge opposite v[i], -1 = none
+  };
+  [[nodiscard]] IPoint vertex(std::int32_t id) const noexcept;
+  [[nodiscard]] std::int32_t locate(const IPoint& p, int* on_edge) noexcept;
+  void insert(std::int32_t id);
+  void legalize(std::int32_t t);
+  void replace_neighbour(std::int32_t t, std::int32_t old_n, std::int32_t new_n) noexcept;
+
+  std::span<const IPoint> points_;
+  std::array<IPoint, 3> super_{};
+  std::vector<Tri> tris_;
+  std::vector<std::int32_t> stack_;
+  std::vector<TriangleIdx> out_;
+  std::int32_t last_ = 0;
+  std::size_t skipped_ = 0;
+};
+
+/// Exact predicates (exposed for tests). orient2d > 0 when a, b, c turn counter-clockwise;
+/// incircle > 0 when d lies inside the circumcircle of the counter-clockwise triangle a, b, c.
+[[nodiscard]] std::int64_t orient2d(const IPoint& a, const IPoint& b, const IPoint& c) noexcept;
+[[nodiscard]] int incircle_sign(const IPoint& a, const IPoint& b, const IPoint& c, const IPoint& d) noexcept;
+
+}  // namespace ts::kernels

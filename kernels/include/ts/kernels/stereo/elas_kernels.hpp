@@ -1,0 +1,88 @@
+// The integer kernels of ELAS (Geiger, Roser, Urtasun, ACCV 2010), each with a scalar reference
+// (`*_ref`, the specification) and Highway SIMD paths under the one runtime dispatch. All are
+// bit-exact across targets. Facts: ../shared/research/elas_anchor.md section 7.
+#pragma once
+
+#include <cstdint>
+#include <span>
+
+#include "ts/core/image.hpp"
+
+namespace ts::kernels::stereo {
+
+/// Bytes of one ELAS descriptor.
+inline constexpr int kDescBytes = 16;
+
+/// 3x3 Sobel responses as libelas defines them (u8, 128 = zero gradient):
+///   S(u) = I(u, v-1) + 2 I(u, v) + I(u, v+1);  du = sat(((S(u-1) - S(u+1)) >> 2) + 128)
+///   T(u) = I(u, v-1) - I(u, v+1);              dv = sat(((T(u-1) + 2 T(u) + T(u+1)) >> 2) + 128)
+/// (>> is an arithmetic shift; du is left minus right, the opposite of the usual sign.)
+/// The one-pixel border is 128. Contract: all views 1 channel, same size (>= 3x3), any stride.
+void sobel(ImageView<const std::uint8_t> image, ImageView<std::uint8_t> du, ImageView<std::uint8_t> dv);
+void sobel_ref(ImageView<const std::uint8_t> image, ImageView<std::uint8_t> du, ImageView<std::uint8_t> dv);
+
+/// 16-byte descriptor per pixel (desc: kDescBytes channels): du at (dv, du) offsets (-2,0) (-1,-2)
+/// (-1,0) (-1,2) (0,-1) (0,0) (0,0) (0,1) (1,-2) (1,0) (1,2) (2,0), then dv at (-1,0) (0,-1) (0,1)
+/// (1,0). Written for u in [3, w-4] and v in [3, h-4]; every other descriptor is 128 in all bytes
+/// (neutral, zero texture): libelas leaves them uninitialised and reads them near the borders.
+void descriptor(ImageView<const std::uint8_t> du, ImageView<const std::uint8_t> dv, ImageView<std::uint8_t> desc);
+void descriptor_ref(ImageView<const std::uint8_t> du, ImageView<const std::uint8_t> dv, ImageView<std::uint8_t> desc);
+
+/// Texture of a descriptor: sum of |byte - 128| over its 16 bytes.
+[[nodiscard]] int descriptor_texture(const std::uint8_t* desc) noexcept;
+
+/// SAD of `left` (one descriptor) against the right-image descriptors of a run of disparities:
+/// out[k] = SAD(left, right_at_u - 16 * (d0 + k)) for k in [0, count), where right_at_u points at
+/// the right-image descriptor in the same column u (so column u - d is right_at_u - 16 d).
+/// Precondition: every addressed descriptor is inside the caller's buffer.
+void sad_run(const std::uint8_t* left, const std::uint8_t* right_at_u, int d0, int count, std::uint16_t* out) noexcept;
+void sad_run_ref(const std::uint8_t* left, const std::uint8_t* right_at_u, int d0, int count,
+                 std::uint16_t* out) noexcept;
+
+/// SAD against an arbitrary list of disparities: out[k] = SAD(left, right_at_u - 16 * ds[k]).
+void sad_list(const std::uint8_t* left, const std::uint8_t* right_at_u, std::span<const std::int16_t> ds,
+              std::uint16_t* out) noexcept;
+void sad_list_ref(const std::uint8_t* left, const std::uint8_t* right_at_u, std::span<const std::int16_t> ds,
+                  std::uint16_t* out) noexcept;
+
+/// Support-point cost over a run of disparities: the sum of sad_run over the four descriptors at
+/// (u +- 2, v +- 2). left[i] / right_at_u[i] point at corner i's descriptor in the left image and
+/// at column u + du_i of the right image's row v + dv_i. out[k] for d = d0 + k.
+void support_cost_run(const std::uint8_t* const left[4], const std::uint8_t* const right_at_u[4], int d0, int count,
+                      std::uint32_t* out) noexcept;
+void support_cost_run_ref(const std::uint8_t* const left[4], const std::uint8_t* const right_at_u[4], int d0, int count,
+                          std::uint32_t* out) noexcept;
+
+/// One column span of ELAS dense matching (libelas rasterises triangles column by column). For
+/// each row v in [v_begin, v_end) of column u: the descriptor row is v clamped to [2, height-3];
+/// skip the pixel if its descriptor texture is below match_texture; d_plane = (int)(a u + b v + c);
+/// the band is [max(d_plane - r, disp_min), min(d_plane + r, d_limit)] with d_limit the largest
+/// disparity whose match column stays in the image; candidates are the grid cell's disparities
+/// (<= d_limit) first, then the band ascending (or every disparity when `dense`); cost =
+/// descriptor SAD, plus prior[|d - d_plane|] for band candidates when the plane is valid; the
+/// first strict minimum below 10000 wins and is written to out(u, v). With `subpixel` set it
+/// receives the offset of the parabola through the pure SADs at d-1, d, d+1 (clamped to +-0.5;
+/// 0 when not convex or at the range ends).
+struct MatchSpanArgs {
+  const std::uint8_t* own = nullptr;    ///< descriptor image being matched (kDescBytes per pixel)
+  const std::uint8_t* other = nullptr;  ///< descriptor image of the other view
+  std::ptrdiff_t desc_stride = 0;       ///< bytes between descriptor rows (both images)
+  int width = 0, height = 0;
+  int u = 0, v_begin = 0, v_end = 0;
+  int other_sign = 1;  ///< +1: the other image is at u - d (left map); -1: at u + d (right map)
+  float plane_a = 0, plane_b = 0, plane_c = 0;
+  bool plane_valid = false;
+  const std::int16_t* grid = nullptr;  ///< cell (x, y) at grid + (y * grid_w + x) * grid_stride: [count, d...]
+  int grid_w = 0, grid_size = 20, grid_stride = 0;
+  int disp_min = 0, disp_max = 0, band_radius = 2;
+  const int* prior = nullptr;
+  int match_texture = 0;
+  bool dense = false;
+  float* out = nullptr;  ///< disparity map, out_stride floats per row
+  float* subpixel = nullptr;
+  std::ptrdiff_t out_stride = 0;
+};
+void match_span(const MatchSpanArgs& a) noexcept;
+void match_span_ref(const MatchSpanArgs& a) noexcept;
+
+}  // namespace ts::kernels::stereo

@@ -1,0 +1,232 @@
+#include "ts/kernels/geometry/delaunay.hpp"
+
+#include <algorithm>
+
+namespace ts::kernels {
+namespace {
+constexpr std::int32_t kSuper = 1 << 24;
+constexpr std::int32_t kMaxCoord = 1 << 20;
+inline int next(int i) { return i == 2 ? 0 : i + 1; }
+inline int prev(int i) { return i == 0 ? 2 : i - 1; }
+}  // namespace
+
+std::int64_t orient2d(const IPoint& a, const IPoint& b, const IPoint& c) noexcept {
+  return (static_cast<std::int64_t>(b.x) - a.x) * (static_cast<std::int64_t>(c.y) - a.y) -
+         (static_cast<std::int64_t>(b.y) - a.y) * (static_cast<std::int64_t>(c.x) - a.x);
+}
+
+int incircle_sign(const IPoint& a, const IPoint& b, const IPoint& c, const IPoint& d) noexcept {
+  __extension__ typedef __int128 i128;
+  const i128 adx = static_cast<i128>(a.x) - d.x, ady = static_cast<i128>(a.y) - d.y;
+  const i128 bdx = static_cast<i128>(b.x) - d.x, bdy = static_cast<i128>(b.y) - d.y;
+  const i128 cdx = static_cast<i128>(c.x) - d.x, cdy = static_cast<i128>(c.y) - d.y;
+  const i128 det = (adx * adx + ady * ady) * (bdx * cdy - cdx * bdy) +
+                   (bdx * bdx + bdy * bdy) * (cdx * ady - adx * cdy) +
+                   (cdx * cdx + cdy * cdy) * (adx * bdy - bdx * ady);
+  return det > 0 ? 1 : det < 0 ? -1 : 0;
+}
+
+void Delaunay::reserve(std::size_t max_points) {
+  tris_.reserve(2 * max_points + 8);
+  stack_.reserve(2 * max_points + 8);
+  out_.reserve(2 * max_points + 8);
+}
+
+IPoint Delaunay::vertex(std::int32_t id) const noexcept {
+  const auto n = static_cast<std::int32_t>(points_.size());
+  return id >= n ? super_[static_cast<std::size_t>(id - n)] : points_[static_cast<std::size_t>(id)];
+}
+
+void Delaunay::replace_neighbour(std::int32_t t, std::int32_t old_n, std::int32_t new_n) noexcept {
+  if (t < 0) {
+    return;
+  }
+  for (auto& n : tris_[static_cast<std::size_t>(t)].n) {
+    if (n == old_n) {
+      n = new_n;
+      return;
+    }
+  }
+}
+
+// Visibility walk. Returns the triangle containing p; *on_edge = index of the edge p lies on, -1
+// if strictly inside, 3 if p coincides with a vertex.
+std::int32_t Delaunay::locate(const IPoint& p, int* on_edge) noexcept {
+  std::int32_t t = last_;
+  const std::size_t max_steps = 4 * tris_.size() + 16;
+  for (std::size_t step = 0; step < max_steps; ++step) {
+    const Tri& tri = tris_[static_cast<std::size_t>(t)];
+    int zero = -1;
+    int zeros = 0;
+    bool moved = false;
+    for (int i = 0; i < 3; ++i) {
+      const std::int64_t o = orient2d(vertex(tri.v[static_cast<std::size_t>(next(i))]),
+                                      vertex(tri.v[static_cast<std::size_t>(prev(i))]), p);
+      if (o < 0 && tri.n[static_cast<std::size_t>(i)] >= 0) {
+        t = tri.n[static_cast<std::size_t>(i)];
+        moved = true;
+        break;
+      }
+      if (o == 0) {
+        zero = i;
+        ++zeros;
+      }
+    }
+    if (!moved) {
+      *on_edge = zeros >= 2 ? 3 : zero;
+      return t;
+    }
+  }
+  // The walk cannot cycle on a Delaunay triangulation with exact predicates; keep a safe fallback.
+  for (std::size_t k = 0; k < tris_.size(); ++k) {
+    const Tri& tri = tris_[k];
+    int zero = -1;
+    int zeros = 0;
+    bool inside = true;
+    for (int i = 0; i < 3 && inside; ++i) {
+      const std::int64_t o = orient2d(vertex(tri.v[static_cast<std::size_t>(next(i))]),
+                                      vertex(tri.v[static_cast<std::size_t>(prev(i))]), p);
+      inside = o >= 0;
+      if (o == 0) {
+        zero = i;
+        ++zeros;
+      }
+    }
+    if (inside) {
+      *on_edge = zeros >= 2 ? 3 : zero;
+      return static_cast<std::int32_t>(k);
+    }
+  }
+  *on_edge = 3;
+  return -1;
+}
+
+void Delaunay::legalize(std::int32_t start) {
+  stack_.clear();
+  stack_.push_back(start);
+  while (!stack_.empty()) {
+    const std::int32_t t = stack_.back();
+    stack_.pop_back();
+    Tri& tt = tris_[static_cast<std::size_t>(t)];
+    const std::int32_t o = tt.n[0];  // the new point is always v[0]; check the edge opposite it
+    if (o < 0) {
+      continue;
+    }
+    Tri& to = tris_[static_cast<std::size_t>(o)];
+    int j = 0;
+    while (j < 3 && to.n[static_cast<std::size_t>(j)] != t) {
+      ++j;
+    }
+    if (j == 3) {
+      continue;
+    }
+    const std::int32_t p = tt.v[0], b = tt.v[1], c = tt.v[2];
+    const std::int32_t q = to.v[static_cast<std::size_t>(j)];
+    if (incircle_sign(vertex(p), vertex(b), vertex(c), vertex(q)) <= 0) {
+      continue;
+    }
+    const std::int32_t x = tt.n[1];                                   // across (c, p)
+    const std::int32_t y = tt.n[2];                                   // across (p, b)
+    const std::int32_t ob = to.n[static_cast<std::size_t>(next(j))];  // opposite c: edge (b, q)
+    const std::int32_t oc = to.n[static_cast<std::size_t>(prev(j))];  // opposite b: edge (q, c)
+    tt.v = {p, b, q};
+    tt.n = {ob, o, y};
+    to.v = {p, q, c};
+    to.n = {oc, x, t};
+    replace_neighbour(ob, o, t);
+    replace_neighbour(x, t, o);
+    stack_.push_back(t);
+    stack_.push_back(o);
+  }
+}
+
+void Delaunay::insert(std::int32_t id) {
+  const IPoint p = vertex(id);
+  int edge = -1;
+  const std::int32_t t = locate(p, &edge);
+  if (t < 0 || edge == 3) {
+    ++skipped_;  // duplicate point
+    return;
+  }
+  if (edge < 0) {  // strictly inside: split into three
+    const Tri old = tris_[static_cast<std::size_t>(t)];
+    const std::int32_t a = old.v[0], b = old.v[1], c = old.v[2];
+    const auto t1 = static_cast<std::int32_t>(tris_.size());
+    const std::int32_t t2 = t1 + 1;
+    tris_[static_cast<std::size_t>(t)] = {{id, b, c}, {old.n[0], t1, t2}};
+    tris_.push_back({{id, c, a}, {old.n[1], t2, t}});
+    tris_.push_back({{id, a, b}, {old.n[2], t, t1}});
+    replace_neighbour(old.n[1], t, t1);
+    replace_neighbour(old.n[2], t, t2);
+    last_ = t;
+    legalize(t);
+    legalize(t1);
+    legalize(t2);
+    return;
+  }
+  // On the edge opposite v[edge]: split this triangle and its neighbour into four.
+  const Tri old = tris_[static_cast<std::size_t>(t)];
+  const std::int32_t a = old.v[static_cast<std::size_t>(edge)];
+  const std::int32_t b = old.v[static_cast<std::size_t>(next(edge))];
+  const std::int32_t c = old.v[static_cast<std::size_t>(prev(edge))];
+  const std::int32_t u = old.n[static_cast<std::size_t>(edge)];
+  const std::int32_t nb = old.n[static_cast<std::size_t>(next(edge))];  // across (c, a)
+  const std::int32_t nc = old.n[static_cast<std::size_t>(prev(edge))];  // across (a, b)
+  if (u < 0) {
+    ++skipped_;  // on the super-triangle boundary: impossible for in-range points
+    return;
+  }
+  const Tri uo = tris_[static_cast<std::size_t>(u)];
+  int j = 0;
+  while (j < 3 && uo.n[static_cast<std::size_t>(j)] != t) {
+    ++j;
+  }
+  if (j == 3) {
+    ++skipped_;  // inconsistent adjacency: cannot happen; never index past the triangle
+    return;
+  }
+  const std::int32_t d = uo.v[static_cast<std::size_t>(j)];
+  const std::int32_t ub = uo.n[static_cast<std::size_t>(next(j))];  // opposite c: edge (b, d)
+  const std::int32_t uc = uo.n[static_cast<std::size_t>(prev(j))];  // opposite b: edge (d, c)
+  const std::int32_t T1 = t, U1 = u;
+  const auto T2 = static_cast<std::int32_t>(tris_.size());
+  const std::int32_t U2 = T2 + 1;
+  tris_[static_cast<std::size_t>(T1)] = {{id, a, b}, {nc, U2, T2}};
+  tris_[static_cast<std::size_t>(U1)] = {{id, d, c}, {uc, T2, U2}};
+  tris_.push_back({{id, c, a}, {nb, T1, U1}});
+  tris_.push_back({{id, b, d}, {ub, U1, T1}});
+  replace_neighbour(nb, T1, T2);
+  replace_neighbour(ub, U1, U2);
+  last_ = T1;
+  legalize(T1);
+  legalize(T2);
+  legalize(U1);
+  legalize(U2);
+}
+
+std::span<const TriangleIdx> Delaunay::triangulate(std::span<const IPoint> points) {
+  points_ = points;
+  skipped_ = 0;
+  tris_.clear();
+  out_.clear();
+  const auto n = static_cast<std::int32_t>(points.size());
+  super_ = {IPoint{-kSuper, -kSuper}, IPoint{kSuper, -kSuper}, IPoint{0, kSuper}};
+  tris_.push_back({{n, n + 1, n + 2}, {-1, -1, -1}});
+  last_ = 0;
+  for (std::int32_t i = 0; i < n; ++i) {
+    const IPoint& p = points[static_cast<std::size_t>(i)];
+    if (p.x < -kMaxCoord || p.x > kMaxCoord || p.y < -kMaxCoord || p.y > kMaxCoord) {
+      ++skipped_;
+      continue;
+    }
+    insert(i);
+  }
+  for (const Tri& t : tris_) {
+    if (t.v[0] < n && t.v[1] < n && t.v[2] < n) {
+      out_.push_back({t.v[0], t.v[1], t.v[2]});
+    }
+  }
+  return out_;
+}
+
+}  // namespace ts::kernels

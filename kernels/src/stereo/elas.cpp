@@ -1,0 +1,825 @@
+// ELAS pipeline (see ts/kernels/stereo/elas.hpp). The integer kernels live in elas_kernels.cpp.
+#include "ts/kernels/stereo/elas.hpp"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "ts/kernels/geometry/delaunay.hpp"
+#include "ts/kernels/stereo/elas_kernels.hpp"
+
+namespace ts::kernels::stereo {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+
+struct Support {
+  std::int32_t u, v, d;
+};
+
+struct Plane {
+  float a = 0, b = 0, c = 0;  ///< d = a u + b v + c in this image's coordinates
+  bool valid = false;         ///< prior applies
+};
+
+constexpr float kInvalid = -10.0f;  // internal marker (any negative value is invalid)
+constexpr float kUnknown = -20.0f;  // right map: not computed yet
+
+bool solve_plane(const std::array<double, 3>& x, const std::array<double, 3>& y, const std::array<double, 3>& d,
+                 Plane& out) {
+  // [x y 1] [a b c]^T = d by Cramer's rule.
+  const double det = x[0] * (y[1] - y[2]) - y[0] * (x[1] - x[2]) + (x[1] * y[2] - x[2] * y[1]);
+  if (std::abs(det) < 1e-9) {
+    out = Plane{};
+    return false;
+  }
+  const double da = d[0] * (y[1] - y[2]) - y[0] * (d[1] - d[2]) + (d[1] * y[2] - d[2] * y[1]);
+  const double db = x[0] * (d[1] - d[2]) - d[0] * (x[1] - x[2]) + (x[1] * d[2] - x[2] * d[1]);
+  const double dc =
+      x[0] * (y[1] * d[2] - y[2] * d[1]) - y[0] * (x[1] * d[2] - x[2] * d[1]) + d[0] * (x[1] * y[2] - x[2] * y[1]);
+  out.a = static_cast<float>(da / det);
+  out.b = static_cast<float>(db / det);
+  out.c = static_cast<float>(dc / det);
+  return true;
+}
+
+}  // namespace
+
+std::string_view to_string(ElasPreset p) noexcept { return p == ElasPreset::robotics ? "robotics" : "middlebury"; }
+
+ElasParams elas_params(ElasPreset preset) {
+  ElasParams p;
+  if (preset == ElasPreset::robotics) {
+    p.support_threshold = 0.85f;
+    p.add_corners = false;
+    p.gamma = 3.0f;
+    p.sradius = 2.0f;
+    p.match_texture = 1;
+    p.ipol_gap_width = 3;
+    p.filter_median = false;
+    p.filter_adaptive_mean = true;
+  }
+  return p;
+}
+
+struct Elas::Impl {
+  ElasParams p;
+  int w, h;
+  int band_radius;
+  std::vector<int> prior;  ///< prior[|d - d_plane|] inside the band
+  Image<std::uint8_t> du, dv, desc_l, desc_r;
+  int lat_w, lat_h;  ///< support lattice size
+  std::vector<std::int16_t> lattice;
+  std::vector<std::uint32_t> support_costs;
+  std::vector<Support> supports;
+  std::vector<IPoint> pts_l, pts_r;
+  Delaunay tri_l, tri_r;
+  std::vector<TriangleIdx> tris_l, tris_r;
+  std::vector<Plane> planes_l, planes_r;
+  int grid_w, grid_h, grid_stride;
+  std::vector<std::uint8_t> marks;
+  std::vector<std::int16_t> grid_l, grid_r;  ///< per cell: count, then sorted disparities
+  Image<std::int32_t> tri_map;               ///< right image: index of the triangle covering each pixel
+  Image<float> d1, d2, tmp, sub, raw;        ///< sub: sub-pixel offsets of the left matches; raw: d1 as matched
+  std::vector<std::int32_t> label, queue;
+  ElasStats stats;
+
+  Impl(const ElasParams& params, int width, int height);
+  int match_support(int u, int v, bool right_image);
+  void compute_supports();
+  void triangulate();
+  void build_grid(bool right_image, std::vector<std::int16_t>& grid);
+  MatchSpanArgs span_args(bool right_image);
+  static void set_plane(MatchSpanArgs& args, const Plane& plane);
+  template <class F>
+  void rasterize(bool right_image, F&& span);
+  void dense_match_left();
+  void map_right();
+  void lr_check();
+  void remove_small_segments();
+  void interpolate_gaps();
+  void adaptive_mean();
+  void median();
+};
+
+Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w(width), h(height) {
+  auto bad = [](const std::string& what) { throw std::invalid_argument("ELAS: " + what); };
+  if (w < 16 || h < 16) {
+    bad("image " + std::to_string(w) + "x" + std::to_string(h) + " is too small (at least 16x16)");
+  }
+  if (p.disp_min < 0 || p.disp_max < p.disp_min + 10 || p.disp_max > 1023) {
+    bad("disparity range [" + std::to_string(p.disp_min) + ", " + std::to_string(p.disp_max) +
+        "] must satisfy 0 <= min, min + 10 <= max <= 1023");
+  }
+  if (p.candidate_stepsize < 2 || p.grid_size < 1 || p.sigma <= 0 || p.beta <= 0 || p.gamma <= 0) {
+    bad("candidate_stepsize >= 2, grid_size >= 1 and positive sigma, beta, gamma are required");
+  }
+  band_radius = std::max(static_cast<int>(std::ceil(p.sigma * p.sradius)), 2);
+  const double gamma = p.gamma, sigma = p.sigma, beta = p.beta;
+  for (int k = 0; k <= band_radius; ++k) {
+    const double dd = static_cast<double>(k);
+    prior.push_back(
+        static_cast<int>((-std::log(gamma + std::exp(-dd * dd / (2.0 * sigma * sigma))) + std::log(gamma)) / beta));
+  }
+  du.reset(w, h);
+  dv.reset(w, h);
+  desc_l.reset(w, h, kDescBytes);
+  desc_r.reset(w, h, kDescBytes);
+  lat_w = w / p.candidate_stepsize + 1;
+  lat_h = h / p.candidate_stepsize + 1;
+  lattice.resize(static_cast<std::size_t>(lat_w) * static_cast<std::size_t>(lat_h));
+  support_costs.resize(static_cast<std::size_t>(p.disp_max) + 1);
+  const std::size_t max_support = lattice.size() + 8;
+  supports.reserve(max_support);
+  pts_l.reserve(max_support);
+  pts_r.reserve(max_support);
+  tri_l.reserve(max_support);
+  tri_r.reserve(max_support);
+  tris_l.reserve(2 * max_support + 8);
+  tris_r.reserve(2 * max_support + 8);
+  planes_l.reserve(2 * max_support + 8);
+  planes_r.reserve(2 * max_support + 8);
+  grid_w = (w + p.grid_size - 1) / p.grid_size;
+  grid_h = (h + p.grid_size - 1) / p.grid_size;
+  grid_stride = p.disp_max + 2;
+  const auto cells = static_cast<std::size_t>(grid_w) * static_cast<std::size_t>(grid_h);
+  marks.resize(cells * static_cast<std::size_t>(p.disp_max + 1));
+  grid_l.resize(cells * static_cast<std::size_t>(grid_stride));
+  grid_r.resize(cells * static_cast<std::size_t>(grid_stride));
+  d1.reset(w, h);
+  tri_map.reset(w, h);
+  sub.reset(w, h);
+  raw.reset(w, h);
+  d2.reset(w, h);
+  tmp.reset(w, h);
+  label.resize(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
+  queue.resize(label.size());
+}
+
+// Best disparity of lattice point (u, v) by the 4-corner descriptor SAD, or -1 (libelas
+// computeMatchingDisparity). right_image: match the right image's point against the left image.
+int Elas::Impl::match_support(int u, int v, bool right_image) {
+  const Image<std::uint8_t>& own = right_image ? desc_r : desc_l;
+  const Image<std::uint8_t>& other = right_image ? desc_l : desc_r;
+  if (descriptor_texture(own.row(v) + static_cast<std::ptrdiff_t>(u) * kDescBytes) < p.support_texture) {
+    return -1;
+  }
+  const int d_lo = p.disp_min;
+  const int d_hi = std::min(p.disp_max, right_image ? w - u - 5 : u - 5);
+  if (d_hi - d_lo < 10) {
+    return -1;
+  }
+  const int count = d_hi - d_lo + 1;
+  const std::uint8_t* l[4];
+  const std::uint8_t* r[4];
+  int i = 0;
+  for (const int dy : {-2, 2}) {
+    for (const int dx : {-2, 2}) {
+      l[i] = own.row(v + dy) + static_cast<std::ptrdiff_t>(u + dx) * kDescBytes;
+      r[i] = other.row(v + dy) + static_cast<std::ptrdiff_t>(u + dx) * kDescBytes;
+      ++i;
+    }
+  }
+  std::uint32_t* c = support_costs.data();
+  if (!right_image) {
+    support_cost_run(l, r, d_lo, count, c);
+  } else {
+    // The left image lies at +d: run over -d_hi..-d_lo and read it backwards.
+    support_cost_run(l, r, -d_hi, count, c);
+    std::reverse(c, c + count);
+  }
+  std::uint32_t best = 0xFFFFFFFFu, second = 0xFFFFFFFFu;
+  int best_d = -1;
+  for (int k = 0; k < count; ++k) {
+    if (c[k] < best) {
+      second = best;
+      best = c[k];
+      best_d = d_lo + k;
+    } else if (c[k] < second) {
+      second = c[k];
+    }
+  }
+  if (best_d >= 0 && static_cast<float>(best) < p.support_threshold * static_cast<float>(second)) {
+    return best_d;
+  }
+  return -1;
+}
+
+void Elas::Impl::compute_supports() {
+  const int step = p.candidate_stepsize;
+  std::fill(lattice.begin(), lattice.end(), static_cast<std::int16_t>(-1));
+  for (int lv = 1; lv < lat_h; ++lv) {
+    const int v = lv * step;
+    if (v < 5 || v > h - 6) {
+      continue;
+    }
+    for (int lu = 1; lu < lat_w; ++lu) {
+      const int u = lu * step;
+      if (u < 5 || u > w - 6) {
+        continue;
+      }
+      const int d = match_support(u, v, false);
+      if (d < 0) {
+        continue;
+      }
+      const int d_back = match_support(u - d, v, true);
+      if (d_back >= 0 && std::abs(d - d_back) <= p.lr_threshold) {
+        lattice[static_cast<std::size_t>(lv * lat_w + lu)] = static_cast<std::int16_t>(d);
+      }
+    }
+  }
+  auto at = [&](int lu, int lv) -> std::int16_t& { return lattice[static_cast<std::size_t>(lv * lat_w + lu)]; };
+  // Lattice consistency: enough neighbours within the window agree (itself included).
+  const int r = p.incon_window_size;
+  for (int lv = 0; lv < lat_h; ++lv) {
+    for (int lu = 0; lu < lat_w; ++lu) {
+      const int d = at(lu, lv);
+      if (d < 0) {
+        continue;
+      }
+      int support = 0;
+      for (int y = std::max(0, lv - r); y <= std::min(lat_h - 1, lv + r); ++y) {
+        for (int x = std::max(0, lu - r); x <= std::min(lat_w - 1, lu + r); ++x) {
+          const int dn = at(x, y);
+          support += dn >= 0 && std::abs(d - dn) <= p.incon_threshold ? 1 : 0;
+        }
+      }
+      if (support < p.incon_min_support) {
+        at(lu, lv) = -2;  // marked, cleared below so later tests still see it
+      }
+    }
+  }
+  for (auto& d : lattice) {
+    d = d == -2 ? static_cast<std::int16_t>(-1) : d;
+  }
+  // Redundancy removal, in place: vertical then horizontal.
+  constexpr int kRedunDist = 5;
+  constexpr int kRedunThreshold = 1;
+  for (const bool vertical : {true, false}) {
+    for (int lv = 0; lv < lat_h; ++lv) {
+      for (int lu = 0; lu < lat_w; ++lu) {
+        const int d = at(lu, lv);
+        if (d < 0) {
+          continue;
+        }
+        bool redundant = true;
+        for (const int dir : {-1, 1}) {
+          bool found = false;
+          for (int k = 1; k <= kRedunDist && !found; ++k) {
+            const int x = vertical ? lu : lu + dir * k;
+            const int y = vertical ? lv + dir * k : lv;
+            if (x < 0 || y < 0 || x >= lat_w || y >= lat_h) {
+              break;
+            }
+            const int dn = at(x, y);
+            found = dn >= 0 && std::abs(d - dn) <= kRedunThreshold;
+          }
+          redundant = redundant && found;
+        }
+        if (redundant) {
+          at(lu, lv) = -1;
+        }
+      }
+    }
+  }
+  supports.clear();
+  for (int lv = 0; lv < lat_h; ++lv) {
+    for (int lu = 0; lu < lat_w; ++lu) {
+      if (at(lu, lv) >= 0) {
+        supports.push_back({lu * step, lv * step, at(lu, lv)});
+      }
+    }
+  }
+  if (p.add_corners && !supports.empty()) {
+    const std::size_t n = supports.size();
+    auto nearest_d = [&](int u, int v) {
+      long best = -1;
+      int d = 0;
+      for (std::size_t i = 0; i < n; ++i) {
+        const long du_ = supports[i].u - u, dv_ = supports[i].v - v;
+        const long dist = du_ * du_ + dv_ * dv_;
+        if (best < 0 || dist < best) {
+          best = dist;
+          d = supports[i].d;
+        }
+      }
+      return d;
+    };
+    const int d_tl = nearest_d(0, 0), d_tr = nearest_d(w - 1, 0), d_bl = nearest_d(0, h - 1),
+              d_br = nearest_d(w - 1, h - 1);
+    supports.push_back({0, 0, d_tl});
+    supports.push_back({0, h - 1, d_bl});
+    supports.push_back({w - 1, 0, d_tr});
+    supports.push_back({w - 1, h - 1, d_br});
+    // The right image's right border: points whose right-image column is w - 1.
+    supports.push_back({w - 1 + d_tr, 0, d_tr});
+    supports.push_back({w - 1 + d_br, h - 1, d_br});
+  }
+}
+
+void Elas::Impl::triangulate() {
+  pts_l.clear();
+  pts_r.clear();
+  for (const auto& s : supports) {
+    pts_l.push_back({s.u, s.v});
+    pts_r.push_back({s.u - s.d, s.v});
+  }
+  const auto tl = tri_l.triangulate(pts_l);
+  tris_l.assign(tl.begin(), tl.end());
+  const auto tr = tri_r.triangulate(pts_r);
+  tris_r.assign(tr.begin(), tr.end());
+  // Planes in both images; the prior needs a well-posed plane with |a| < 0.7 in both.
+  auto planes_of = [&](const std::vector<TriangleIdx>& tris, bool right_image, std::vector<Plane>& planes) {
+    planes.clear();
+    for (const auto& t : tris) {
+      std::array<double, 3> x_own{}, x_other{}, y{}, d{};
+      for (int k = 0; k < 3; ++k) {
+        const Support& s = supports[static_cast<std::size_t>(t[static_cast<std::size_t>(k)])];
+        const double ul = s.u, ur = s.u - s.d;
+        x_own[static_cast<std::size_t>(k)] = right_image ? ur : ul;
+        x_other[static_cast<std::size_t>(k)] = right_image ? ul : ur;
+        y[static_cast<std::size_t>(k)] = s.v;
+        d[static_cast<std::size_t>(k)] = s.d;
+      }
+      Plane own, other;
+      const bool ok = solve_plane(x_own, y, d, own) && solve_plane(x_other, y, d, other);
+      own.valid = ok && std::abs(own.a) < 0.7f && std::abs(other.a) < 0.7f;
+      planes.push_back(own);
+    }
+  };
+  planes_of(tris_l, false, planes_l);
+  planes_of(tris_r, true, planes_r);
+}
+
+void Elas::Impl::build_grid(bool right_image, std::vector<std::int16_t>& grid) {
+  const int nd = p.disp_max + 1;
+  std::fill(marks.begin(), marks.end(), 0);
+  auto mark = [&](int cx, int cy, int d) {
+    if (d >= p.disp_min && d <= p.disp_max) {
+      marks[(static_cast<std::size_t>(cy) * static_cast<std::size_t>(grid_w) + static_cast<std::size_t>(cx)) *
+                static_cast<std::size_t>(nd) +
+            static_cast<std::size_t>(d)] = 1;
+    }
+  };
+  for (const auto& s : supports) {
+    const int u = std::clamp(right_image ? s.u - s.d : s.u, 0, w - 1);
+    const int cx = u / p.grid_size, cy = std::clamp(s.v, 0, h - 1) / p.grid_size;
+    for (int dd = -1; dd <= 1; ++dd) {
+      mark(cx, cy, s.d + dd);
+    }
+  }
+  // 3x3 dilation with clamped borders, then the sorted candidate list per cell.
+  for (int cy = 0; cy < grid_h; ++cy) {
+    for (int cx = 0; cx < grid_w; ++cx) {
+      std::int16_t* cell = grid.data() + (static_cast<std::size_t>(cy) * static_cast<std::size_t>(grid_w) +
+                                          static_cast<std::size_t>(cx)) *
+                                             static_cast<std::size_t>(grid_stride);
+      int count = 0;
+      for (int d = p.disp_min; d <= p.disp_max; ++d) {
+        bool any = false;
+        for (int y = std::max(0, cy - 1); y <= std::min(grid_h - 1, cy + 1) && !any; ++y) {
+          for (int x = std::max(0, cx - 1); x <= std::min(grid_w - 1, cx + 1) && !any; ++x) {
+            any = marks[(static_cast<std::size_t>(y) * static_cast<std::size_t>(grid_w) + static_cast<std::size_t>(x)) *
+                            static_cast<std::size_t>(nd) +
+                        static_cast<std::size_t>(d)] != 0;
+          }
+        }
+        if (any) {
+          cell[1 + count++] = static_cast<std::int16_t>(d);
+        }
+      }
+      cell[0] = static_cast<std::int16_t>(count);
+    }
+  }
+}
+
+MatchSpanArgs Elas::Impl::span_args(bool right_image) {
+  const Image<std::uint8_t>& own = right_image ? desc_r : desc_l;
+  const Image<std::uint8_t>& other = right_image ? desc_l : desc_r;
+  Image<float>& out = right_image ? d2 : d1;
+  MatchSpanArgs args;
+  args.own = own.data();
+  args.other = other.data();
+  args.desc_stride = own.stride_bytes();
+  args.grid = (right_image ? grid_r : grid_l).data();
+  args.grid_w = grid_w;
+  args.out = out.data();
+  args.out_stride = out.stride_bytes() / static_cast<std::ptrdiff_t>(sizeof(float));
+  args.subpixel = right_image || !p.subpixel ? nullptr : sub.data();
+  args.height = h;
+  args.width = w;
+  args.other_sign = right_image ? -1 : 1;
+  args.grid_size = p.grid_size;
+  args.grid_stride = grid_stride;
+  args.disp_min = p.disp_min;
+  args.disp_max = p.disp_max;
+  args.band_radius = band_radius;
+  args.prior = prior.data();
+  args.match_texture = p.match_texture;
+  args.dense = p.dense;
+  return args;
+}
+
+void Elas::Impl::set_plane(MatchSpanArgs& args, const Plane& plane) {
+  args.plane_a = plane.a;
+  args.plane_b = plane.b;
+  args.plane_c = plane.c;
+  args.plane_valid = plane.valid;
+}
+
+// libelas's triangle scan: corners sorted by u; columns [A_u, B_u) between lines AC and AB, then
+// [B_u, C_u) between AC and BC; rows [min, max) of the two edge lines, truncated; u in [2, w-2).
+template <class F>
+void Elas::Impl::rasterize(bool right_image, F&& span) {
+  const auto& tris = right_image ? tris_r : tris_l;
+  for (std::size_t t = 0; t < tris.size(); ++t) {
+    std::array<std::array<float, 2>, 3> c{};
+    for (int k = 0; k < 3; ++k) {
+      const Support& s = supports[static_cast<std::size_t>(tris[t][static_cast<std::size_t>(k)])];
+      c[static_cast<std::size_t>(k)] = {static_cast<float>(right_image ? s.u - s.d : s.u), static_cast<float>(s.v)};
+    }
+    std::sort(c.begin(), c.end(), [](const auto& a, const auto& b) { return a[0] < b[0]; });
+    const float au = c[0][0], av = c[0][1], bu = c[1][0], bv = c[1][1], cu = c[2][0], cv = c[2][1];
+    if (cu <= au) {
+      continue;
+    }
+    const float ac = (cv - av) / (cu - au);
+    const float ab = bu > au ? (bv - av) / (bu - au) : 0.0f;
+    const float bc = cu > bu ? (cv - bv) / (cu - bu) : 0.0f;
+    const int u_start = std::max(static_cast<int>(au), 2);
+    const int u_end = std::min(static_cast<int>(cu), w - 2);
+    for (int u = u_start; u < u_end; ++u) {
+      const float fu = static_cast<float>(u);
+      const float v_ac = av + (fu - au) * ac;
+      const float v_other = fu < bu ? av + (fu - au) * ab : bv + (fu - bu) * bc;
+      const int v0 = std::max(static_cast<int>(std::min(v_ac, v_other)), 0);
+      const int v1 = std::min(static_cast<int>(std::max(v_ac, v_other)), h);
+      if (v1 > v0) {
+        span(t, u, v0, v1);
+      }
+    }
+  }
+}
+
+void Elas::Impl::dense_match_left() {
+  for (int v = 0; v < h; ++v) {
+    std::fill(d1.row(v), d1.row(v) + w, kInvalid);
+  }
+  MatchSpanArgs args = span_args(false);
+  rasterize(false, [&](std::size_t t, int u, int v0, int v1) {
+    set_plane(args, planes_l[t]);
+    args.u = u;
+    args.v_begin = v0;
+    args.v_end = v1;
+    match_span(args);
+  });
+}
+
+void Elas::Impl::map_right() {
+  // The right map is needed only where the left/right check looks (u - d1): record which
+  // triangle covers each right pixel (the last one, as a full scan would leave it) and match on
+  // demand in lr_check().
+  for (int v = 0; v < h; ++v) {
+    std::fill(tri_map.row(v), tri_map.row(v) + w, -1);
+    std::fill(d2.row(v), d2.row(v) + w, kUnknown);
+  }
+  rasterize(true, [&](std::size_t t, int u, int v0, int v1) {
+    for (int v = v0; v < v1; ++v) {
+      tri_map.at(u, v) = static_cast<std::int32_t>(t);
+    }
+  });
+}
+
+void Elas::Impl::lr_check() {
+  // Keep a left disparity only if the right map at u - d agrees within lr_threshold.
+  MatchSpanArgs args = span_args(true);
+  for (int v = 0; v < h; ++v) {
+    float* a = d1.row(v);
+    float* b = d2.row(v);
+    for (int u = 0; u < w; ++u) {
+      const float d = a[u];
+      if (d < 0) {
+        continue;
+      }
+      const int u2 = static_cast<int>(static_cast<float>(u) - d);
+      if (u2 < 0 || u2 >= w) {
+        a[u] = kInvalid;
+        continue;
+      }
+      if (b[u2] == kUnknown) {
+        b[u2] = kInvalid;
+        const std::int32_t t = tri_map.at(u2, v);
+        if (t >= 0) {
+          set_plane(args, planes_r[static_cast<std::size_t>(t)]);
+          args.u = u2;
+          args.v_begin = v;
+          args.v_end = v + 1;
+          match_span(args);
+        }
+      }
+      if (b[u2] < 0 || std::abs(b[u2] - d) > static_cast<float>(p.lr_threshold)) {
+        a[u] = kInvalid;
+      }
+    }
+  }
+}
+
+void Elas::Impl::remove_small_segments() {
+  std::fill(label.begin(), label.end(), 0);
+  std::int32_t next_label = 0;
+  for (int v0 = 0; v0 < h; ++v0) {
+    for (int u0 = 0; u0 < w; ++u0) {
+      const std::size_t i0 = static_cast<std::size_t>(v0) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u0);
+      if (label[i0] != 0 || d1.at(u0, v0) < 0) {
+        continue;
+      }
+      ++next_label;
+      std::size_t head = 0, tail = 0;
+      queue[tail++] = static_cast<std::int32_t>(i0);
+      label[i0] = next_label;
+      while (head < tail) {
+        const auto i = static_cast<std::size_t>(queue[head++]);
+        const int u = static_cast<int>(i % static_cast<std::size_t>(w)),
+                  v = static_cast<int>(i / static_cast<std::size_t>(w));
+        const float d = d1.at(u, v);
+        const std::array<std::array<int, 2>, 4> nb{{{u - 1, v}, {u + 1, v}, {u, v - 1}, {u, v + 1}}};
+        for (const auto& q : nb) {
+          if (q[0] < 0 || q[1] < 0 || q[0] >= w || q[1] >= h) {
+            continue;
+          }
+          const std::size_t j =
+              static_cast<std::size_t>(q[1]) * static_cast<std::size_t>(w) + static_cast<std::size_t>(q[0]);
+          const float dq = d1.at(q[0], q[1]);
+          if (label[j] == 0 && dq >= 0 && std::abs(dq - d) <= p.speckle_sim_threshold) {
+            label[j] = next_label;
+            queue[tail++] = static_cast<std::int32_t>(j);
+          }
+        }
+      }
+      if (tail < static_cast<std::size_t>(p.speckle_size)) {
+        for (std::size_t k = 0; k < tail; ++k) {
+          const auto i = static_cast<std::size_t>(queue[k]);
+          d1.at(static_cast<int>(i % static_cast<std::size_t>(w)), static_cast<int>(i / static_cast<std::size_t>(w))) =
+              kInvalid;
+        }
+      }
+    }
+  }
+}
+
+void Elas::Impl::interpolate_gaps() {
+  // Fill runs of 1..ipol_gap_width invalid pixels between two valid ones: their mean when close
+  // (< 3 px apart), else the smaller (background) one. Rows, then columns.
+  auto fill_line = [&](int n, auto&& at) {
+    int last = -1;
+    for (int i = 0; i < n; ++i) {
+      if (at(i) < 0) {
+        continue;
+      }
+      if (last >= 0 && i - last > 1 && i - last - 1 <= p.ipol_gap_width) {
+        const float a = at(last), b = at(i);
+        const float f = std::abs(a - b) < 3.0f ? 0.5f * (a + b) : std::min(a, b);
+        for (int k = last + 1; k < i; ++k) {
+          at(k) = f;
+        }
+      }
+      last = i;
+    }
+  };
+  auto extrapolate_line = [&](int n, auto&& at) {
+    int first = -1, last = -1;
+    for (int i = 0; i < n; ++i) {
+      if (at(i) >= 0) {
+        first = first < 0 ? i : first;
+        last = i;
+      }
+    }
+    if (first < 0) {
+      return;
+    }
+    for (int i = 0; i < first; ++i) {
+      at(i) = at(first);
+    }
+    for (int i = last + 1; i < n; ++i) {
+      at(i) = at(last);
+    }
+  };
+  for (int v = 0; v < h; ++v) {
+    fill_line(w, [&](int u) -> float& { return d1.at(u, v); });
+  }
+  for (int u = 0; u < w; ++u) {
+    fill_line(h, [&](int v) -> float& { return d1.at(u, v); });
+  }
+  if (p.add_corners) {  // the 2014 release also extrapolates to the borders (rows, then columns)
+    for (int v = 0; v < h; ++v) {
+      extrapolate_line(w, [&](int u) -> float& { return d1.at(u, v); });
+    }
+    for (int u = 0; u < w; ++u) {
+      extrapolate_line(h, [&](int v) -> float& { return d1.at(u, v); });
+    }
+  }
+}
+
+void Elas::Impl::adaptive_mean() {
+  // Separable 8-tap (c-4..c+3) mean weighted by max(0, 4 - |d - d_c|), valid pixels only.
+  auto pass = [&](const Image<float>& src, Image<float>& dst, bool horizontal) {
+    for (int v = 0; v < h; ++v) {
+      for (int u = 0; u < w; ++u) {
+        const float dc = src.at(u, v);
+        if (dc < 0) {
+          dst.at(u, v) = dc;
+          continue;
+        }
+        float sw = 0, sd = 0;
+        for (int k = -4; k <= 3; ++k) {
+          const int x = horizontal ? u + k : u, y = horizontal ? v : v + k;
+          if (x < 0 || y < 0 || x >= w || y >= h) {
+            continue;
+          }
+          const float d = src.at(x, y);
+          if (d < 0) {
+            continue;
+          }
+          const float wt = std::max(0.0f, 4.0f - std::abs(d - dc));
+          sw += wt;
+          sd += wt * d;
+        }
+        dst.at(u, v) = sw > 0 ? sd / sw : dc;
+      }
+    }
+  };
+  pass(d1, tmp, true);
+  pass(tmp, d1, false);
+}
+
+namespace {
+// Median of n <= 7 values: a sorting network for the full window, insertion sort otherwise.
+inline float median_of(std::array<float, 7>& x, int n) {
+  auto cs = [&](int i, int j) {
+    const float a = x[static_cast<std::size_t>(i)], b = x[static_cast<std::size_t>(j)];
+    x[static_cast<std::size_t>(i)] = std::min(a, b);
+    x[static_cast<std::size_t>(j)] = std::max(a, b);
+  };
+  if (n == 7) {  // 16 compare-swaps (Knuth's optimal network for 7 inputs)
+    cs(0, 6);
+    cs(2, 3);
+    cs(4, 5);
+    cs(0, 2);
+    cs(1, 4);
+    cs(3, 6);
+    cs(0, 1);
+    cs(2, 5);
+    cs(3, 4);
+    cs(1, 2);
+    cs(4, 6);
+    cs(2, 3);
+    cs(4, 5);
+    cs(1, 2);
+    cs(3, 4);
+    cs(5, 6);
+    return x[3];
+  }
+  for (int i = 1; i < n; ++i) {
+    for (int j = i; j > 0 && x[static_cast<std::size_t>(j - 1)] > x[static_cast<std::size_t>(j)]; --j) {
+      std::swap(x[static_cast<std::size_t>(j - 1)], x[static_cast<std::size_t>(j)]);
+    }
+  }
+  return x[static_cast<std::size_t>(n / 2)];
+}
+}  // namespace
+
+void Elas::Impl::median() {
+  // Separable 7-tap median over valid neighbours, valid centres only.
+  auto pass = [&](const Image<float>& src, Image<float>& dst, bool horizontal) {
+    std::array<float, 7> win{};
+    for (int v = 0; v < h; ++v) {
+      for (int u = 0; u < w; ++u) {
+        const float dc = src.at(u, v);
+        if (dc < 0) {
+          dst.at(u, v) = dc;
+          continue;
+        }
+        int n = 0;
+        for (int k = -3; k <= 3; ++k) {
+          const int x = horizontal ? u + k : u, y = horizontal ? v : v + k;
+          if (x >= 0 && y >= 0 && x < w && y < h && src.at(x, y) >= 0) {
+            win[static_cast<std::size_t>(n++)] = src.at(x, y);
+          }
+        }
+        dst.at(u, v) = median_of(win, n);
+      }
+    }
+  };
+  pass(d1, tmp, true);
+  pass(tmp, d1, false);
+}
+
+Elas::Elas(const ElasParams& params, int width, int height) : impl_(new Impl(params, width, height)) {}
+Elas::~Elas() { delete impl_; }
+const ElasStats& Elas::stats() const noexcept { return impl_->stats; }
+const ElasParams& Elas::params() const noexcept { return impl_->p; }
+
+Status Elas::compute(ImageView<const std::uint8_t> left, ImageView<const std::uint8_t> right,
+                     ImageView<float> disparity) {
+  Impl& m = *impl_;
+  const auto check = [&](const char* name, int w, int h, int c) {
+    if (w != m.w || h != m.h || c != 1) {
+      throw std::invalid_argument(std::string("ELAS: ") + name + " is " + std::to_string(w) + "x" + std::to_string(h) +
+                                  "x" + std::to_string(c) + ", expected " + std::to_string(m.w) + "x" +
+                                  std::to_string(m.h) + " with 1 channel");
+    }
+  };
+  check("the left image", left.width(), left.height(), left.channels());
+  check("the right image", right.width(), right.height(), right.channels());
+  check("the disparity map", disparity.width(), disparity.height(), disparity.channels());
+  ElasStats& s = m.stats;
+  s = ElasStats{};
+  const auto t0 = Clock::now();
+
+  auto t = Clock::now();
+  sobel(left, m.du, m.dv);
+  descriptor(m.du, m.dv, m.desc_l);
+  sobel(right, m.du, m.dv);
+  descriptor(m.du, m.dv, m.desc_r);
+  s.descriptor_ms = ms_since(t);
+
+  t = Clock::now();
+  m.compute_supports();
+  s.support_points = static_cast<int>(m.supports.size());
+  s.support_ms = ms_since(t);
+  if (m.supports.size() < 3) {
+    for (int v = 0; v < m.h; ++v) {
+      std::fill(disparity.row(v), disparity.row(v) + m.w, kNoDisparity);
+    }
+    s.total_ms = ms_since(t0);
+    return Status::error(
+        "ELAS: only %d support points were found: the images are too textureless, do not overlap "
+        "or are not rectified (check the pair and --max-disparity)",
+        s.support_points);
+  }
+
+  t = Clock::now();
+  m.triangulate();
+  s.triangles_left = static_cast<int>(m.tris_l.size());
+  s.triangles_right = static_cast<int>(m.tris_r.size());
+  s.triangulation_ms = ms_since(t);
+
+  t = Clock::now();
+  if (!m.p.dense) {
+    m.build_grid(false, m.grid_l);
+    m.build_grid(true, m.grid_r);
+  }
+  s.grid_ms = ms_since(t);
+
+  t = Clock::now();
+  m.dense_match_left();
+  m.map_right();
+  s.matching_ms = ms_since(t);
+
+  t = Clock::now();
+  m.lr_check();
+  if (m.p.subpixel) {
+    for (int v = 0; v < m.h; ++v) {
+      std::copy(m.d1.row(v), m.d1.row(v) + m.w, m.raw.row(v));
+    }
+  }
+  m.remove_small_segments();
+  m.interpolate_gaps();
+  s.postprocess_ms = ms_since(t);
+
+  t = Clock::now();
+  if (m.p.filter_adaptive_mean) {
+    m.adaptive_mean();
+  }
+  if (m.p.filter_median) {
+    m.median();
+  }
+  s.filter_ms = ms_since(t);
+
+  // Sub-pixel offsets apply where the final value is still the pixel's own consistent match (the
+  // post-processing runs on integer disparities, as in libelas).
+  std::size_t valid = 0;
+  for (int v = 0; v < m.h; ++v) {
+    const float* src = m.d1.row(v);
+    const float* raw = m.raw.row(v);
+    const float* off = m.sub.row(v);
+    float* dst = disparity.row(v);
+    for (int u = 0; u < m.w; ++u) {
+      const bool ok = src[u] >= 0;
+      const bool refine = ok && m.p.subpixel && raw[u] >= 0 && src[u] == raw[u];
+      dst[u] = ok ? src[u] + (refine ? off[u] : 0.0f) : kNoDisparity;
+      valid += ok ? 1 : 0;
+    }
+  }
+  s.density = static_cast<double>(valid) / (static_cast<double>(m.w) * static_cast<double>(m.h));
+  s.total_ms = ms_since(t0);
+  return Status::ok();
+}
+
+}  // namespace ts::kernels::stereo

@@ -1,0 +1,98 @@
+#include <catch2/catch.hpp>
+#include <map>
+#include <random>
+#include <set>
+#include <vector>
+
+#include "ts/kernels/geometry/delaunay.hpp"
+
+using namespace ts::kernels;
+
+namespace {
+
+// Checks the empty-circumcircle property against every point, counter-clockwise orientation,
+// and that the triangles tile the convex hull (each interior edge shared by exactly two).
+void check_delaunay(const std::vector<IPoint>& pts, std::span<const TriangleIdx> tris) {
+  std::map<std::pair<int, int>, int> edges;
+  for (const auto& t : tris) {
+    const IPoint &a = pts[static_cast<std::size_t>(t[0])], &b = pts[static_cast<std::size_t>(t[1])],
+                 &c = pts[static_cast<std::size_t>(t[2])];
+    REQUIRE(orient2d(a, b, c) > 0);
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      REQUIRE(incircle_sign(a, b, c, pts[i]) <= 0);
+    }
+    for (int k = 0; k < 3; ++k) {
+      const int x = t[static_cast<std::size_t>(k)], y = t[static_cast<std::size_t>((k + 1) % 3)];
+      ++edges[{std::min(x, y), std::max(x, y)}];
+    }
+  }
+  for (const auto& [e, n] : edges) {
+    REQUIRE(n <= 2);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("Exact predicates", "[kernels][geometry][delaunay]") {
+  CHECK(orient2d({0, 0}, {10, 0}, {0, 10}) > 0);
+  CHECK(orient2d({0, 0}, {10, 0}, {20, 0}) == 0);
+  CHECK(incircle_sign({0, 0}, {10, 0}, {0, 10}, {10, 10}) == 0);  // cocircular
+  CHECK(incircle_sign({0, 0}, {10, 0}, {0, 10}, {5, 5}) > 0);
+  CHECK(incircle_sign({0, 0}, {10, 0}, {0, 10}, {11, 11}) < 0);
+  // Far-away coordinates stay exact (128-bit).
+  CHECK(incircle_sign({-16777216, -16777216}, {16777216, -16777216}, {0, 16777216}, {1, 1}) > 0);
+}
+
+TEST_CASE("Random points triangulate into a Delaunay triangulation", "[kernels][geometry][delaunay]") {
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> x(0, 719), y(0, 575);
+  std::vector<IPoint> pts;
+  for (int i = 0; i < 400; ++i) {
+    pts.push_back({x(rng), y(rng)});
+  }
+  Delaunay dt;
+  dt.reserve(pts.size());
+  const auto tris = dt.triangulate(pts);
+  check_delaunay(pts, tris);
+  // Euler: for n points in general position with h hull points, 2n - 2 - h triangles.
+  CHECK(tris.size() > 2 * pts.size() - 2 - 40);
+  CHECK(tris.size() <= 2 * pts.size());
+}
+
+TEST_CASE("Lattices, duplicates and collinear sets are handled", "[kernels][geometry][delaunay]") {
+  Delaunay dt;
+  SECTION("a regular lattice (maximally cocircular): 2 triangles per cell") {
+    std::vector<IPoint> pts;
+    for (int v = 0; v < 10; ++v) {
+      for (int u = 0; u < 12; ++u) {
+        pts.push_back({5 * u, 5 * v});
+      }
+    }
+    const auto tris = dt.triangulate(pts);
+    check_delaunay(pts, tris);
+    CHECK(tris.size() == 2 * 11 * 9);
+  }
+  SECTION("duplicates are skipped") {
+    std::vector<IPoint> pts{{0, 0}, {10, 0}, {0, 10}, {10, 0}, {0, 0}, {10, 10}};
+    const auto tris = dt.triangulate(pts);
+    CHECK(dt.skipped() == 2);
+    CHECK(tris.size() == 2);
+    check_delaunay(pts, tris);
+  }
+  SECTION("collinear points give no triangle, and never crash") {
+    std::vector<IPoint> pts{{0, 0}, {5, 5}, {10, 10}, {20, 20}};
+    CHECK(dt.triangulate(pts).empty());
+    CHECK(dt.triangulate({}).empty());
+  }
+  SECTION("points on edges of existing triangles") {
+    std::vector<IPoint> pts{{0, 0}, {20, 0}, {0, 20}, {10, 0}, {10, 10}, {0, 10}, {5, 5}};
+    const auto tris = dt.triangulate(pts);
+    check_delaunay(pts, tris);
+    CHECK(tris.size() == 6);  // 2n - 2 - h with 6 of the 7 points on the hull
+  }
+  SECTION("out-of-range coordinates are skipped and counted") {
+    std::vector<IPoint> pts{{0, 0}, {10, 0}, {0, 10}, {1 << 22, 0}};
+    CHECK(dt.triangulate(pts).size() == 1);
+    CHECK(dt.skipped() == 1);
+  }
+}

@@ -1,0 +1,189 @@
+// The ELAS integer kernels: every compiled SIMD target bit-exact against the scalar reference,
+// at odd sizes and misalignments.
+#include <catch2/catch.hpp>
+#include <cstdint>
+#include <random>
+#include <vector>
+
+#include "ts/kernels/dispatch.hpp"
+#include "ts/kernels/stereo/elas_kernels.hpp"
+
+using namespace ts::kernels;
+using namespace ts::kernels::stereo;
+using ts::Image;
+using ts::ImageView;
+
+namespace {
+
+// A random grey image at an offset inside a buffer with a ragged stride.
+struct Gray {
+  std::vector<std::uint8_t> buf;
+  ImageView<std::uint8_t> view;
+  Gray(int w, int h, int offset, std::mt19937& rng) {
+    const int stride = w + offset + 3;
+    buf.resize(static_cast<std::size_t>(stride * h + offset + 16));
+    std::uniform_int_distribution<int> byte(0, 255);
+    for (auto& b : buf) {
+      b = static_cast<std::uint8_t>(byte(rng));
+    }
+    view = ImageView<std::uint8_t>(buf.data() + offset, w, h, stride);
+  }
+};
+
+template <typename T>
+bool same(const ImageView<const T>& a, const ImageView<const T>& b) {
+  for (int y = 0; y < a.height(); ++y) {
+    for (int x = 0; x < a.row_elements(); ++x) {
+      if (a.row(y)[x] != b.row(y)[x]) {
+        return false;
+      }
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+TEST_CASE("Sobel and descriptors: every target matches the reference", "[kernels][stereo][elas]") {
+  std::mt19937 rng(7);
+  for (const int w : {7, 16, 33, 65, 130}) {
+    for (const int offset : {0, 1, 5}) {
+      Gray img(w, 11, offset, rng);
+      Image<std::uint8_t> du_ref(w, 11), dv_ref(w, 11), desc_ref(w, 11, kDescBytes);
+      sobel_ref(img.view, du_ref, dv_ref);
+      descriptor_ref(du_ref.cview(), dv_ref.cview(), desc_ref);
+      for (const auto& t : simd_targets()) {
+        INFO("target " << t.name << " width " << w << " offset " << offset);
+        const ScopedTarget only(t.id);
+        Image<std::uint8_t> du(w, 11), dv(w, 11), desc(w, 11, kDescBytes);
+        sobel(img.view, du, dv);
+        CHECK(same(du.cview(), du_ref.cview()));
+        CHECK(same(dv.cview(), dv_ref.cview()));
+        descriptor(du_ref.cview(), dv_ref.cview(), desc);
+        CHECK(same(desc.cview(), desc_ref.cview()));
+      }
+    }
+  }
+}
+
+TEST_CASE("Sobel follows libelas's definition and sign", "[kernels][stereo][elas]") {
+  // A horizontal ramp rising to the right: du = (S(u-1) - S(u+1)) >> 2 + 128 < 128.
+  Image<std::uint8_t> img(8, 5), du(8, 5), dv(8, 5);
+  for (int y = 0; y < 5; ++y) {
+    for (int x = 0; x < 8; ++x) {
+      img.at(x, y) = static_cast<std::uint8_t>(10 * x);
+    }
+  }
+  sobel_ref(img.cview(), du, dv);
+  CHECK(du.at(3, 2) == 128 - 20);  // S differs by 4 * 20 = 80 over two columns; >> 2 = 20
+  CHECK(dv.at(3, 2) == 128);
+  CHECK(du.at(0, 2) == 128);  // border
+  const std::uint8_t d16[16] = {128, 130, 126, 128, 128, 128, 128, 128, 128, 128, 128, 128, 128, 128, 128, 138};
+  CHECK(descriptor_texture(d16) == 14);
+}
+
+TEST_CASE("SAD runs, lists and support costs: every target matches the reference", "[kernels][stereo][elas]") {
+  std::mt19937 rng(11);
+  std::uniform_int_distribution<int> byte(0, 255);
+  std::vector<std::uint8_t> right(16 * 400 + 64), left(16 * 4 + 3);
+  for (auto& b : right) {
+    b = static_cast<std::uint8_t>(byte(rng));
+  }
+  for (auto& b : left) {
+    b = static_cast<std::uint8_t>(byte(rng));
+  }
+  const std::uint8_t* r_at_u = right.data() + 16 * 300 + 1;  // misaligned
+  const std::uint8_t* l = left.data() + 3;
+  for (const int count : {1, 3, 4, 5, 17, 64, 255}) {
+    std::vector<std::uint16_t> ref(static_cast<std::size_t>(count)), got(static_cast<std::size_t>(count));
+    sad_run_ref(l, r_at_u, 7, count, ref.data());
+    std::vector<std::int16_t> ds(static_cast<std::size_t>(count));
+    for (int k = 0; k < count; ++k) {
+      ds[static_cast<std::size_t>(k)] = static_cast<std::int16_t>((k * 37) % 290 - 5);  // includes negatives
+    }
+    std::vector<std::uint16_t> lref(ds.size()), lgot(ds.size());
+    sad_list_ref(l, r_at_u, ds, lref.data());
+    const std::uint8_t* ls[4] = {l, left.data(), left.data() + 20, left.data() + 40};
+    const std::uint8_t* rs[4] = {r_at_u, r_at_u + 16 * 3 + 2, r_at_u - 16 * 2, r_at_u + 5};
+    std::vector<std::uint32_t> sref(static_cast<std::size_t>(count)), sgot(static_cast<std::size_t>(count));
+    support_cost_run_ref(ls, rs, -3, count, sref.data());
+    for (const auto& t : simd_targets()) {
+      INFO("target " << t.name << " count " << count);
+      const ScopedTarget only(t.id);
+      sad_run(l, r_at_u, 7, count, got.data());
+      CHECK(got == ref);
+      sad_list(l, r_at_u, ds, lgot.data());
+      CHECK(lgot == lref);
+      support_cost_run(ls, rs, -3, count, sgot.data());
+      CHECK(sgot == sref);
+    }
+  }
+}
+
+TEST_CASE("Dense matching spans: every target matches the reference", "[kernels][stereo][elas]") {
+  std::mt19937 rng(3);
+  const int w = 97, h = 23;
+  Gray a(w, h, 0, rng), b(w, h, 0, rng);
+  Image<std::uint8_t> du(w, h), dv(w, h), dl(w, h, kDescBytes), dr(w, h, kDescBytes);
+  sobel_ref(a.view, du, dv);
+  descriptor_ref(du.cview(), dv.cview(), dl);
+  sobel_ref(b.view, du, dv);
+  descriptor_ref(du.cview(), dv.cview(), dr);
+  // A grid of 2 x 5 cells of 20 px, each with a few candidates.
+  const int grid_stride = 66;
+  std::vector<std::int16_t> grid(10 * grid_stride, 0);
+  for (int c = 0; c < 10; ++c) {
+    std::int16_t* cell = grid.data() + c * grid_stride;
+    cell[0] = 4;
+    cell[1] = static_cast<std::int16_t>(c);
+    cell[2] = static_cast<std::int16_t>(c + 9);
+    cell[3] = static_cast<std::int16_t>(c + 20);
+    cell[4] = static_cast<std::int16_t>(c + 41);
+  }
+  const int prior[4] = {-9, -5, -1, 0};
+  for (const bool dense : {false, true}) {
+    for (const int sign : {1, -1}) {
+      MatchSpanArgs args;
+      args.own = sign > 0 ? dl.data() : dr.data();
+      args.other = sign > 0 ? dr.data() : dl.data();
+      args.desc_stride = dl.stride_bytes();
+      args.width = w;
+      args.height = h;
+      args.other_sign = sign;
+      args.plane_a = 0.05f;
+      args.plane_b = 0.3f;
+      args.plane_c = 12.0f;
+      args.plane_valid = true;
+      args.grid = grid.data();
+      args.grid_w = 5;
+      args.grid_stride = grid_stride;
+      args.disp_max = 64;
+      args.band_radius = 3;
+      args.prior = prior;
+      args.dense = dense;
+      Image<float> out_ref(w, h), sub_ref(w, h);
+      args.out_stride = out_ref.stride_bytes() / 4;
+      for (int u = 2; u < w - 2; ++u) {
+        args.u = u;
+        args.v_begin = 0;
+        args.v_end = h;
+        args.out = out_ref.data();
+        args.subpixel = sub_ref.data();
+        match_span_ref(args);
+      }
+      for (const auto& t : simd_targets()) {
+        INFO("target " << t.name << " dense " << dense << " sign " << sign);
+        const ScopedTarget only(t.id);
+        Image<float> out(w, h), sub(w, h);
+        for (int u = 2; u < w - 2; ++u) {
+          args.u = u;
+          args.out = out.data();
+          args.subpixel = sub.data();
+          match_span(args);
+        }
+        CHECK(same(out.cview(), out_ref.cview()));
+        CHECK(same(sub.cview(), sub_ref.cview()));
+      }
+    }
+  }
+}
