@@ -10,3 +10,8 @@ add_executable(bench_color bench_color.cpp)
 target_link_libraries(bench_color PRIVATE ts_perf_support ts_kernels ${OpenCV_LIBS})
 target_compile_definitions(bench_color PRIVATE TS_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
 ts_target_defaults(bench_color)
+
+add_executable(bench_stereo bench_stereo.cpp)
+target_link_libraries(bench_stereo PRIVATE ts_perf_support ts_kernels ${OpenCV_LIBS})
+target_compile_definitions(bench_stereo PRIVATE TS_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
+ts_target_defaults(bench_stereo)

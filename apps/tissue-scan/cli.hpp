@@ -28,5 +28,6 @@ struct Subcommand {
 
 Subcommand info_subcommand();
 Subcommand board_emulator_subcommand();
+Subcommand disparity_subcommand();
 
 }  // namespace ts::app

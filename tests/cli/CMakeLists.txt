@@ -10,9 +10,21 @@ endfunction()
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
 ts_cli_test(info_table 0 ARGS info STDOUT "servo +1500\\.0")
 ts_cli_test(info_json 0 ARGS info --json STDOUT "^{\"board_watchdog_ns\":30000000,.*\"rate_groups\":\\[{[^\n]*}\n$")
+
+set(TS_STEREO ${CMAKE_SOURCE_DIR}/tests/data/stereo)
+ts_cli_test(disparity_json 0 ARGS disparity ${TS_STEREO}/tsukuba/imL.png ${TS_STEREO}/tsukuba/imR.png
+            -o ${CMAKE_CURRENT_BINARY_DIR}/tsukuba.pfm --max-disparity 15 --repeat 3 --json
+            STDOUT "^{.*\"density\":[01]\\.[0-9]+.*\"height\":288.*\"median_ms\":[0-9.]+.*\"preset\":\"middlebury\".*\"width\":384.*}\n$")
+ts_cli_test(disparity_missing_file 1 ARGS disparity /nonexistent.png ${TS_STEREO}/tsukuba/imR.png -o x.pfm
+            STDERR "cannot open image '/nonexistent.png'")
+ts_cli_test(disparity_size_mismatch 1 ARGS disparity ${TS_STEREO}/tsukuba/imL.png ${TS_STEREO}/cones/imR.png
+            -o x.pfm STDERR "384x288 but RIGHT .* is 450x375")
+ts_cli_test(disparity_bad_preset 2 ARGS disparity a.png b.png -o x.pfm --preset fast STDERR "--preset")
+ts_cli_test(disparity_not_an_image 1 ARGS disparity ${CMAKE_SOURCE_DIR}/README.md ${CMAKE_SOURCE_DIR}/README.md
+            -o x.pfm STDERR "cannot decode image")
