@@ -6,6 +6,7 @@ add_library(ts_kernels STATIC
   src/dispatch.cpp
   src/color/gray.cpp
   src/geometry/delaunay.cpp
+  src/geometry/cloud.cpp
   src/stereo/elas_kernels.cpp
   src/stereo/elas.cpp)
 target_include_directories(ts_kernels

@@ -22,7 +22,7 @@ endfunction()
 ts_add_test_suite(test_kernels
   SOURCES kernels/test_image.cpp kernels/test_pose.cpp kernels/test_status.cpp kernels/test_color.cpp
           kernels/stereo/test_elas_accuracy.cpp kernels/stereo/test_elas_kernels.cpp
-          kernels/geometry/test_delaunay.cpp
+          kernels/geometry/test_delaunay.cpp kernels/geometry/test_cloud.cpp
   LIBS ts_kernels ${OpenCV_LIBS})
 ts_add_test_suite(test_firmware_bridge
   SOURCES firmware_bridge/test_qla_registers.cpp firmware_bridge/test_crc.cpp firmware_bridge/test_codec.cpp
@@ -30,7 +30,7 @@ ts_add_test_suite(test_firmware_bridge
           firmware_bridge/test_board_emulator.cpp firmware_bridge/test_fuzz_regressions.cpp
   LIBS ts_firmware_bridge ts_hal_mock)
 ts_add_test_suite(test_io
-  SOURCES io/test_io_basics.cpp io/test_image_files.cpp
+  SOURCES io/test_io_basics.cpp io/test_image_files.cpp io/test_calibration.cpp
   LIBS ts_io)
 ts_add_test_suite(test_hal
   SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp hal/mock/test_actuator_plant.cpp

@@ -29,5 +29,6 @@ struct Subcommand {
 Subcommand info_subcommand();
 Subcommand board_emulator_subcommand();
 Subcommand disparity_subcommand();
+Subcommand cloud_subcommand();
 
 }  // namespace ts::app

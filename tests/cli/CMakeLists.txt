@@ -10,7 +10,7 @@ endfunction()
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
@@ -28,3 +28,11 @@ ts_cli_test(disparity_size_mismatch 1 ARGS disparity ${TS_STEREO}/tsukuba/imL.pn
 ts_cli_test(disparity_bad_preset 2 ARGS disparity a.png b.png -o x.pfm --preset fast STDERR "--preset")
 ts_cli_test(disparity_not_an_image 1 ARGS disparity ${CMAKE_SOURCE_DIR}/README.md ${CMAKE_SOURCE_DIR}/README.md
             -o x.pfm STDERR "cannot decode image")
+set(TS_INVIVO ${CMAKE_SOURCE_DIR}/tests/data/tracking/surgt_labelling_invivo)
+ts_cli_test(cloud_invivo 0 ARGS cloud ${TS_INVIVO}/left_0000.png ${TS_INVIVO}/right_0000.png
+            --calib ${TS_INVIVO}/calibration_720x576.yaml -o ${CMAKE_CURRENT_BINARY_DIR}/invivo.ply --json
+            STDOUT "\"median_depth_mm\":[5-9][0-9]\\.")
+ts_cli_test(cloud_wrong_calib 1 ARGS cloud ${TS_STEREO}/tsukuba/imL.png ${TS_STEREO}/tsukuba/imR.png
+            --calib ${TS_INVIVO}/calibration_720x576.yaml -o x.ply STDERR "made for 720x576 images but the frames are 384x288")
+ts_cli_test(cloud_bad_calib 1 ARGS cloud ${TS_INVIVO}/left_0000.png ${TS_INVIVO}/right_0000.png
+            --calib ${CMAKE_SOURCE_DIR}/CMakePresets.json -o x.ply STDERR "calibration")

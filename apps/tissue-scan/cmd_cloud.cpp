@@ -1,0 +1,125 @@
+// `tissue-scan cloud LEFT RIGHT --calib CALIB.yaml -o OUT.ply`: raw (or rectified) pair ->
+// rectification -> ELAS -> organised point cloud + normals -> PLY of the valid points.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
+#include <string>
+#include <vector>
+
+#include "cli.hpp"
+#include "ts/io/calibration.hpp"
+#include "ts/io/errors.hpp"
+#include "ts/io/image_files.hpp"
+#include "ts/io/json_output.hpp"
+#include "ts/kernels/geometry/cloud.hpp"
+#include "ts/kernels/stereo/elas.hpp"
+
+namespace ts::app {
+namespace {
+
+struct Options {
+  std::string left, right, calib, out;
+  bool rectified = false;
+  std::string units = "mm";
+  std::string preset = "middlebury";
+  int max_disparity = 128;
+  int normal_step = 2;
+  bool json = false;
+};
+
+int run(const Options& o) {
+  const cv::Mat raw_l = io::load_bgr(o.left);
+  const cv::Mat raw_r = io::load_bgr(o.right);
+  if (raw_l.size() != raw_r.size()) {
+    throw io::InputError("LEFT '" + o.left + "' and RIGHT '" + o.right + "' differ in size");
+  }
+  const auto calib = io::read_stereo_calibration(o.calib, o.units == "m" ? io::LengthUnit::m : io::LengthUnit::mm);
+  const auto rect = io::compute_rectification(calib, raw_l.size());
+  cv::Mat l = raw_l, r = raw_r;
+  if (!o.rectified) {
+    io::rectify(rect, raw_l, raw_r, l, r);
+  }
+  cv::Mat gl, gr;
+  cv::cvtColor(l, gl, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(r, gr, cv::COLOR_BGR2GRAY);
+  auto p = kernels::stereo::elas_params(o.preset == "robotics" ? kernels::stereo::ElasPreset::robotics
+                                                               : kernels::stereo::ElasPreset::middlebury);
+  p.disp_max = o.max_disparity;
+  kernels::stereo::Elas elas(p, l.cols, l.rows);
+  Image<float> disparity(l.cols, l.rows), xyz(l.cols, l.rows, 3), nrm(l.cols, l.rows, 3);
+  const Status s = elas.compute(io::view_of(gl), io::view_of(gr), disparity);
+  if (!s.is_ok()) {
+    throw io::InputError(std::string(s.reason()) + " (LEFT '" + o.left + "', RIGHT '" + o.right + "')");
+  }
+  kernels::reproject(disparity.cview(), rect.camera, xyz);
+  kernels::normals(xyz.cview(), o.normal_step, nrm);
+  std::vector<io::CloudPoint> pts;
+  pts.reserve(static_cast<std::size_t>(l.cols) * static_cast<std::size_t>(l.rows));
+  std::vector<float> depths;
+  for (int v = 0; v < l.rows; ++v) {
+    for (int u = 0; u < l.cols; ++u) {
+      const float* P = &xyz.at(u, v, 0);
+      const float* n = &nrm.at(u, v, 0);
+      if (std::isnan(P[0]) || std::isnan(n[0])) {
+        continue;
+      }
+      const auto& c = l.at<cv::Vec3b>(v, u);
+      pts.push_back({P[0], P[1], P[2], n[0], n[1], n[2], c[2], c[1], c[0]});
+      depths.push_back(P[2]);
+    }
+  }
+  io::write_ply(o.out, pts.data(), pts.size());
+  double median_mm = 0.0;
+  if (!depths.empty()) {
+    std::nth_element(depths.begin(), depths.begin() + static_cast<std::ptrdiff_t>(depths.size() / 2), depths.end());
+    median_mm = 1e3 * static_cast<double>(depths[depths.size() / 2]);
+  }
+  const double valid = static_cast<double>(pts.size()) / (static_cast<double>(l.cols) * l.rows);
+  if (o.json) {
+    io::emit_json_object({{"points", pts.size()},
+                          {"valid_fraction", valid},
+                          {"median_depth_mm", median_mm},
+                          {"focal_px", rect.camera.f_px},
+                          {"baseline_mm", 1e3 * static_cast<double>(rect.camera.baseline_m)},
+                          {"disparity_ms", elas.stats().total_ms},
+                          {"output", o.out}});
+  } else {
+    std::printf("%s: %zu points (%.1f %% of the pixels), median depth %.1f mm (f %.1f px, baseline %.2f mm)\n",
+                o.out.c_str(), pts.size(), 100.0 * valid, median_mm, static_cast<double>(rect.camera.f_px),
+                1e3 * static_cast<double>(rect.camera.baseline_m));
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+Subcommand cloud_subcommand() {
+  return {"cloud", "Point cloud with normals (PLY) from a stereo pair and its calibration",
+          [](CLI::App& sub) -> Action {
+            auto o = std::make_shared<Options>();
+            sub.add_option("LEFT", o->left, "Left image (raw unless --rectified)")->required();
+            sub.add_option("RIGHT", o->right, "Right image")->required();
+            sub.add_option("--calib", o->calib, "OpenCV FileStorage stereo calibration (M1 D1 M2 D2 R T)")->required();
+            sub.add_option("-o,--output", o->out, "Output PLY (binary little endian)")->required();
+            sub.add_flag("--rectified", o->rectified, "The images are already rectified");
+            sub.add_option("--calib-units", o->units, "Unit of T in the calibration file")
+                ->check(CLI::IsMember({"mm", "m"}))
+                ->capture_default_str();
+            sub.add_option("--preset", o->preset, "ELAS parameter set")
+                ->check(CLI::IsMember({"robotics", "middlebury"}))
+                ->capture_default_str();
+            sub.add_option("--max-disparity", o->max_disparity, "Largest disparity searched (inclusive)")
+                ->check(CLI::Range(10, 1023))
+                ->capture_default_str();
+            sub.add_option("--normal-step", o->normal_step, "Pixels between the points of the normals' derivatives")
+                ->check(CLI::Range(1, 50))
+                ->capture_default_str();
+            sub.add_flag("--json", o->json, "Print one JSON object on stdout");
+            return [o] { return run(*o); };
+          }};
+}
+
+}  // namespace ts::app

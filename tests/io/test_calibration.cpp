@@ -1,0 +1,93 @@
+#include <algorithm>
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgproc.hpp>
+
+#include "ts/io/calibration.hpp"
+#include "ts/io/errors.hpp"
+#include "ts/io/image_files.hpp"
+#include "ts/kernels/geometry/cloud.hpp"
+#include "ts/kernels/stereo/elas.hpp"
+
+namespace {
+const std::string kInvivo = std::string(TS_TEST_DATA_DIR) + "/tracking/surgt_labelling_invivo/";
+
+std::string write_tmp(const std::string& name, const std::string& text) {
+  std::ofstream(name) << text;
+  return name;
+}
+}  // namespace
+
+TEST_CASE("The in-vivo calibration reads in metres and rectifies to f = 630 px, B = 4.14 mm", "[io][calibration]") {
+  const auto c = ts::io::read_stereo_calibration(kInvivo + "calibration_720x576.yaml");
+  CHECK(c.image_size == cv::Size(720, 576));
+  CHECK(c.T_m[0] == Approx(-4.1434e-3).epsilon(1e-4));
+  const auto m = ts::io::read_stereo_calibration(kInvivo + "calibration_720x576.yaml", ts::io::LengthUnit::m);
+  CHECK(m.T_m[0] == Approx(-4.1434).epsilon(1e-4));
+  const auto r = ts::io::compute_rectification(c, {720, 576});
+  CHECK(r.camera.f_px == Approx(630.0).margin(5.0));
+  CHECK(r.camera.baseline_m == Approx(4.1435e-3).epsilon(1e-3));
+  CHECK(r.camera.doffs == Approx(0.0f).margin(1e-3));
+  CHECK_THROWS_WITH(ts::io::compute_rectification(c, {1280, 1024}),
+                    Catch::Contains("made for 720x576 images but the frames are 1280x1024"));
+}
+
+TEST_CASE("T stored 1x3 or 3x1 reads the same; bad files name the field", "[io][calibration]") {
+  const std::string body =
+      "%YAML:1.0\n---\n"
+      "M1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 600., 0., 360., 0., 600., 288., 0., 0., 1. ]\n"
+      "M2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 600., 0., 360., 0., 600., 288., 0., 0., 1. ]\n"
+      "D1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ 0., 0., 0., 0., 0. ]\n"
+      "D2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ 0., 0., 0., 0., 0. ]\n"
+      "R: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1., 0., 0., 0., 1., 0., 0., 0., 1. ]\n";
+  const auto a = ts::io::read_stereo_calibration(write_tmp(
+      "ts_calib_a.yaml", body + "T: !!opencv-matrix\n   rows: 1\n   cols: 3\n   dt: d\n   data: [ -5., 0., 0. ]\n"));
+  const auto b = ts::io::read_stereo_calibration(write_tmp(
+      "ts_calib_b.yaml", body + "T: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -5., 0., 0. ]\n"));
+  CHECK(a.T_m == b.T_m);
+  CHECK(a.T_m[0] == Approx(-0.005));
+  CHECK(a.image_size == cv::Size(0, 0));
+  CHECK_THROWS_WITH(ts::io::read_stereo_calibration(write_tmp("ts_calib_c.yaml", body)),
+                    Catch::Contains("field 'T' is missing"));
+  CHECK_THROWS_WITH(
+      ts::io::read_stereo_calibration(write_tmp(
+          "ts_calib_d.yaml", body + "T: !!opencv-matrix\n   rows: 1\n   cols: 2\n   dt: d\n   data: [ -5., 0. ]\n")),
+      Catch::Contains("expected 3"));
+  CHECK_THROWS_WITH(ts::io::read_stereo_calibration("/nonexistent/calib.yaml"),
+                    Catch::Contains("/nonexistent/calib.yaml"));
+  for (const char* f : {"ts_calib_a.yaml", "ts_calib_b.yaml", "ts_calib_c.yaml", "ts_calib_d.yaml"}) {
+    std::remove(f);
+  }
+}
+
+TEST_CASE("Reconstruction of the real in-vivo pair: dense and at a plausible depth", "[io][calibration][stereo]") {
+  const auto c = ts::io::read_stereo_calibration(kInvivo + "calibration_720x576.yaml");
+  const auto r = ts::io::compute_rectification(c, {720, 576});
+  cv::Mat l, rr;
+  ts::io::rectify(r, ts::io::load_gray(kInvivo + "left_0000.png"), ts::io::load_gray(kInvivo + "right_0000.png"), l,
+                  rr);
+  for (const auto preset : {ts::kernels::stereo::ElasPreset::middlebury, ts::kernels::stereo::ElasPreset::robotics}) {
+    auto p = ts::kernels::stereo::elas_params(preset);
+    p.disp_max = 128;
+    ts::kernels::stereo::Elas elas(p, 720, 576);
+    ts::Image<float> d(720, 576), xyz(720, 576, 3);
+    REQUIRE(elas.compute(ts::io::view_of(l), ts::io::view_of(rr), d).is_ok());
+    ts::kernels::reproject(d.cview(), r.camera, xyz);
+    std::vector<float> z;
+    for (int v = 0; v < 576; ++v) {
+      for (int u = 0; u < 720; ++u) {
+        if (!std::isnan(xyz.at(u, v, 2))) {
+          z.push_back(xyz.at(u, v, 2));
+        }
+      }
+    }
+    INFO(ts::kernels::stereo::to_string(preset) << ": " << z.size() << " points");
+    CHECK(z.size() >= 720u * 576u / 2);
+    std::nth_element(z.begin(), z.begin() + static_cast<std::ptrdiff_t>(z.size() / 2), z.end());
+    CHECK(z[z.size() / 2] == Approx(0.075).margin(0.01));  // OpenCV SGBM: about 75 mm
+  }
+}
