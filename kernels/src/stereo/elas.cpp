@@ -29,7 +29,6 @@ struct Plane {
 };
 
 constexpr float kInvalid = -10.0f;  // internal marker (any negative value is invalid)
-constexpr float kUnknown = -20.0f;  // right map: not computed yet
 
 bool solve_plane(const std::array<double, 3>& x, const std::array<double, 3>& y, const std::array<double, 3>& d,
                  Plane& out) {
@@ -85,7 +84,7 @@ struct Elas::Impl {
   int grid_w, grid_h, grid_stride;
   std::vector<std::uint8_t> marks;
   std::vector<std::int16_t> grid_l, grid_r;  ///< per cell: count, then sorted disparities
-  Image<std::int32_t> tri_map;               ///< right image: index of the triangle covering each pixel
+  Image<std::int32_t> tri_map_l, tri_map_r;  ///< index of the triangle covering each pixel
   Image<float> d1, d2, tmp, sub, raw;        ///< sub: sub-pixel offsets of the left matches; raw: d1 as matched
   std::vector<std::int32_t> label, queue;
   ElasStats stats;
@@ -95,12 +94,9 @@ struct Elas::Impl {
   void compute_supports();
   void triangulate();
   void build_grid(bool right_image, std::vector<std::int16_t>& grid);
-  MatchSpanArgs span_args(bool right_image);
-  static void set_plane(MatchSpanArgs& args, const Plane& plane);
   template <class F>
   void rasterize(bool right_image, F&& span);
-  void dense_match_left();
-  void map_right();
+  void dense_match(bool right_image);
   void lr_check();
   void remove_small_segments();
   void interpolate_gaps();
@@ -153,7 +149,8 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
   grid_l.resize(cells * static_cast<std::size_t>(grid_stride));
   grid_r.resize(cells * static_cast<std::size_t>(grid_stride));
   d1.reset(w, h);
-  tri_map.reset(w, h);
+  tri_map_l.reset(w, h);
+  tri_map_r.reset(w, h);
   sub.reset(w, h);
   raw.reset(w, h);
   d2.reset(w, h);
@@ -399,40 +396,6 @@ void Elas::Impl::build_grid(bool right_image, std::vector<std::int16_t>& grid) {
   }
 }
 
-MatchSpanArgs Elas::Impl::span_args(bool right_image) {
-  const Image<std::uint8_t>& own = right_image ? desc_r : desc_l;
-  const Image<std::uint8_t>& other = right_image ? desc_l : desc_r;
-  Image<float>& out = right_image ? d2 : d1;
-  MatchSpanArgs args;
-  args.own = own.data();
-  args.other = other.data();
-  args.desc_stride = own.stride_bytes();
-  args.grid = (right_image ? grid_r : grid_l).data();
-  args.grid_w = grid_w;
-  args.out = out.data();
-  args.out_stride = out.stride_bytes() / static_cast<std::ptrdiff_t>(sizeof(float));
-  args.subpixel = right_image || !p.subpixel ? nullptr : sub.data();
-  args.height = h;
-  args.width = w;
-  args.other_sign = right_image ? -1 : 1;
-  args.grid_size = p.grid_size;
-  args.grid_stride = grid_stride;
-  args.disp_min = p.disp_min;
-  args.disp_max = p.disp_max;
-  args.band_radius = band_radius;
-  args.prior = prior.data();
-  args.match_texture = p.match_texture;
-  args.dense = p.dense;
-  return args;
-}
-
-void Elas::Impl::set_plane(MatchSpanArgs& args, const Plane& plane) {
-  args.plane_a = plane.a;
-  args.plane_b = plane.b;
-  args.plane_c = plane.c;
-  args.plane_valid = plane.valid;
-}
-
 // libelas's triangle scan: corners sorted by u; columns [A_u, B_u) between lines AC and AB, then
 // [B_u, C_u) between AC and BC; rows [min, max) of the two edge lines, truncated; u in [2, w-2).
 template <class F>
@@ -467,63 +430,78 @@ void Elas::Impl::rasterize(bool right_image, F&& span) {
   }
 }
 
-void Elas::Impl::dense_match_left() {
+void Elas::Impl::dense_match(bool right_image) {
+  // Which triangle covers each pixel (the last one, as libelas's overwriting scan leaves it),
+  // then row runs that share a triangle and a grid cell, matched by match_row.
+  Image<std::int32_t>& map = right_image ? tri_map_r : tri_map_l;
+  Image<float>& out = right_image ? d2 : d1;
   for (int v = 0; v < h; ++v) {
-    std::fill(d1.row(v), d1.row(v) + w, kInvalid);
+    std::fill(map.row(v), map.row(v) + w, -1);
+    std::fill(out.row(v), out.row(v) + w, kInvalid);
   }
-  MatchSpanArgs args = span_args(false);
-  rasterize(false, [&](std::size_t t, int u, int v0, int v1) {
-    set_plane(args, planes_l[t]);
-    args.u = u;
-    args.v_begin = v0;
-    args.v_end = v1;
-    match_span(args);
-  });
-}
-
-void Elas::Impl::map_right() {
-  // The right map is needed only where the left/right check looks (u - d1): record which
-  // triangle covers each right pixel (the last one, as a full scan would leave it) and match on
-  // demand in lr_check().
-  for (int v = 0; v < h; ++v) {
-    std::fill(tri_map.row(v), tri_map.row(v) + w, -1);
-    std::fill(d2.row(v), d2.row(v) + w, kUnknown);
-  }
-  rasterize(true, [&](std::size_t t, int u, int v0, int v1) {
+  rasterize(right_image, [&](std::size_t t, int u, int v0, int v1) {
     for (int v = v0; v < v1; ++v) {
-      tri_map.at(u, v) = static_cast<std::int32_t>(t);
+      map.at(u, v) = static_cast<std::int32_t>(t);
     }
   });
+  const auto& planes = right_image ? planes_r : planes_l;
+  const Image<std::uint8_t>& own = right_image ? desc_r : desc_l;
+  const Image<std::uint8_t>& other = right_image ? desc_l : desc_r;
+  const auto& grid = right_image ? grid_r : grid_l;
+  MatchRowArgs a;
+  a.width = w;
+  a.other_sign = right_image ? -1 : 1;
+  a.disp_min = p.disp_min;
+  a.disp_max = p.disp_max;
+  a.band_radius = band_radius;
+  a.prior = prior.data();
+  a.match_texture = p.match_texture;
+  a.dense = p.dense;
+  for (int v = 0; v < h; ++v) {
+    const int vd = std::clamp(v, 2, h - 3);
+    a.v = v;
+    a.own_row = own.row(vd);
+    a.other_row = other.row(vd);
+    a.out_row = out.row(v);
+    a.sub_row = right_image || !p.subpixel ? nullptr : sub.row(v);
+    const std::int32_t* tri = map.row(v);
+    const std::int16_t* grid_row = grid.data() + static_cast<std::ptrdiff_t>(v / p.grid_size) * grid_w * grid_stride;
+    int u = 2;
+    while (u < w - 2) {
+      const std::int32_t t = tri[u];
+      const int cell = u / p.grid_size;
+      int e = u + 1;
+      while (e < w - 2 && tri[e] == t && e / p.grid_size == cell) {
+        ++e;
+      }
+      if (t >= 0) {
+        const Plane& pl = planes[static_cast<std::size_t>(t)];
+        a.plane_a = pl.a;
+        a.plane_b = pl.b;
+        a.plane_c = pl.c;
+        a.plane_valid = pl.valid;
+        a.cell = grid_row + static_cast<std::ptrdiff_t>(cell) * grid_stride;
+        a.u_begin = u;
+        a.u_end = e;
+        match_row(a);
+      }
+      u = e;
+    }
+  }
 }
 
 void Elas::Impl::lr_check() {
   // Keep a left disparity only if the right map at u - d agrees within lr_threshold.
-  MatchSpanArgs args = span_args(true);
   for (int v = 0; v < h; ++v) {
     float* a = d1.row(v);
-    float* b = d2.row(v);
+    const float* b = d2.row(v);
     for (int u = 0; u < w; ++u) {
       const float d = a[u];
       if (d < 0) {
         continue;
       }
       const int u2 = static_cast<int>(static_cast<float>(u) - d);
-      if (u2 < 0 || u2 >= w) {
-        a[u] = kInvalid;
-        continue;
-      }
-      if (b[u2] == kUnknown) {
-        b[u2] = kInvalid;
-        const std::int32_t t = tri_map.at(u2, v);
-        if (t >= 0) {
-          set_plane(args, planes_r[static_cast<std::size_t>(t)]);
-          args.u = u2;
-          args.v_begin = v;
-          args.v_end = v + 1;
-          match_span(args);
-        }
-      }
-      if (b[u2] < 0 || std::abs(b[u2] - d) > static_cast<float>(p.lr_threshold)) {
+      if (u2 < 0 || u2 >= w || b[u2] < 0 || std::abs(b[u2] - d) > static_cast<float>(p.lr_threshold)) {
         a[u] = kInvalid;
       }
     }
@@ -778,8 +756,8 @@ Status Elas::compute(ImageView<const std::uint8_t> left, ImageView<const std::ui
   s.grid_ms = ms_since(t);
 
   t = Clock::now();
-  m.dense_match_left();
-  m.map_right();
+  m.dense_match(false);
+  m.dense_match(true);
   s.matching_ms = ms_since(t);
 
   t = Clock::now();

@@ -60,95 +60,83 @@ inline int texture16(const std::uint8_t* d) {
   return t;
 }
 
-// The dense-matching rules of match_span, generic in the SAD of two descriptors, so the reference
-// and every SIMD target share them exactly (only the integer SAD differs in how it is computed).
-// The dense-matching rules of match_span, generic in how a batch of descriptor SADs is computed
-// (scalar for the reference, SIMD per target); everything else is shared, so all paths agree.
-// SadBatch(l, r_at_u, step, ds, n, out): out[k] = SAD(l, r_at_u + step * ds[k]).
-inline constexpr int kMaxCandidates = 1024 + 64;
+// Per-pixel quantities of match_row shared by every path.
+struct PixelSetup {
+  bool active = false;
+  int d_limit = 0, d_plane = 0, band_lo = 0, band_hi = 0;
+};
 
-template <class SadBatch>
-inline void match_span_generic(const MatchSpanArgs& a, SadBatch&& sad_batch) {
-  const int u = a.u;
-  const int d_limit = std::min(a.disp_max, a.other_sign > 0 ? u : a.width - 1 - u);
-  if (d_limit < a.disp_min) {
+inline PixelSetup pixel_setup(const MatchRowArgs& a, int u) {
+  PixelSetup p;
+  const std::uint8_t* l = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
+  p.d_limit = std::min(a.disp_max, a.other_sign > 0 ? u : a.width - 1 - u);
+  p.active = p.d_limit >= a.disp_min && !(a.match_texture > 0 && texture16(l) < a.match_texture);
+  p.d_plane = static_cast<int>(a.plane_a * static_cast<float>(u) + a.plane_b * static_cast<float>(a.v) + a.plane_c);
+  p.band_lo = std::max(p.d_plane - a.band_radius, a.disp_min);
+  p.band_hi = std::min(p.d_plane + a.band_radius, p.d_limit);
+  return p;
+}
+
+// Writes the winner of pixel u and its sub-pixel offset (sad(l, r) of two descriptors).
+template <class Sad>
+inline void finish_pixel(const MatchRowArgs& a, int u, const PixelSetup& p, int best_d, Sad&& sad) {
+  if (best_d < 0) {
     return;
   }
-  const std::ptrdiff_t step = -static_cast<std::ptrdiff_t>(a.other_sign) * kDescBytes;  // per unit of d
-  const int cell_x = u / a.grid_size;
-  std::int16_t ds[kMaxCandidates];
-  std::uint16_t cost[kMaxCandidates];
-  for (int v = a.v_begin; v < a.v_end; ++v) {
-    const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(std::clamp(v, 2, a.height - 3)) * a.desc_stride;
-    const std::uint8_t* l = a.own + row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
-    if (a.match_texture > 0 && texture16(l) < a.match_texture) {
-      continue;
-    }
-    const std::uint8_t* r_at_u = a.other + row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
-    const int d_plane =
-        static_cast<int>(a.plane_a * static_cast<float>(u) + a.plane_b * static_cast<float>(v) + a.plane_c);
-    const int band_lo = std::max(d_plane - a.band_radius, a.disp_min);
-    const int band_hi = std::min(d_plane + a.band_radius, d_limit);
-    int n = 0;
-    int n_grid = 0;
-    if (a.dense) {
-      for (int d = a.disp_min; d <= d_limit; ++d) {
-        ds[n++] = static_cast<std::int16_t>(d);
-      }
-    } else {
-      const std::int16_t* cell =
-          a.grid + (static_cast<std::ptrdiff_t>(v / a.grid_size) * a.grid_w + cell_x) * a.grid_stride;
-      for (int k = 1; k <= cell[0] && cell[k] <= d_limit; ++k) {
-        ds[n++] = cell[k];
-      }
-      n_grid = n;
-      for (int d = band_lo; d <= band_hi; ++d) {
-        ds[n++] = static_cast<std::int16_t>(d);
-      }
-    }
-    if (n == 0) {
-      continue;
-    }
-    sad_batch(l, r_at_u, step, ds, n, cost);
-    // Prior on band candidates (dense: on every candidate inside the band), then the first strict
-    // minimum below 10000, branch-free.
-    int best = 10000;
-    int best_d = -1;
-    for (int k = 0; k < n; ++k) {
-      const int d = ds[k];
-      const bool in_band = a.dense ? (d >= band_lo && d <= band_hi) : k >= n_grid;
-      const int c = cost[k] + (in_band && a.plane_valid ? a.prior[std::abs(d - d_plane)] : 0);
-      const bool better = c < best;
-      best = better ? c : best;
-      best_d = better ? d : best_d;
-    }
-    if (best_d < 0) {
-      continue;
-    }
-    a.out[v * a.out_stride + u] = static_cast<float>(best_d);
-    if (a.subpixel != nullptr) {
-      float off = 0.0f;
-      if (best_d - 1 >= a.disp_min && best_d + 1 <= d_limit) {
-        const std::int16_t three[3] = {static_cast<std::int16_t>(best_d - 1), static_cast<std::int16_t>(best_d),
-                                       static_cast<std::int16_t>(best_d + 1)};
-        std::uint16_t c3[3];
-        sad_batch(l, r_at_u, step, three, 3, c3);
-        const int denom = c3[0] - 2 * c3[1] + c3[2];
-        if (denom > 0) {
-          off = std::clamp(0.5f * static_cast<float>(c3[0] - c3[2]) / static_cast<float>(denom), -0.5f, 0.5f);
-        }
-      }
-      a.subpixel[v * a.out_stride + u] = off;
+  a.out_row[u] = static_cast<float>(best_d);
+  if (a.sub_row == nullptr) {
+    return;
+  }
+  float off = 0.0f;
+  if (best_d - 1 >= a.disp_min && best_d + 1 <= p.d_limit) {
+    const std::uint8_t* l = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
+    const std::uint8_t* r = a.other_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
+    const std::ptrdiff_t step = -static_cast<std::ptrdiff_t>(a.other_sign) * kDescBytes;
+    const int cm = sad(l, r + step * (best_d - 1));
+    const int c0 = sad(l, r + step * best_d);
+    const int cp = sad(l, r + step * (best_d + 1));
+    const int denom = cm - 2 * c0 + cp;
+    if (denom > 0) {
+      off = std::clamp(0.5f * static_cast<float>(cm - cp) / static_cast<float>(denom), -0.5f, 0.5f);
     }
   }
+  a.sub_row[u] = off;
 }
 
-inline void sad_batch_scalar(const std::uint8_t* l, const std::uint8_t* r_at_u, std::ptrdiff_t step,
-                             const std::int16_t* ds, int n, std::uint16_t* out) {
-  for (int k = 0; k < n; ++k) {
-    out[k] = sad16_scalar(l, r_at_u + step * ds[k]);
+// The specification of one pixel (the reference, and the SIMD paths' remainder).
+template <class Sad>
+inline void match_pixel(const MatchRowArgs& a, int u, Sad&& sad) {
+  const PixelSetup p = pixel_setup(a, u);
+  if (!p.active) {
+    return;
   }
+  const std::uint8_t* l = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
+  const std::uint8_t* r = a.other_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
+  const std::ptrdiff_t step = -static_cast<std::ptrdiff_t>(a.other_sign) * kDescBytes;
+  int best = 10000;
+  int best_d = -1;
+  auto consider = [&](int d, bool prior) {
+    const int c = sad(l, r + step * d) + (prior && a.plane_valid ? a.prior[std::abs(d - p.d_plane)] : 0);
+    const bool better = c < best;
+    best = better ? c : best;
+    best_d = better ? d : best_d;
+  };
+  if (a.dense) {
+    for (int d = a.disp_min; d <= p.d_limit; ++d) {
+      consider(d, d >= p.band_lo && d <= p.band_hi);
+    }
+  } else {
+    for (int k = 1; k <= a.cell[0] && a.cell[k] <= p.d_limit; ++k) {
+      consider(a.cell[k], false);
+    }
+    for (int d = p.band_lo; d <= p.band_hi; ++d) {
+      consider(d, true);
+    }
+  }
+  finish_pixel(a, u, p, best_d, sad);
 }
+
+inline int sad_scalar_int(const std::uint8_t* x, const std::uint8_t* y) { return sad16_scalar(x, y); }
 
 inline void check_same(const char* what, int w1, int h1, int c1, int w2, int h2, int c2) {
   if (w1 != w2 || h1 != h2 || c1 != c2) {
@@ -334,19 +322,123 @@ static void SupportCostRun(const std::uint8_t* const* left, const std::uint8_t* 
   }
 }
 
-static void MatchSpan(const MatchSpanArgs& a) {
 #if HWY_TARGET != HWY_SCALAR
-  detail::match_span_generic(a, [](const std::uint8_t* l, const std::uint8_t* r_at_u, std::ptrdiff_t step,
-                                   const std::int16_t* ds, int n, std::uint16_t* out) {
-    const hn::Full128<std::uint8_t> d8;
-    const auto lv = hn::LoadU(d8, l);
-    for (int k = 0; k < n; ++k) {
-      const auto s = hn::SumsOf8(AbsDiffU8(lv, hn::LoadU(d8, r_at_u + step * ds[k])));
-      out[k] = static_cast<std::uint16_t>(hn::GetLane(hn::Add(s, hn::Shuffle01(s))));
-    }
-  });
+HWY_INLINE int Sad16(const std::uint8_t* x, const std::uint8_t* y) {
+  const hn::Full128<std::uint8_t> d8;
+  const auto s = hn::SumsOf8(AbsDiffU8(hn::LoadU(d8, x), hn::LoadU(d8, y)));
+  return static_cast<int>(hn::GetLane(hn::Add(s, hn::Shuffle01(s))));
+}
+#endif
+
+static void MatchRow(const MatchRowArgs& a) {
+#if HWY_TARGET == HWY_SCALAR
+  for (int u = a.u_begin; u < a.u_end; ++u) {
+    detail::match_pixel(a, u, detail::sad_scalar_int);
+  }
 #else
-  detail::match_span_generic(a, detail::sad_batch_scalar);
+  // P pixels per vector: for each candidate disparity one SAD of P consecutive descriptors
+  // against the P descriptors at the same disparity (contiguous in the other row).
+  const hn::ScalableTag<std::uint8_t> d8;
+  const hn::Repartition<std::int64_t, decltype(d8)> di;
+  constexpr int kMaxP = 4;
+  const int P = static_cast<int>(hn::Lanes(d8)) / kDescBytes;
+  const auto sad_fn = [](const std::uint8_t* x, const std::uint8_t* y) { return Sad16(x, y); };
+  int u = a.u_begin;
+  if (P >= 2) {
+    const std::ptrdiff_t step = -static_cast<std::ptrdiff_t>(a.other_sign) * kDescBytes;
+    const std::ptrdiff_t row_bytes = static_cast<std::ptrdiff_t>(a.width) * kDescBytes;
+    HWY_ALIGN std::int64_t lane[2 * kMaxP];
+    HWY_ALIGN std::int64_t out_best_d[2 * kMaxP];
+    for (; u + P <= a.u_end; u += P) {
+      detail::PixelSetup ps[kMaxP];
+      bool any = false;
+      int d_max = -1, lo_min = 1 << 20, hi_max = -1;
+      for (int i = 0; i < P; ++i) {
+        ps[i] = detail::pixel_setup(a, u + i);
+        any = any || ps[i].active;
+        d_max = std::max(d_max, ps[i].active ? ps[i].d_limit : -1);
+        lo_min = std::min(lo_min, ps[i].band_lo);
+        hi_max = std::max(hi_max, ps[i].band_hi);
+      }
+      if (!any) {
+        continue;
+      }
+      // Per-lane bounds (each pixel owns two 64-bit lanes of the SAD result).
+      auto per_lane = [&](auto&& f) {
+        for (int i = 0; i < P; ++i) {
+          lane[2 * i] = lane[2 * i + 1] = f(ps[i]);
+        }
+        return hn::Load(di, lane);
+      };
+      const auto v_limit = per_lane([](const detail::PixelSetup& p) { return p.active ? p.d_limit : -1; });
+      const auto v_lo = per_lane([](const detail::PixelSetup& p) { return p.band_lo; });
+      const auto v_hi = per_lane([](const detail::PixelSetup& p) { return p.band_hi; });
+      const auto v_plane = per_lane([](const detail::PixelSetup& p) { return p.d_plane; });
+      const auto big = hn::Set(di, 1 << 20);
+      const auto zero = hn::Zero(di);
+      auto best = hn::Set(di, 10000);
+      auto best_d = hn::Set(di, -1);
+      const auto l = hn::LoadU(d8, a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes);
+      const std::uint8_t* r_base = a.other_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
+      auto consider = [&](int d, bool band) {
+        const std::uint8_t* r = r_base + step * d;
+        const std::ptrdiff_t off = r - a.other_row;
+        hn::Vec<decltype(di)> cost;
+        if (off >= 0 && off + static_cast<std::ptrdiff_t>(P) * kDescBytes <= row_bytes) {
+          const auto s = hn::BitCast(di, hn::SumsOf8(AbsDiffU8(l, hn::LoadU(d8, r))));
+          cost = hn::Add(s, hn::Shuffle01(s));
+        } else {  // the run of descriptors leaves the row: lanes one by one (invalid lanes masked below)
+          for (int i = 0; i < P; ++i) {
+            const std::ptrdiff_t o = off + static_cast<std::ptrdiff_t>(i) * kDescBytes;
+            lane[2 * i] = lane[2 * i + 1] =
+                o >= 0 && o + kDescBytes <= row_bytes
+                    ? Sad16(a.own_row + static_cast<std::ptrdiff_t>(u + i) * kDescBytes, a.other_row + o)
+                    : 0;
+          }
+          cost = hn::Load(di, lane);
+        }
+        const auto vd = hn::Set(di, d);
+        const auto in_band = hn::And(hn::Not(hn::Lt(vd, v_lo)), hn::Not(hn::Gt(vd, v_hi)));
+        auto valid = hn::Not(hn::Gt(vd, v_limit));
+        if (band) {
+          valid = hn::And(valid, in_band);
+        }
+        if ((band || a.dense) && a.plane_valid) {
+          const auto delta = hn::Abs(hn::Sub(vd, v_plane));
+          auto add = zero;
+          for (int k = 0; k <= a.band_radius; ++k) {
+            add = hn::IfThenElse(hn::Eq(delta, hn::Set(di, k)), hn::Set(di, a.prior[k]), add);
+          }
+          cost = hn::Add(cost, hn::IfThenElse(in_band, add, zero));
+        }
+        cost = hn::IfThenElse(valid, cost, big);
+        const auto better = hn::Lt(cost, best);
+        best = hn::IfThenElse(better, cost, best);
+        best_d = hn::IfThenElse(better, vd, best_d);
+      };
+      if (a.dense) {
+        for (int d = a.disp_min; d <= d_max; ++d) {
+          consider(d, false);  // dense: the prior applies inside each pixel's own band
+        }
+      } else {
+        for (int k = 1; k <= a.cell[0] && a.cell[k] <= d_max; ++k) {
+          consider(a.cell[k], false);
+        }
+        for (int d = lo_min; d <= hi_max; ++d) {
+          consider(d, true);
+        }
+      }
+      hn::Store(best_d, di, out_best_d);
+      for (int i = 0; i < P; ++i) {
+        if (ps[i].active) {
+          detail::finish_pixel(a, u + i, ps[i], static_cast<int>(out_best_d[2 * i]), sad_fn);
+        }
+      }
+    }
+  }
+  for (; u < a.u_end; ++u) {
+    detail::match_pixel(a, u, sad_fn);
+  }
 #endif
 }
 
@@ -360,15 +452,19 @@ HWY_EXPORT(DescriptorRows);
 HWY_EXPORT(SadRun);
 HWY_EXPORT(SadList);
 HWY_EXPORT(SupportCostRun);
-HWY_EXPORT(MatchSpan);
+HWY_EXPORT(MatchRow);
 
-void match_span_ref(const MatchSpanArgs& a) noexcept { detail::match_span_generic(a, detail::sad_batch_scalar); }
-void match_span(const MatchSpanArgs& a) noexcept {
+void match_row_ref(const MatchRowArgs& a) noexcept {
+  for (int u = a.u_begin; u < a.u_end; ++u) {
+    detail::match_pixel(a, u, detail::sad_scalar_int);
+  }
+}
+void match_row(const MatchRowArgs& a) noexcept {
   if (reference_forced()) {
-    match_span_ref(a);
+    match_row_ref(a);
     return;
   }
-  HWY_DYNAMIC_DISPATCH(MatchSpan)(a);
+  HWY_DYNAMIC_DISPATCH(MatchRow)(a);
 }
 
 namespace {

@@ -1,5 +1,6 @@
 // The ELAS integer kernels: every compiled SIMD target bit-exact against the scalar reference,
 // at odd sizes and misalignments.
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cstdint>
 #include <random>
@@ -120,7 +121,7 @@ TEST_CASE("SAD runs, lists and support costs: every target matches the reference
   }
 }
 
-TEST_CASE("Dense matching spans: every target matches the reference", "[kernels][stereo][elas]") {
+TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][stereo][elas]") {
   std::mt19937 rng(3);
   const int w = 97, h = 23;
   Gray a(w, h, 0, rng), b(w, h, 0, rng);
@@ -129,60 +130,50 @@ TEST_CASE("Dense matching spans: every target matches the reference", "[kernels]
   descriptor_ref(du.cview(), dv.cview(), dl);
   sobel_ref(b.view, du, dv);
   descriptor_ref(du.cview(), dv.cview(), dr);
-  // A grid of 2 x 5 cells of 20 px, each with a few candidates.
-  const int grid_stride = 66;
-  std::vector<std::int16_t> grid(10 * grid_stride, 0);
-  for (int c = 0; c < 10; ++c) {
-    std::int16_t* cell = grid.data() + c * grid_stride;
-    cell[0] = 4;
-    cell[1] = static_cast<std::int16_t>(c);
-    cell[2] = static_cast<std::int16_t>(c + 9);
-    cell[3] = static_cast<std::int16_t>(c + 20);
-    cell[4] = static_cast<std::int16_t>(c + 41);
-  }
+  const std::vector<std::int16_t> cell{5, 0, 9, 20, 41, 63};
   const int prior[4] = {-9, -5, -1, 0};
+  const int prior_rob[3] = {-14, -9, -2};
   for (const bool dense : {false, true}) {
     for (const int sign : {1, -1}) {
-      MatchSpanArgs args;
-      args.own = sign > 0 ? dl.data() : dr.data();
-      args.other = sign > 0 ? dr.data() : dl.data();
-      args.desc_stride = dl.stride_bytes();
-      args.width = w;
-      args.height = h;
-      args.other_sign = sign;
-      args.plane_a = 0.05f;
-      args.plane_b = 0.3f;
-      args.plane_c = 12.0f;
-      args.plane_valid = true;
-      args.grid = grid.data();
-      args.grid_w = 5;
-      args.grid_stride = grid_stride;
-      args.disp_max = 64;
-      args.band_radius = 3;
-      args.prior = prior;
-      args.dense = dense;
-      Image<float> out_ref(w, h), sub_ref(w, h);
-      args.out_stride = out_ref.stride_bytes() / 4;
-      for (int u = 2; u < w - 2; ++u) {
-        args.u = u;
-        args.v_begin = 0;
-        args.v_end = h;
-        args.out = out_ref.data();
-        args.subpixel = sub_ref.data();
-        match_span_ref(args);
-      }
-      for (const auto& t : simd_targets()) {
-        INFO("target " << t.name << " dense " << dense << " sign " << sign);
-        const ScopedTarget only(t.id);
-        Image<float> out(w, h), sub(w, h);
-        for (int u = 2; u < w - 2; ++u) {
-          args.u = u;
-          args.out = out.data();
-          args.subpixel = sub.data();
-          match_span(args);
+      for (const int texture : {0, 30}) {
+        MatchRowArgs args;
+        args.width = w;
+        args.other_sign = sign;
+        args.plane_a = 0.05f * static_cast<float>(sign);
+        args.plane_b = 0.3f;
+        args.plane_c = 12.0f;
+        args.plane_valid = texture == 0;
+        args.cell = cell.data();
+        args.disp_max = 64;
+        args.band_radius = texture == 0 ? 3 : 2;
+        args.prior = texture == 0 ? prior : prior_rob;
+        args.match_texture = texture;
+        args.dense = dense;
+        auto run_all = [&](Image<float>& out, Image<float>& sub, auto&& fn) {
+          for (int v = 0; v < h; ++v) {
+            const int vd = std::clamp(v, 2, h - 3);
+            args.v = v;
+            args.own_row = (sign > 0 ? dl : dr).row(vd);
+            args.other_row = (sign > 0 ? dr : dl).row(vd);
+            args.out_row = out.row(v);
+            args.sub_row = sub.row(v);
+            for (int u0 = 2; u0 < w - 2; u0 += 13) {  // runs of odd length, any alignment
+              args.u_begin = u0;
+              args.u_end = std::min(u0 + 13, w - 2);
+              fn(args);
+            }
+          }
+        };
+        Image<float> out_ref(w, h), sub_ref(w, h);
+        run_all(out_ref, sub_ref, [](const MatchRowArgs& x) { match_row_ref(x); });
+        for (const auto& t : simd_targets()) {
+          INFO("target " << t.name << " dense " << dense << " sign " << sign << " texture " << texture);
+          const ScopedTarget only(t.id);
+          Image<float> out(w, h), sub(w, h);
+          run_all(out, sub, [](const MatchRowArgs& x) { match_row(x); });
+          CHECK(same(out.cview(), out_ref.cview()));
+          CHECK(same(sub.cview(), sub_ref.cview()));
         }
-        CHECK(same(out.cview(), out_ref.cview()));
-        CHECK(same(sub.cview(), sub_ref.cview()));
       }
     }
   }

@@ -53,36 +53,35 @@ void support_cost_run(const std::uint8_t* const left[4], const std::uint8_t* con
 void support_cost_run_ref(const std::uint8_t* const left[4], const std::uint8_t* const right_at_u[4], int d0, int count,
                           std::uint32_t* out) noexcept;
 
-/// One column span of ELAS dense matching (libelas rasterises triangles column by column). For
-/// each row v in [v_begin, v_end) of column u: the descriptor row is v clamped to [2, height-3];
-/// skip the pixel if its descriptor texture is below match_texture; d_plane = (int)(a u + b v + c);
-/// the band is [max(d_plane - r, disp_min), min(d_plane + r, d_limit)] with d_limit the largest
-/// disparity whose match column stays in the image; candidates are the grid cell's disparities
-/// (<= d_limit) first, then the band ascending (or every disparity when `dense`); cost =
-/// descriptor SAD, plus prior[|d - d_plane|] for band candidates when the plane is valid; the
-/// first strict minimum below 10000 wins and is written to out(u, v). With `subpixel` set it
-/// receives the offset of the parabola through the pure SADs at d-1, d, d+1 (clamped to +-0.5;
-/// 0 when not convex or at the range ends).
-struct MatchSpanArgs {
-  const std::uint8_t* own = nullptr;    ///< descriptor image being matched (kDescBytes per pixel)
-  const std::uint8_t* other = nullptr;  ///< descriptor image of the other view
-  std::ptrdiff_t desc_stride = 0;       ///< bytes between descriptor rows (both images)
-  int width = 0, height = 0;
-  int u = 0, v_begin = 0, v_end = 0;
+/// One row run of ELAS dense matching: pixels [u_begin, u_end) of row v that share one triangle
+/// (its plane) and one grid cell. For each pixel u: skip it if its descriptor texture is below
+/// match_texture; d_limit = the largest disparity whose match column stays in the image;
+/// d_plane = (int)(a u + b v + c); the band is [max(d_plane - r, disp_min), min(d_plane + r,
+/// d_limit)]; candidates are the cell's disparities (<= d_limit) first, then the band ascending
+/// (with `dense`: every disparity in [disp_min, d_limit]); cost = descriptor SAD, plus
+/// prior[|d - d_plane|] for band candidates (dense: for candidates inside the band) when the plane
+/// is valid; the first strict minimum below 10000 is written to out_row[u]. With sub_row set it
+/// receives the offset of the parabola through the pure SADs at d-1, d, d+1 (clamped to +-0.5; 0
+/// when not convex or at the range ends). The SIMD paths evaluate 2 (AVX2) or 4 (AVX-512) pixels
+/// per vector for each candidate disparity, in the same order, so the result is bit-exact.
+struct MatchRowArgs {
+  const std::uint8_t* own_row = nullptr;    ///< descriptors of the matched image's row (kDescBytes each)
+  const std::uint8_t* other_row = nullptr;  ///< the same row of the other image
+  int width = 0;
+  int v = 0;
+  int u_begin = 0, u_end = 0;
   int other_sign = 1;  ///< +1: the other image is at u - d (left map); -1: at u + d (right map)
   float plane_a = 0, plane_b = 0, plane_c = 0;
   bool plane_valid = false;
-  const std::int16_t* grid = nullptr;  ///< cell (x, y) at grid + (y * grid_w + x) * grid_stride: [count, d...]
-  int grid_w = 0, grid_size = 20, grid_stride = 0;
+  const std::int16_t* cell = nullptr;  ///< [count, sorted disparities...]
   int disp_min = 0, disp_max = 0, band_radius = 2;
-  const int* prior = nullptr;
+  const int* prior = nullptr;  ///< prior[0..band_radius]
   int match_texture = 0;
   bool dense = false;
-  float* out = nullptr;  ///< disparity map, out_stride floats per row
-  float* subpixel = nullptr;
-  std::ptrdiff_t out_stride = 0;
+  float* out_row = nullptr;
+  float* sub_row = nullptr;
 };
-void match_span(const MatchSpanArgs& a) noexcept;
-void match_span_ref(const MatchSpanArgs& a) noexcept;
+void match_row(const MatchRowArgs& a) noexcept;
+void match_row_ref(const MatchRowArgs& a) noexcept;
 
 }  // namespace ts::kernels::stereo
