@@ -184,22 +184,25 @@ int Elas::Impl::match_support(int u, int v, bool right_image) {
     }
   }
   std::uint32_t* c = support_costs.data();
-  if (!right_image) {
-    support_cost_run(l, r, d_lo, count, c);
-  } else {
-    // The left image lies at +d: run over -d_hi..-d_lo and read it backwards.
-    support_cost_run(l, r, -d_hi, count, c);
-    std::reverse(c, c + count);
-  }
+  // Best and second-best cost over all disparities (no non-maximum suppression), ascending d,
+  // ties keep the smaller d; branch-free.
   std::uint32_t best = 0xFFFFFFFFu, second = 0xFFFFFFFFu;
   int best_d = -1;
-  for (int k = 0; k < count; ++k) {
-    if (c[k] < best) {
-      second = best;
-      best = c[k];
-      best_d = d_lo + k;
-    } else if (c[k] < second) {
-      second = c[k];
+  auto take = [&](std::uint32_t cost, int d) {
+    second = std::min(second, std::max(best, cost));
+    best_d = cost < best ? d : best_d;
+    best = std::min(best, cost);
+  };
+  if (!right_image) {
+    support_cost_run(l, r, d_lo, count, c);
+    for (int k = 0; k < count; ++k) {
+      take(c[k], d_lo + k);
+    }
+  } else {
+    // The left image lies at +d: the run over -d_hi..-d_lo holds d = d_hi - k at index k.
+    support_cost_run(l, r, -d_hi, count, c);
+    for (int k = count - 1; k >= 0; --k) {
+      take(c[k], d_hi - k);
     }
   }
   if (best_d >= 0 && static_cast<float>(best) < p.support_threshold * static_cast<float>(second)) {
@@ -605,97 +608,13 @@ void Elas::Impl::interpolate_gaps() {
 }
 
 void Elas::Impl::adaptive_mean() {
-  // Separable 8-tap (c-4..c+3) mean weighted by max(0, 4 - |d - d_c|), valid pixels only.
-  auto pass = [&](const Image<float>& src, Image<float>& dst, bool horizontal) {
-    for (int v = 0; v < h; ++v) {
-      for (int u = 0; u < w; ++u) {
-        const float dc = src.at(u, v);
-        if (dc < 0) {
-          dst.at(u, v) = dc;
-          continue;
-        }
-        float sw = 0, sd = 0;
-        for (int k = -4; k <= 3; ++k) {
-          const int x = horizontal ? u + k : u, y = horizontal ? v : v + k;
-          if (x < 0 || y < 0 || x >= w || y >= h) {
-            continue;
-          }
-          const float d = src.at(x, y);
-          if (d < 0) {
-            continue;
-          }
-          const float wt = std::max(0.0f, 4.0f - std::abs(d - dc));
-          sw += wt;
-          sd += wt * d;
-        }
-        dst.at(u, v) = sw > 0 ? sd / sw : dc;
-      }
-    }
-  };
-  pass(d1, tmp, true);
-  pass(tmp, d1, false);
+  adaptive_mean_pass(d1.cview(), tmp, true);
+  adaptive_mean_pass(tmp.cview(), d1, false);
 }
-
-namespace {
-// Median of n <= 7 values: a sorting network for the full window, insertion sort otherwise.
-inline float median_of(std::array<float, 7>& x, int n) {
-  auto cs = [&](int i, int j) {
-    const float a = x[static_cast<std::size_t>(i)], b = x[static_cast<std::size_t>(j)];
-    x[static_cast<std::size_t>(i)] = std::min(a, b);
-    x[static_cast<std::size_t>(j)] = std::max(a, b);
-  };
-  if (n == 7) {  // 16 compare-swaps (Knuth's optimal network for 7 inputs)
-    cs(0, 6);
-    cs(2, 3);
-    cs(4, 5);
-    cs(0, 2);
-    cs(1, 4);
-    cs(3, 6);
-    cs(0, 1);
-    cs(2, 5);
-    cs(3, 4);
-    cs(1, 2);
-    cs(4, 6);
-    cs(2, 3);
-    cs(4, 5);
-    cs(1, 2);
-    cs(3, 4);
-    cs(5, 6);
-    return x[3];
-  }
-  for (int i = 1; i < n; ++i) {
-    for (int j = i; j > 0 && x[static_cast<std::size_t>(j - 1)] > x[static_cast<std::size_t>(j)]; --j) {
-      std::swap(x[static_cast<std::size_t>(j - 1)], x[static_cast<std::size_t>(j)]);
-    }
-  }
-  return x[static_cast<std::size_t>(n / 2)];
-}
-}  // namespace
 
 void Elas::Impl::median() {
-  // Separable 7-tap median over valid neighbours, valid centres only.
-  auto pass = [&](const Image<float>& src, Image<float>& dst, bool horizontal) {
-    std::array<float, 7> win{};
-    for (int v = 0; v < h; ++v) {
-      for (int u = 0; u < w; ++u) {
-        const float dc = src.at(u, v);
-        if (dc < 0) {
-          dst.at(u, v) = dc;
-          continue;
-        }
-        int n = 0;
-        for (int k = -3; k <= 3; ++k) {
-          const int x = horizontal ? u + k : u, y = horizontal ? v : v + k;
-          if (x >= 0 && y >= 0 && x < w && y < h && src.at(x, y) >= 0) {
-            win[static_cast<std::size_t>(n++)] = src.at(x, y);
-          }
-        }
-        dst.at(u, v) = median_of(win, n);
-      }
-    }
-  };
-  pass(d1, tmp, true);
-  pass(tmp, d1, false);
+  median_pass(d1.cview(), tmp, true);
+  median_pass(tmp.cview(), d1, false);
 }
 
 Elas::Elas(const ElasParams& params, int width, int height) : impl_(new Impl(params, width, height)) {}

@@ -138,6 +138,85 @@ inline void match_pixel(const MatchRowArgs& a, int u, Sad&& sad) {
 
 inline int sad_scalar_int(const std::uint8_t* x, const std::uint8_t* y) { return sad16_scalar(x, y); }
 
+// Filters: the per-pixel specification (the reference, and the SIMD paths' borders and fallbacks).
+inline float src_at(const ImageView<const float>& s, int u, int v) { return s.row(v)[u]; }
+
+inline float adaptive_mean_pixel(const ImageView<const float>& s, int u, int v, bool horizontal) {
+  const float dc = src_at(s, u, v);
+  if (dc < 0.0f) {
+    return dc;
+  }
+  float sw = 0.0f, sd = 0.0f;
+  for (int k = -4; k <= 3; ++k) {
+    const int x = horizontal ? u + k : u, y = horizontal ? v : v + k;
+    if (x < 0 || y < 0 || x >= s.width() || y >= s.height()) {
+      continue;
+    }
+    const float d = src_at(s, x, y);
+    const float wt = d >= 0.0f ? std::max(0.0f, 4.0f - std::abs(d - dc)) : 0.0f;
+    sw = sw + wt;
+    sd = sd + wt * d;
+  }
+  return sw > 0.0f ? sd / sw : dc;
+}
+
+// Median of n <= 7 values: Knuth's 16-comparator network for 7, insertion sort otherwise.
+inline float median_of(float* x, int n) {
+  auto cs = [&](int i, int j) {
+    const float a = x[i], b = x[j];
+    x[i] = std::min(a, b);
+    x[j] = std::max(a, b);
+  };
+  if (n == 7) {
+    cs(0, 6);
+    cs(2, 3);
+    cs(4, 5);
+    cs(0, 2);
+    cs(1, 4);
+    cs(3, 6);
+    cs(0, 1);
+    cs(2, 5);  // NOLINT
+    cs(3, 4);
+    cs(1, 2);
+    cs(4, 6);
+    cs(2, 3);
+    cs(4, 5);
+    cs(1, 2);
+    cs(3, 4);
+    cs(5, 6);  // NOLINT
+    return x[3];
+  }
+  for (int i = 1; i < n; ++i) {
+    for (int j = i; j > 0 && x[j - 1] > x[j]; --j) {
+      std::swap(x[j - 1], x[j]);
+    }
+  }
+  return x[n / 2];
+}
+
+inline float median_pixel(const ImageView<const float>& s, int u, int v, bool horizontal) {
+  const float dc = src_at(s, u, v);
+  if (dc < 0.0f) {
+    return dc;
+  }
+  float win[7];
+  int n = 0;
+  for (int k = -3; k <= 3; ++k) {
+    const int x = horizontal ? u + k : u, y = horizontal ? v : v + k;
+    if (x >= 0 && y >= 0 && x < s.width() && y < s.height() && src_at(s, x, y) >= 0.0f) {
+      win[n++] = src_at(s, x, y);
+    }
+  }
+  return median_of(win, n);
+}
+
+inline void check_filter(const ImageView<const float>& src, const ImageView<float>& dst) {
+  if (src.width() != dst.width() || src.height() != dst.height() || src.channels() != 1 || dst.channels() != 1 ||
+      static_cast<const void*>(src.data()) == static_cast<const void*>(dst.data())) {
+    throw std::invalid_argument("ELAS filter: src and dst must be distinct 1-channel maps of one size");
+  }
+}
+
 inline void check_same(const char* what, int w1, int h1, int c1, int w2, int h2, int c2) {
   if (w1 != w2 || h1 != h2 || c1 != c2) {
     throw std::invalid_argument(std::string(what) + ": views differ (" + std::to_string(w1) + "x" + std::to_string(h1) +
@@ -442,6 +521,102 @@ static void MatchRow(const MatchRowArgs& a) {
 #endif
 }
 
+static void AdaptiveMeanPass(const ImageView<const float>& src, const ImageView<float>& dst, bool horizontal) {
+  const int w = src.width(), h = src.height();
+  for (int v = 0; v < h; ++v) {
+    float* out = dst.row(v);
+    int u = 0;
+#if HWY_TARGET != HWY_SCALAR
+    const bool rows_ok = horizontal || (v >= 4 && v + 3 < h);
+    if (rows_ok) {
+      const hn::ScalableTag<float> df;
+      const int n = static_cast<int>(hn::Lanes(df));
+      const int u_lo = horizontal ? 4 : 0, u_hi = horizontal ? w - 3 : w;  // window inside the image
+      for (; u < u_lo; ++u) {
+        out[u] = detail::adaptive_mean_pixel(src, u, v, horizontal);
+      }
+      const auto zero = hn::Zero(df), four = hn::Set(df, 4.0f);
+      const float* c = src.row(v);
+      for (; u + n <= u_hi; u += n) {
+        const auto dc = hn::LoadU(df, c + u);
+        auto sw = zero, sd = zero;
+        for (int k = -4; k <= 3; ++k) {
+          const auto d = horizontal ? hn::LoadU(df, c + u + k) : hn::LoadU(df, src.row(v + k) + u);
+          const auto wt = hn::IfThenElse(hn::Ge(d, zero), hn::Max(zero, hn::Sub(four, hn::Abs(hn::Sub(d, dc)))), zero);
+          sw = hn::Add(sw, wt);
+          sd = hn::Add(sd, hn::Mul(wt, d));
+        }
+        const auto mean = hn::IfThenElse(hn::Gt(sw, zero), hn::Div(sd, sw), dc);
+        hn::StoreU(hn::IfThenElse(hn::Lt(dc, zero), dc, mean), df, out + u);
+      }
+    }
+#endif
+    for (; u < w; ++u) {
+      out[u] = detail::adaptive_mean_pixel(src, u, v, horizontal);
+    }
+  }
+}
+
+static void MedianPass(const ImageView<const float>& src, const ImageView<float>& dst, bool horizontal) {
+  const int w = src.width(), h = src.height();
+  for (int v = 0; v < h; ++v) {
+    float* out = dst.row(v);
+    int u = 0;
+#if HWY_TARGET != HWY_SCALAR
+    const bool rows_ok = horizontal || (v >= 3 && v + 3 < h);
+    if (rows_ok) {
+      const hn::ScalableTag<float> df;
+      const int n = static_cast<int>(hn::Lanes(df));
+      const int u_lo = horizontal ? 3 : 0, u_hi = horizontal ? w - 3 : w;
+      for (; u < u_lo; ++u) {
+        out[u] = detail::median_pixel(src, u, v, horizontal);
+      }
+      const auto zero = hn::Zero(df);
+      const float* c = src.row(v);
+      for (; u + n <= u_hi; u += n) {
+        hn::Vec<decltype(df)> x[7];
+        auto all = hn::Ge(hn::LoadU(df, c + u), zero);
+        for (int k = -3; k <= 3; ++k) {
+          x[k + 3] = horizontal ? hn::LoadU(df, c + u + k) : hn::LoadU(df, src.row(v + k) + u);
+          all = hn::And(all, hn::Ge(x[k + 3], zero));
+        }
+        if (!hn::AllTrue(df, all)) {  // holes or invalid centres: the per-pixel rule
+          for (int i = 0; i < n; ++i) {
+            out[u + i] = detail::median_pixel(src, u + i, v, horizontal);
+          }
+          continue;
+        }
+        auto cs = [&](int i, int j) {
+          const auto a = x[i], b = x[j];
+          x[i] = hn::Min(a, b);
+          x[j] = hn::Max(a, b);
+        };
+        cs(0, 6);
+        cs(2, 3);
+        cs(4, 5);
+        cs(0, 2);
+        cs(1, 4);
+        cs(3, 6);
+        cs(0, 1);
+        cs(2, 5);  // NOLINT
+        cs(3, 4);
+        cs(1, 2);
+        cs(4, 6);
+        cs(2, 3);
+        cs(4, 5);
+        cs(1, 2);
+        cs(3, 4);
+        cs(5, 6);  // NOLINT
+        hn::StoreU(x[3], df, out + u);
+      }
+    }
+#endif
+    for (; u < w; ++u) {
+      out[u] = detail::median_pixel(src, u, v, horizontal);
+    }
+  }
+}
+
 }  // namespace ts::kernels::stereo::HWY_NAMESPACE
 HWY_AFTER_NAMESPACE();
 
@@ -453,6 +628,41 @@ HWY_EXPORT(SadRun);
 HWY_EXPORT(SadList);
 HWY_EXPORT(SupportCostRun);
 HWY_EXPORT(MatchRow);
+HWY_EXPORT(AdaptiveMeanPass);
+HWY_EXPORT(MedianPass);
+
+void adaptive_mean_pass_ref(ImageView<const float> src, ImageView<float> dst, bool horizontal) {
+  detail::check_filter(src, dst);
+  for (int v = 0; v < src.height(); ++v) {
+    for (int u = 0; u < src.width(); ++u) {
+      dst.row(v)[u] = detail::adaptive_mean_pixel(src, u, v, horizontal);
+    }
+  }
+}
+void adaptive_mean_pass(ImageView<const float> src, ImageView<float> dst, bool horizontal) {
+  if (reference_forced()) {
+    adaptive_mean_pass_ref(src, dst, horizontal);
+    return;
+  }
+  detail::check_filter(src, dst);
+  HWY_DYNAMIC_DISPATCH(AdaptiveMeanPass)(src, dst, horizontal);
+}
+void median_pass_ref(ImageView<const float> src, ImageView<float> dst, bool horizontal) {
+  detail::check_filter(src, dst);
+  for (int v = 0; v < src.height(); ++v) {
+    for (int u = 0; u < src.width(); ++u) {
+      dst.row(v)[u] = detail::median_pixel(src, u, v, horizontal);
+    }
+  }
+}
+void median_pass(ImageView<const float> src, ImageView<float> dst, bool horizontal) {
+  if (reference_forced()) {
+    median_pass_ref(src, dst, horizontal);
+    return;
+  }
+  detail::check_filter(src, dst);
+  HWY_DYNAMIC_DISPATCH(MedianPass)(src, dst, horizontal);
+}
 
 void match_row_ref(const MatchRowArgs& a) noexcept {
   for (int u = a.u_begin; u < a.u_end; ++u) {

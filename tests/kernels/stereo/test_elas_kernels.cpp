@@ -178,3 +178,40 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
     }
   }
 }
+
+TEST_CASE("Adaptive mean and median passes: every target matches the reference", "[kernels][stereo][elas]") {
+  std::mt19937 rng(21);
+  std::uniform_real_distribution<float> disp(10.0f, 14.0f);
+  std::uniform_int_distribution<int> hole(0, 11);
+  for (const int w : {3, 9, 40, 77}) {
+    const int h = 13;
+    Image<float> src(w, h);
+    for (int v = 0; v < h; ++v) {
+      for (int u = 0; u < w; ++u) {
+        src.at(u, v) = hole(rng) == 0 ? -10.0f : (u > w / 2 ? 30.0f : 0.0f) + disp(rng);
+      }
+    }
+    for (const bool horizontal : {true, false}) {
+      Image<float> mean_ref(w, h), med_ref(w, h);
+      adaptive_mean_pass_ref(src.cview(), mean_ref, horizontal);
+      median_pass_ref(src.cview(), med_ref, horizontal);
+      for (const auto& t : simd_targets()) {
+        INFO("target " << t.name << " width " << w << " horizontal " << horizontal);
+        const ScopedTarget only(t.id);
+        Image<float> mean(w, h), med(w, h);
+        adaptive_mean_pass(src.cview(), mean, horizontal);
+        median_pass(src.cview(), med, horizontal);
+        CHECK(same(med.cview(), med_ref.cview()));
+        int bad = 0;
+        for (int v = 0; v < h; ++v) {
+          for (int u = 0; u < w; ++u) {
+            bad += std::abs(mean.at(u, v) - mean_ref.at(u, v)) <= 1e-5f * std::abs(mean_ref.at(u, v)) ? 0 : 1;
+          }
+        }
+        CHECK(bad == 0);
+      }
+    }
+  }
+  Image<float> a(4, 4), b(5, 4);
+  CHECK_THROWS_AS(median_pass(a.cview(), b, true), std::invalid_argument);
+}

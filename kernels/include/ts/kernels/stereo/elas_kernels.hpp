@@ -84,4 +84,16 @@ struct MatchRowArgs {
 void match_row(const MatchRowArgs& a) noexcept;
 void match_row_ref(const MatchRowArgs& a) noexcept;
 
+/// One pass of the adaptive mean filter over a disparity map (negative = invalid): each valid
+/// pixel becomes the mean of the valid pixels of the 8-tap window c-4..c+3 along rows
+/// (`horizontal`) or columns, weighted by max(0, 4 - |d - d_c|) (libelas's intent); the window is
+/// clipped at the border; invalid pixels are copied. src and dst: same size, 1 channel, distinct.
+void adaptive_mean_pass(ImageView<const float> src, ImageView<float> dst, bool horizontal);
+void adaptive_mean_pass_ref(ImageView<const float> src, ImageView<float> dst, bool horizontal);
+
+/// One pass of the 7-tap median (c-3..c+3) over the valid pixels of the window; invalid pixels
+/// are copied. Same contract as adaptive_mean_pass.
+void median_pass(ImageView<const float> src, ImageView<float> dst, bool horizontal);
+void median_pass_ref(ImageView<const float> src, ImageView<float> dst, bool horizontal);
+
 }  // namespace ts::kernels::stereo
