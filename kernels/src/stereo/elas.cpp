@@ -106,8 +106,8 @@ struct Elas::Impl {
 
 Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w(width), h(height) {
   auto bad = [](const std::string& what) { throw std::invalid_argument("ELAS: " + what); };
-  if (w < 16 || h < 16) {
-    bad("image " + std::to_string(w) + "x" + std::to_string(h) + " is too small (at least 16x16)");
+  if (w < 16 || h < 16 || w > 32767 || h > 32767) {
+    bad("image " + std::to_string(w) + "x" + std::to_string(h) + " is outside 16x16 .. 32767x32767");
   }
   if (p.disp_min < 0 || p.disp_max < p.disp_min + 10 || p.disp_max > 1023) {
     bad("disparity range [" + std::to_string(p.disp_min) + ", " + std::to_string(p.disp_max) +
@@ -512,42 +512,50 @@ void Elas::Impl::lr_check() {
 }
 
 void Elas::Impl::remove_small_segments() {
+  // 4-connected segments of similar disparity (|delta| <= speckle_sim_threshold) smaller than
+  // speckle_size pixels become invalid. Queue entries pack (v << 16 | u): no division per pixel.
   std::fill(label.begin(), label.end(), 0);
+  const float* base = d1.data();
+  const std::ptrdiff_t stride = d1.stride_bytes() / static_cast<std::ptrdiff_t>(sizeof(float));
+  auto at = [&](int u, int v) { return base[v * stride + u]; };
   std::int32_t next_label = 0;
   for (int v0 = 0; v0 < h; ++v0) {
     for (int u0 = 0; u0 < w; ++u0) {
-      const std::size_t i0 = static_cast<std::size_t>(v0) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u0);
-      if (label[i0] != 0 || d1.at(u0, v0) < 0) {
+      if (label[static_cast<std::size_t>(v0 * w + u0)] != 0 || at(u0, v0) < 0) {
         continue;
       }
       ++next_label;
       std::size_t head = 0, tail = 0;
-      queue[tail++] = static_cast<std::int32_t>(i0);
-      label[i0] = next_label;
+      queue[tail++] = v0 << 16 | u0;
+      label[static_cast<std::size_t>(v0 * w + u0)] = next_label;
       while (head < tail) {
-        const auto i = static_cast<std::size_t>(queue[head++]);
-        const int u = static_cast<int>(i % static_cast<std::size_t>(w)),
-                  v = static_cast<int>(i / static_cast<std::size_t>(w));
-        const float d = d1.at(u, v);
-        const std::array<std::array<int, 2>, 4> nb{{{u - 1, v}, {u + 1, v}, {u, v - 1}, {u, v + 1}}};
-        for (const auto& q : nb) {
-          if (q[0] < 0 || q[1] < 0 || q[0] >= w || q[1] >= h) {
-            continue;
+        const std::int32_t e = queue[head++];
+        const int u = e & 0xFFFF, v = e >> 16;
+        const float d = at(u, v);
+        auto visit = [&](int x, int y) {
+          std::int32_t& l = label[static_cast<std::size_t>(y * w + x)];
+          const float dq = at(x, y);
+          if (l == 0 && dq >= 0 && std::abs(dq - d) <= p.speckle_sim_threshold) {
+            l = next_label;
+            queue[tail++] = y << 16 | x;
           }
-          const std::size_t j =
-              static_cast<std::size_t>(q[1]) * static_cast<std::size_t>(w) + static_cast<std::size_t>(q[0]);
-          const float dq = d1.at(q[0], q[1]);
-          if (label[j] == 0 && dq >= 0 && std::abs(dq - d) <= p.speckle_sim_threshold) {
-            label[j] = next_label;
-            queue[tail++] = static_cast<std::int32_t>(j);
-          }
+        };
+        if (u > 0) {
+          visit(u - 1, v);
+        }
+        if (u + 1 < w) {
+          visit(u + 1, v);
+        }
+        if (v > 0) {
+          visit(u, v - 1);
+        }
+        if (v + 1 < h) {
+          visit(u, v + 1);
         }
       }
       if (tail < static_cast<std::size_t>(p.speckle_size)) {
         for (std::size_t k = 0; k < tail; ++k) {
-          const auto i = static_cast<std::size_t>(queue[k]);
-          d1.at(static_cast<int>(i % static_cast<std::size_t>(w)), static_cast<int>(i / static_cast<std::size_t>(w))) =
-              kInvalid;
+          d1.at(queue[k] & 0xFFFF, queue[k] >> 16) = kInvalid;
         }
       }
     }
