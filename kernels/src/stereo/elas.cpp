@@ -75,7 +75,6 @@ struct Elas::Impl {
   Image<std::uint8_t> du, dv, desc_l, desc_r;
   int lat_w, lat_h;  ///< support lattice size
   std::vector<std::int16_t> lattice;
-  std::vector<std::uint32_t> support_costs;
   std::vector<Support> supports;
   std::vector<IPoint> pts_l, pts_r;
   Delaunay tri_l, tri_r;
@@ -117,7 +116,8 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
     bad("candidate_stepsize >= 2, grid_size >= 1 and positive sigma, beta, gamma are required");
   }
   band_radius = std::max(static_cast<int>(std::ceil(p.sigma * p.sradius)), 2);
-  const double gamma = p.gamma, sigma = p.sigma, beta = p.beta;
+  const double gamma = static_cast<double>(p.gamma), sigma = static_cast<double>(p.sigma),
+               beta = static_cast<double>(p.beta);
   for (int k = 0; k <= band_radius; ++k) {
     const double dd = static_cast<double>(k);
     prior.push_back(
@@ -130,7 +130,6 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
   lat_w = w / p.candidate_stepsize + 1;
   lat_h = h / p.candidate_stepsize + 1;
   lattice.resize(static_cast<std::size_t>(lat_w) * static_cast<std::size_t>(lat_h));
-  support_costs.resize(static_cast<std::size_t>(p.disp_max) + 1);
   const std::size_t max_support = lattice.size() + 8;
   supports.reserve(max_support);
   pts_l.reserve(max_support);
@@ -183,28 +182,12 @@ int Elas::Impl::match_support(int u, int v, bool right_image) {
       ++i;
     }
   }
-  std::uint32_t* c = support_costs.data();
-  // Best and second-best cost over all disparities (no non-maximum suppression), ascending d,
-  // ties keep the smaller d; branch-free.
-  std::uint32_t best = 0xFFFFFFFFu, second = 0xFFFFFFFFu;
-  int best_d = -1;
-  auto take = [&](std::uint32_t cost, int d) {
-    second = std::min(second, std::max(best, cost));
-    best_d = cost < best ? d : best_d;
-    best = std::min(best, cost);
-  };
-  if (!right_image) {
-    support_cost_run(l, r, d_lo, count, c);
-    for (int k = 0; k < count; ++k) {
-      take(c[k], d_lo + k);
-    }
-  } else {
-    // The left image lies at +d: the run over -d_hi..-d_lo holds d = d_hi - k at index k.
-    support_cost_run(l, r, -d_hi, count, c);
-    for (int k = count - 1; k >= 0; --k) {
-      take(c[k], d_hi - k);
-    }
-  }
+  // Best and second-best cost over all disparities (no non-maximum suppression); ties keep the
+  // smaller disparity. The right image's run is over -d_hi..-d_lo (the left image lies at +d).
+  const SupportBest sb =
+      right_image ? support_best_run(l, r, -d_hi, count, false) : support_best_run(l, r, d_lo, count, true);
+  const int best_d = sb.index < 0 ? -1 : right_image ? d_hi - sb.index : d_lo + sb.index;
+  const std::uint32_t best = sb.best, second = sb.second;
   if (best_d >= 0 && static_cast<float>(best) < p.support_threshold * static_cast<float>(second)) {
     return best_d;
   }

@@ -138,6 +138,29 @@ inline void match_pixel(const MatchRowArgs& a, int u, Sad&& sad) {
 
 inline int sad_scalar_int(const std::uint8_t* x, const std::uint8_t* y) { return sad16_scalar(x, y); }
 
+// Two-smallest bookkeeping with the tie rule of support_best_run.
+struct BestTwo {
+  SupportBest r;
+  bool ascending;
+  void take(std::uint32_t c, int k) {
+    const bool better = c < r.best || (c == r.best && r.index >= 0 && (ascending ? k < r.index : k > r.index));
+    r.second = better ? std::min(r.second, r.best) : std::min(r.second, c);
+    if (better) {
+      r.best = c;
+      r.index = k;
+    }
+  }
+};
+
+inline std::uint32_t support_cost_scalar(const std::uint8_t* const* left, const std::uint8_t* const* right_at_u,
+                                         int d) {
+  std::uint32_t c = 0;
+  for (int i = 0; i < 4; ++i) {
+    c += sad16_scalar(left[i], right_at_u[i] - kDescBytes * d);
+  }
+  return c;
+}
+
 // Filters: the per-pixel specification (the reference, and the SIMD paths' borders and fallbacks).
 inline float src_at(const ImageView<const float>& s, int u, int v) { return s.row(v)[u]; }
 
@@ -409,6 +432,54 @@ HWY_INLINE int Sad16(const std::uint8_t* x, const std::uint8_t* y) {
 }
 #endif
 
+static SupportBest SupportBestRun(const std::uint8_t* const* left, const std::uint8_t* const* right_at_u, int d0,
+                                  int count, bool ascending) {
+  detail::BestTwo bt{{}, ascending};
+  int k = 0;
+#if HWY_TARGET != HWY_SCALAR
+  const hn::ScalableTag<std::uint8_t> d8;
+  const hn::Repartition<std::uint64_t, decltype(d8)> d64;
+  constexpr int kMaxPer = 4;
+  const int per = static_cast<int>(hn::Lanes(d8)) / kDescBytes;
+  const auto l0 = hn::LoadDup128(d8, left[0]), l1 = hn::LoadDup128(d8, left[1]);
+  const auto l2 = hn::LoadDup128(d8, left[2]), l3 = hn::LoadDup128(d8, left[3]);
+  // Per lane pair (one disparity slot of the vector): best, its run index, second best.
+  auto best = hn::Set(d64, ~std::uint64_t{0}), second = best;
+  auto best_k = hn::Set(d64, ~std::uint64_t{0});
+  HWY_ALIGN std::uint64_t slot[2 * kMaxPer];
+  for (int i = 0; i < per; ++i) {
+    slot[2 * i] = slot[2 * i + 1] = static_cast<std::uint64_t>(per - 1 - i);  // slot i holds run index k + per-1-i
+  }
+  const auto slot_k = hn::Load(d64, slot);
+  for (; k + per <= count; k += per) {
+    const std::ptrdiff_t off = -static_cast<std::ptrdiff_t>(kDescBytes) * (d0 + k + per - 1);
+    auto s = hn::SumsOf8(AbsDiffU8(l0, hn::LoadU(d8, right_at_u[0] + off)));
+    s = hn::Add(s, hn::SumsOf8(AbsDiffU8(l1, hn::LoadU(d8, right_at_u[1] + off))));
+    s = hn::Add(s, hn::SumsOf8(AbsDiffU8(l2, hn::LoadU(d8, right_at_u[2] + off))));
+    s = hn::Add(s, hn::SumsOf8(AbsDiffU8(l3, hn::LoadU(d8, right_at_u[3] + off))));
+    const auto c = hn::Add(s, hn::Shuffle01(s));  // each pair of lanes: the cost of one disparity
+    const auto kk = hn::Add(slot_k, hn::Set(d64, static_cast<std::uint64_t>(k)));
+    // Within a slot, run indices only grow: ties keep the earlier index when ascending.
+    const auto better = ascending ? hn::Lt(c, best) : hn::Not(hn::Gt(c, best));
+    second = hn::IfThenElse(better, hn::Min(second, best), hn::Min(second, c));
+    best = hn::IfThenElse(better, c, best);
+    best_k = hn::IfThenElse(better, kk, best_k);
+  }
+  HWY_ALIGN std::uint64_t b[2 * kMaxPer], sc[2 * kMaxPer], bk[2 * kMaxPer];
+  hn::Store(best, d64, b);
+  hn::Store(second, d64, sc);
+  hn::Store(best_k, d64, bk);
+  for (int i = 0; i < per && k > 0; ++i) {  // merge the slots (two smallest of the union)
+    bt.take(static_cast<std::uint32_t>(b[2 * i]), static_cast<int>(bk[2 * i]));
+    bt.r.second = std::min(bt.r.second, static_cast<std::uint32_t>(std::min<std::uint64_t>(sc[2 * i], 0xFFFFFFFFu)));
+  }
+#endif
+  for (; k < count; ++k) {
+    bt.take(detail::support_cost_scalar(left, right_at_u, d0 + k), k);
+  }
+  return bt.r;
+}
+
 static void MatchRow(const MatchRowArgs& a) {
 #if HWY_TARGET == HWY_SCALAR
   for (int u = a.u_begin; u < a.u_end; ++u) {
@@ -628,6 +699,23 @@ HWY_EXPORT(SadRun);
 HWY_EXPORT(SadList);
 HWY_EXPORT(SupportCostRun);
 HWY_EXPORT(MatchRow);
+HWY_EXPORT(SupportBestRun);
+
+SupportBest support_best_run_ref(const std::uint8_t* const left[4], const std::uint8_t* const right_at_u[4], int d0,
+                                 int count, bool ascending_d) noexcept {
+  detail::BestTwo bt{{}, ascending_d};
+  for (int k = 0; k < count; ++k) {
+    bt.take(detail::support_cost_scalar(left, right_at_u, d0 + k), k);
+  }
+  return bt.r;
+}
+SupportBest support_best_run(const std::uint8_t* const left[4], const std::uint8_t* const right_at_u[4], int d0,
+                             int count, bool ascending_d) noexcept {
+  if (reference_forced()) {
+    return support_best_run_ref(left, right_at_u, d0, count, ascending_d);
+  }
+  return HWY_DYNAMIC_DISPATCH(SupportBestRun)(left, right_at_u, d0, count, ascending_d);
+}
 HWY_EXPORT(AdaptiveMeanPass);
 HWY_EXPORT(MedianPass);
 

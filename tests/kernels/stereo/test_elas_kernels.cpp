@@ -117,7 +117,31 @@ TEST_CASE("SAD runs, lists and support costs: every target matches the reference
       CHECK(lgot == lref);
       support_cost_run(ls, rs, -3, count, sgot.data());
       CHECK(sgot == sref);
+      for (const bool asc : {true, false}) {
+        const auto want = support_best_run_ref(ls, rs, -3, count, asc);
+        const auto got_best = support_best_run(ls, rs, -3, count, asc);
+        CHECK(got_best.best == want.best);
+        CHECK(got_best.second == want.second);
+        CHECK(got_best.index == want.index);
+      }
     }
+  }
+}
+
+TEST_CASE("Support decisions keep the smaller disparity on ties", "[kernels][stereo][elas]") {
+  // All four corners identical and the right row constant: every disparity costs the same.
+  std::vector<std::uint8_t> right(16 * 64, 100), left(16, 110);
+  const std::uint8_t* ls[4] = {left.data(), left.data(), left.data(), left.data()};
+  const std::uint8_t* rs[4] = {right.data() + 16 * 40, right.data() + 16 * 40, right.data() + 16 * 40,
+                               right.data() + 16 * 40};
+  for (const auto& t : simd_targets()) {
+    INFO("target " << t.name);
+    const ScopedTarget only(t.id);
+    const auto asc = support_best_run(ls, rs, 2, 23, true);
+    CHECK(asc.index == 0);
+    CHECK(asc.best == 4 * 160u);
+    CHECK(asc.second == 4 * 160u);
+    CHECK(support_best_run(ls, rs, -30, 23, false).index == 22);
   }
 }
 

@@ -70,7 +70,7 @@ class [[nodiscard]] Status {
   }
 
  private:
-  Status(StatusCode code, const char* fmt, va_list ap) noexcept : code_(code) {
+  __attribute__((format(printf, 3, 0))) Status(StatusCode code, const char* fmt, va_list ap) noexcept : code_(code) {
     std::vsnprintf(reason_, kReasonCapacity, fmt, ap);
   }
 

@@ -53,6 +53,21 @@ void support_cost_run(const std::uint8_t* const left[4], const std::uint8_t* con
 void support_cost_run_ref(const std::uint8_t* const left[4], const std::uint8_t* const right_at_u[4], int d0, int count,
                           std::uint32_t* out) noexcept;
 
+/// The support-point decision over a run (support_cost_run's costs): the smallest cost, the
+/// second smallest (the smallest if it occurs twice) and the run index of the smallest, ties going
+/// to the smallest disparity: the lowest index when `ascending_d` (index k <-> d = d0 + k), else
+/// the highest (the right image's run, where index k <-> d = d_hi - k).
+struct SupportBest {
+  std::uint32_t best = 0xFFFFFFFFu;
+  std::uint32_t second = 0xFFFFFFFFu;
+  int index = -1;
+};
+[[nodiscard]] SupportBest support_best_run(const std::uint8_t* const left[4], const std::uint8_t* const right_at_u[4],
+                                           int d0, int count, bool ascending_d) noexcept;
+[[nodiscard]] SupportBest support_best_run_ref(const std::uint8_t* const left[4],
+                                               const std::uint8_t* const right_at_u[4], int d0, int count,
+                                               bool ascending_d) noexcept;
+
 /// One row run of ELAS dense matching: pixels [u_begin, u_end) of row v that share one triangle
 /// (its plane) and one grid cell. For each pixel u: skip it if its descriptor texture is below
 /// match_texture; d_limit = the largest disparity whose match column stays in the image;
