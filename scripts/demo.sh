@@ -1,13 +1,24 @@
 #!/usr/bin/env bash
 # Sets up the dependencies, builds the release binaries and runs the project's main job.
-# Today that is the most complete end-to-end run the project has: the build's self-description
-# (SIMD dispatch on this CPU, the rates table) and the colour kernel measured against OpenCV on a
-# real endoscope frame. It becomes the autonomous scan on the simulated bench when that lands.
+# Until the autonomous scan on the simulated bench lands, that is the most complete end-to-end run
+# the project has: this build on this CPU, then the reconstruction module of the paper on the real
+# in-vivo stereo frame (calibration -> rectification -> ELAS -> point cloud with normals), then the
+# stereo benchmark against OpenCV measured in the same run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 scripts/setup-deps.sh
 cmake --preset release >/dev/null
 cmake --build --preset release -j "$(nproc)"
+out="${TS_DEMO_OUT:-build/demo}"
+mkdir -p "$out"
+data=tests/data/tracking/surgt_labelling_invivo
 build/bin/tissue-scan info
-build/bin/bench_color --benchmark_min_time=0.2
+echo
+build/bin/tissue-scan cloud "$data/left_0000.png" "$data/right_0000.png" \
+  --calib "$data/calibration_720x576.yaml" -o "$out/invivo_0000.ply"
+build/bin/tissue-scan disparity tests/data/stereo/cones/imL.png tests/data/stereo/cones/imR.png \
+  -o "$out/cones.pfm" --max-disparity 59 --repeat 5 2>/dev/null
+echo
+build/bin/bench_stereo --benchmark_min_time=0.3 --json "$out/bench_stereo.json" 2>/dev/null
+echo "outputs in $out/"
