@@ -130,10 +130,11 @@ TEST_CASE("SAD runs, lists and support costs: every target matches the reference
 
 TEST_CASE("Support decisions keep the smaller disparity on ties", "[kernels][stereo][elas]") {
   // All four corners identical and the right row constant: every disparity costs the same.
-  std::vector<std::uint8_t> right(16 * 64, 100), left(16, 110);
+  // Runs reach descriptors 64 - (2 + 22) .. 64 + 30 of the 128 in the buffer.
+  std::vector<std::uint8_t> right(16 * 128, 100), left(16, 110);
   const std::uint8_t* ls[4] = {left.data(), left.data(), left.data(), left.data()};
-  const std::uint8_t* rs[4] = {right.data() + 16 * 40, right.data() + 16 * 40, right.data() + 16 * 40,
-                               right.data() + 16 * 40};
+  const std::uint8_t* rs[4] = {right.data() + 16 * 64, right.data() + 16 * 64, right.data() + 16 * 64,
+                               right.data() + 16 * 64};
   for (const auto& t : simd_targets()) {
     INFO("target " << t.name);
     const ScopedTarget only(t.id);
