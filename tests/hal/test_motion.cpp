@@ -1,0 +1,75 @@
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "ts/hal/motion.hpp"
+#include "ts/io/errors.hpp"
+
+using namespace ts;
+using namespace ts::hal;
+
+TEST_CASE("Respiratory profiles follow Table I", "[hal][motion]") {
+  const TissueMotion p1({MotionKind::profile1, Axis::x, 1});
+  CHECK(m_to_mm(p1.pose(0.75).translation().x()) == Approx(1.5));  // quarter of the 3 s period
+  CHECK(m_to_mm(p1.pose(2.25).translation().x()) == Approx(-1.5));
+  CHECK(p1.pose(1.0).translation().y() == 0.0);
+  CHECK(m_to_mm(p1.velocity(0.0).x()) == Approx(1.5 * 2 * kPi / 3));
+  const TissueMotion p2({MotionKind::profile2, Axis::y, 1});
+  CHECK(m_to_mm(p2.pose(1.25).translation().y()) == Approx(1.5));
+  const TissueMotion p3({MotionKind::profile3, Axis::z, 1});
+  CHECK(m_to_mm(p3.pose(1.25).translation().z()) == Approx(2.5));
+  CHECK(m_to_mm(p3.pose(3.75).translation().z()) == Approx(-2.5));
+  CHECK(rotation_angle(p3.pose(2.0).linear()) == 0.0);
+  CHECK(p1.describe() == "profile1 along x: 1.5 sin(2 pi t / 3 s) mm");
+}
+
+TEST_CASE("Free-form motion respects its bounds and starts at rest", "[hal][motion]") {
+  for (const std::uint64_t seed : {1u, 2u, 77u}) {
+    const TissueMotion m({MotionKind::free_form, Axis::x, seed});
+    CHECK(is_valid_pose(m.pose(0.0)));
+    CHECK(m.pose(0.0).translation().norm() < 1e-15);
+    Vec3 lo = Vec3::Constant(1e9), hi = Vec3::Constant(-1e9);
+    double max_speed = 0, max_angle = 0, moved = 0;
+    for (double t = 0; t < 600.0; t += 0.01) {
+      const Pose T = m.pose(t);
+      lo = lo.cwiseMin(T.translation());
+      hi = hi.cwiseMax(T.translation());
+      max_speed = std::max(max_speed, m.velocity(t).norm());
+      max_angle = std::max(max_angle, rotation_angle(T.linear()));
+      moved = std::max(moved, T.translation().norm());
+    }
+    INFO("seed " << seed);
+    CHECK(m_to_mm((hi - lo).maxCoeff()) <= 5.0);
+    CHECK(m_to_mm(max_speed) <= 6.0);
+    CHECK(rad_to_deg(max_angle) <= 5.0);
+    CHECK(m_to_mm(moved) > 1.0);  // it really moves, on all three axes
+    CHECK(m_to_mm((hi - lo).minCoeff()) > 0.5);
+  }
+}
+
+TEST_CASE("The same seed gives the same motion; another seed another", "[hal][motion]") {
+  const TissueMotion a({MotionKind::free_form, Axis::x, 5}), b({MotionKind::free_form, Axis::x, 5}),
+      c({MotionKind::free_form, Axis::x, 6});
+  CHECK(a.pose(12.3).matrix() == b.pose(12.3).matrix());
+  CHECK(a.pose(12.3).translation() != c.pose(12.3).translation());
+}
+
+TEST_CASE("In-hand rotation stays within 10 degrees without translating", "[hal][motion]") {
+  const TissueMotion m({MotionKind::in_hand, Axis::x, 3});
+  double max_angle = 0;
+  for (double t = 0; t < 300.0; t += 0.02) {
+    max_angle = std::max(max_angle, rotation_angle(m.pose(t).linear()));
+    REQUIRE(m.pose(t).translation().norm() == 0.0);
+  }
+  CHECK(rad_to_deg(max_angle) <= 10.0);
+  CHECK(rad_to_deg(max_angle) > 2.0);
+  const TissueMotion s({MotionKind::still, Axis::x, 3});
+  CHECK(s.pose(17.0).matrix() == Pose::Identity().matrix());
+}
+
+TEST_CASE("Motion names parse, and bad names say what is accepted", "[hal][motion]") {
+  CHECK(parse_motion_kind("free-form") == MotionKind::free_form);
+  CHECK(parse_axis("z") == Axis::z);
+  CHECK(to_string(parse_motion_kind("static")) == "static");
+  CHECK_THROWS_WITH(parse_motion_kind("sine"), Catch::Contains("use static, profile1"));
+  CHECK_THROWS_AS(parse_axis("w"), io::InputError);
+}
