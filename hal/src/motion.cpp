@@ -1,5 +1,6 @@
 #include "ts/hal/motion.hpp"
 
+#include <array>
 #include <cmath>
 #include <random>
 #include <sstream>
@@ -30,55 +31,40 @@ Profile profile_of(MotionKind k) {
 
 }  // namespace
 
+namespace {
+struct KindName {
+  MotionKind kind;
+  const char* name;
+};
+constexpr std::array<KindName, 6> kKinds{{{MotionKind::still, "static"},
+                                          {MotionKind::profile1, "profile1"},
+                                          {MotionKind::profile2, "profile2"},
+                                          {MotionKind::profile3, "profile3"},
+                                          {MotionKind::free_form, "free-form"},
+                                          {MotionKind::in_hand, "in-hand"}}};
+}  // namespace
+
 MotionKind parse_motion_kind(const std::string& t) {
-  if (t == "static") {
-    return MotionKind::still;
-  }
-  if (t == "profile1") {
-    return MotionKind::profile1;
-  }
-  if (t == "profile2") {
-    return MotionKind::profile2;
-  }
-  if (t == "profile3") {
-    return MotionKind::profile3;
-  }
-  if (t == "free-form") {
-    return MotionKind::free_form;
-  }
-  if (t == "in-hand") {
-    return MotionKind::in_hand;
+  for (const auto& k : kKinds) {
+    if (t == k.name) {
+      return k.kind;
+    }
   }
   throw io::InputError("unknown motion '" + t + "' (use static, profile1, profile2, profile3, free-form or in-hand)");
 }
 
 std::string to_string(MotionKind k) {
-  switch (k) {
-    case MotionKind::still:
-      return "static";
-    case MotionKind::profile1:
-      return "profile1";
-    case MotionKind::profile2:
-      return "profile2";
-    case MotionKind::profile3:
-      return "profile3";
-    case MotionKind::free_form:
-      return "free-form";
-    case MotionKind::in_hand:
-      return "in-hand";
+  for (const auto& e : kKinds) {
+    if (e.kind == k) {
+      return e.name;
+    }
   }
   return "unknown";
 }
 
 Axis parse_axis(const std::string& t) {
-  if (t == "x") {
-    return Axis::x;
-  }
-  if (t == "y") {
-    return Axis::y;
-  }
-  if (t == "z") {
-    return Axis::z;
+  if (t.size() == 1 && t[0] >= 'x' && t[0] <= 'z') {
+    return static_cast<Axis>(t[0] - 'x');
   }
   throw io::InputError("unknown axis '" + t + "' (use x, y or z)");
 }
