@@ -57,7 +57,7 @@ int run_peer_benchmarks(int argc, char** argv, const std::string& suite, const s
 
   nlohmann::json rows = nlohmann::json::array();
   std::printf("\n%s (SIMD target %s, single thread)\n", suite.c_str(), kernels::active_target().c_str());
-  std::printf("%-32s %12s %12s %-14s %8s\n", "case", "ours (us)", "peer (us)", "peer", "speedup");
+  std::printf("%-32s %12s %12s %-16s %8s\n", "case", "ours (ms)", "peer (ms)", "peer", "speedup");
   for (const auto& p : pairs) {
     const auto o = reporter.ns_per_iter.find(p.ours);
     const auto q = reporter.ns_per_iter.find(p.peer);
@@ -65,7 +65,7 @@ int run_peer_benchmarks(int argc, char** argv, const std::string& suite, const s
       continue;  // filtered out by --benchmark_filter
     }
     const double speedup = q->second / o->second;
-    std::printf("%-32s %12.2f %12.2f %-14s %7.2fx\n", p.label.c_str(), o->second * 1e-3, q->second * 1e-3,
+    std::printf("%-32s %12.3f %12.3f %-16s %7.2fx\n", p.label.c_str(), o->second * 1e-6, q->second * 1e-6,
                 p.peer_name.c_str(), speedup);
     rows.push_back({{"case", p.label},
                     {"ours_ns", o->second},
