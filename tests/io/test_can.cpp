@@ -20,13 +20,7 @@ std::pair<CanSocket, CanSocket> pair_of_sockets() {
   return {CanSocket::adopt(sv[0], "a"), CanSocket::adopt(sv[1], "b")};
 }
 
-can_frame frame(canid_t id, std::initializer_list<std::uint8_t> data) {
-  can_frame f{};
-  f.can_id = id;
-  f.can_dlc = static_cast<std::uint8_t>(data.size());
-  std::copy(data.begin(), data.end(), f.data);
-  return f;
-}
+can_frame frame(canid_t id, std::initializer_list<std::uint8_t> data) { return ts::io::make_can_frame(id, data); }
 
 }  // namespace
 

@@ -17,11 +17,27 @@
 #include <array>
 #include <cstdint>
 #include <cstdio>
+#include <initializer_list>
 #include <span>
 #include <string>
 #include <vector>
 
 namespace ts::io {
+
+/// A classic CAN frame with a standard (or flagged) id and up to 8 data bytes (extra bytes are
+/// ignored).
+[[nodiscard]] inline can_frame make_can_frame(canid_t id, std::initializer_list<std::uint8_t> data) {
+  can_frame f{};
+  f.can_id = id;
+  std::size_t n = 0;
+  for (const std::uint8_t b : data) {
+    if (n < CAN_MAX_DLEN) {
+      f.data[n++] = b;
+    }
+  }
+  f.can_dlc = static_cast<std::uint8_t>(n);
+  return f;
+}
 
 class CanSocket {
  public:
