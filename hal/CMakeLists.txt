@@ -5,3 +5,4 @@ target_link_libraries(ts_hal PUBLIC ts_kernels ts_io ts_firmware_bridge Eigen3::
 ts_target_defaults(ts_hal)
 
 add_subdirectory(mock)
+add_subdirectory(canopen)

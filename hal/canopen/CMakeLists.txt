@@ -1,0 +1,6 @@
+# ts_hal_canopen: the motion platform over CANopen (SDO client today; master, drives and the
+# MotionStage backend with the motion-platform issue).
+add_library(ts_hal_canopen STATIC src/sdo_client.cpp)
+target_include_directories(ts_hal_canopen PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(ts_hal_canopen PUBLIC ts_hal ts_io)
+ts_target_defaults(ts_hal_canopen)
