@@ -351,79 +351,6 @@ static void DescriptorRows(const std::uint8_t* du, std::ptrdiff_t dus, const std
   }
 }
 
-static void SadRun(const std::uint8_t* left, const std::uint8_t* right_at_u, int d0, int count, std::uint16_t* out) {
-  int k = 0;
-#if HWY_TARGET != HWY_SCALAR
-  const hn::ScalableTag<std::uint8_t> d8;
-  const hn::Repartition<std::uint64_t, decltype(d8)> d64;
-  constexpr int kMaxPer = 4;  // descriptors per vector (64-byte vectors hold 4)
-  const int per = static_cast<int>(hn::Lanes(d8)) / kDescBytes;
-  const auto l = hn::LoadDup128(d8, left);
-  HWY_ALIGN std::uint64_t sums[2 * kMaxPer];
-  for (; k + per <= count; k += per) {
-    // Descriptors of d = d0+k .. d0+k+per-1 are contiguous, highest d first in memory.
-    const std::uint8_t* r = right_at_u - kDescBytes * (d0 + k + per - 1);
-    const auto s = hn::SumsOf8(AbsDiffU8(l, hn::LoadU(d8, r)));
-    hn::Store(s, d64, sums);
-    for (int i = 0; i < per; ++i) {
-      out[k + per - 1 - i] = static_cast<std::uint16_t>(sums[2 * i] + sums[2 * i + 1]);
-    }
-  }
-#endif
-  for (; k < count; ++k) {
-    out[k] = detail::sad16_scalar(left, right_at_u - kDescBytes * (d0 + k));
-  }
-}
-
-static void SadList(const std::uint8_t* left, const std::uint8_t* right_at_u, const std::int16_t* ds, int n,
-                    std::uint16_t* out) {
-#if HWY_TARGET != HWY_SCALAR
-  const hn::Full128<std::uint8_t> d8;
-  const hn::Full128<std::uint64_t> d64;
-  const auto l = hn::LoadU(d8, left);
-  for (int k = 0; k < n; ++k) {
-    const auto s = hn::SumsOf8(AbsDiffU8(l, hn::LoadU(d8, right_at_u - kDescBytes * ds[k])));
-    out[k] = static_cast<std::uint16_t>(hn::GetLane(hn::SumOfLanes(d64, s)));
-  }
-#else
-  for (int k = 0; k < n; ++k) {
-    out[k] = detail::sad16_scalar(left, right_at_u - kDescBytes * ds[k]);
-  }
-#endif
-}
-
-static void SupportCostRun(const std::uint8_t* const* left, const std::uint8_t* const* right_at_u, int d0, int count,
-                           std::uint32_t* out) {
-  int k = 0;
-#if HWY_TARGET != HWY_SCALAR
-  const hn::ScalableTag<std::uint8_t> d8;
-  const hn::Repartition<std::uint64_t, decltype(d8)> d64;
-  constexpr int kMaxPer = 4;
-  const int per = static_cast<int>(hn::Lanes(d8)) / kDescBytes;
-  const auto l0 = hn::LoadDup128(d8, left[0]), l1 = hn::LoadDup128(d8, left[1]);
-  const auto l2 = hn::LoadDup128(d8, left[2]), l3 = hn::LoadDup128(d8, left[3]);
-  HWY_ALIGN std::uint64_t sums[2 * kMaxPer];
-  for (; k + per <= count; k += per) {
-    const std::ptrdiff_t off = -static_cast<std::ptrdiff_t>(kDescBytes) * (d0 + k + per - 1);
-    auto s = hn::SumsOf8(AbsDiffU8(l0, hn::LoadU(d8, right_at_u[0] + off)));
-    s = hn::Add(s, hn::SumsOf8(AbsDiffU8(l1, hn::LoadU(d8, right_at_u[1] + off))));
-    s = hn::Add(s, hn::SumsOf8(AbsDiffU8(l2, hn::LoadU(d8, right_at_u[2] + off))));
-    s = hn::Add(s, hn::SumsOf8(AbsDiffU8(l3, hn::LoadU(d8, right_at_u[3] + off))));
-    hn::Store(s, d64, sums);
-    for (int i = 0; i < per; ++i) {
-      out[k + per - 1 - i] = static_cast<std::uint32_t>(sums[2 * i] + sums[2 * i + 1]);
-    }
-  }
-#endif
-  for (; k < count; ++k) {
-    std::uint32_t c = 0;
-    for (int i = 0; i < 4; ++i) {
-      c += detail::sad16_scalar(left[i], right_at_u[i] - kDescBytes * (d0 + k));
-    }
-    out[k] = c;
-  }
-}
-
 #if HWY_TARGET != HWY_SCALAR
 HWY_INLINE int Sad16(const std::uint8_t* x, const std::uint8_t* y) {
   const hn::Full128<std::uint8_t> d8;
@@ -695,9 +622,6 @@ HWY_AFTER_NAMESPACE();
 namespace ts::kernels::stereo {
 HWY_EXPORT(SobelRows);
 HWY_EXPORT(DescriptorRows);
-HWY_EXPORT(SadRun);
-HWY_EXPORT(SadList);
-HWY_EXPORT(SupportCostRun);
 HWY_EXPORT(MatchRow);
 HWY_EXPORT(SupportBestRun);
 
@@ -864,54 +788,6 @@ int descriptor_texture(const std::uint8_t* desc) noexcept {
     t += std::abs(static_cast<int>(desc[i]) - 128);
   }
   return t;
-}
-
-void sad_run_ref(const std::uint8_t* left, const std::uint8_t* right_at_u, int d0, int count,
-                 std::uint16_t* out) noexcept {
-  for (int k = 0; k < count; ++k) {
-    out[k] = detail::sad16_scalar(left, right_at_u - kDescBytes * (d0 + k));
-  }
-}
-void sad_run(const std::uint8_t* left, const std::uint8_t* right_at_u, int d0, int count, std::uint16_t* out) noexcept {
-  if (reference_forced()) {
-    sad_run_ref(left, right_at_u, d0, count, out);
-    return;
-  }
-  HWY_DYNAMIC_DISPATCH(SadRun)(left, right_at_u, d0, count, out);
-}
-
-void sad_list_ref(const std::uint8_t* left, const std::uint8_t* right_at_u, std::span<const std::int16_t> ds,
-                  std::uint16_t* out) noexcept {
-  for (std::size_t k = 0; k < ds.size(); ++k) {
-    out[k] = detail::sad16_scalar(left, right_at_u - kDescBytes * ds[k]);
-  }
-}
-void sad_list(const std::uint8_t* left, const std::uint8_t* right_at_u, std::span<const std::int16_t> ds,
-              std::uint16_t* out) noexcept {
-  if (reference_forced()) {
-    sad_list_ref(left, right_at_u, ds, out);
-    return;
-  }
-  HWY_DYNAMIC_DISPATCH(SadList)(left, right_at_u, ds.data(), static_cast<int>(ds.size()), out);
-}
-
-void support_cost_run_ref(const std::uint8_t* const left[4], const std::uint8_t* const right_at_u[4], int d0, int count,
-                          std::uint32_t* out) noexcept {
-  for (int k = 0; k < count; ++k) {
-    std::uint32_t c = 0;
-    for (int i = 0; i < 4; ++i) {
-      c += detail::sad16_scalar(left[i], right_at_u[i] - kDescBytes * (d0 + k));
-    }
-    out[k] = c;
-  }
-}
-void support_cost_run(const std::uint8_t* const left[4], const std::uint8_t* const right_at_u[4], int d0, int count,
-                      std::uint32_t* out) noexcept {
-  if (reference_forced()) {
-    support_cost_run_ref(left, right_at_u, d0, count, out);
-    return;
-  }
-  HWY_DYNAMIC_DISPATCH(SupportCostRun)(left, right_at_u, d0, count, out);
 }
 
 }  // namespace ts::kernels::stereo

@@ -83,7 +83,7 @@ TEST_CASE("Sobel follows libelas's definition and sign", "[kernels][stereo][elas
   CHECK(descriptor_texture(d16) == 14);
 }
 
-TEST_CASE("SAD runs, lists and support costs: every target matches the reference", "[kernels][stereo][elas]") {
+TEST_CASE("Support decisions: every target matches the reference", "[kernels][stereo][elas]") {
   std::mt19937 rng(11);
   std::uniform_int_distribution<int> byte(0, 255);
   std::vector<std::uint8_t> right(16 * 400 + 64), left(16 * 4 + 3);
@@ -94,35 +94,18 @@ TEST_CASE("SAD runs, lists and support costs: every target matches the reference
     b = static_cast<std::uint8_t>(byte(rng));
   }
   const std::uint8_t* r_at_u = right.data() + 16 * 300 + 1;  // misaligned
-  const std::uint8_t* l = left.data() + 3;
+  const std::uint8_t* ls[4] = {left.data() + 3, left.data(), left.data() + 20, left.data() + 40};
+  const std::uint8_t* rs[4] = {r_at_u, r_at_u + 16 * 3 + 2, r_at_u - 16 * 2, r_at_u + 5};
   for (const int count : {1, 3, 4, 5, 17, 64, 255}) {
-    std::vector<std::uint16_t> ref(static_cast<std::size_t>(count)), got(static_cast<std::size_t>(count));
-    sad_run_ref(l, r_at_u, 7, count, ref.data());
-    std::vector<std::int16_t> ds(static_cast<std::size_t>(count));
-    for (int k = 0; k < count; ++k) {
-      ds[static_cast<std::size_t>(k)] = static_cast<std::int16_t>((k * 37) % 290 - 5);  // includes negatives
-    }
-    std::vector<std::uint16_t> lref(ds.size()), lgot(ds.size());
-    sad_list_ref(l, r_at_u, ds, lref.data());
-    const std::uint8_t* ls[4] = {l, left.data(), left.data() + 20, left.data() + 40};
-    const std::uint8_t* rs[4] = {r_at_u, r_at_u + 16 * 3 + 2, r_at_u - 16 * 2, r_at_u + 5};
-    std::vector<std::uint32_t> sref(static_cast<std::size_t>(count)), sgot(static_cast<std::size_t>(count));
-    support_cost_run_ref(ls, rs, -3, count, sref.data());
-    for (const auto& t : simd_targets()) {
-      INFO("target " << t.name << " count " << count);
-      const ScopedTarget only(t.id);
-      sad_run(l, r_at_u, 7, count, got.data());
-      CHECK(got == ref);
-      sad_list(l, r_at_u, ds, lgot.data());
-      CHECK(lgot == lref);
-      support_cost_run(ls, rs, -3, count, sgot.data());
-      CHECK(sgot == sref);
-      for (const bool asc : {true, false}) {
-        const auto want = support_best_run_ref(ls, rs, -3, count, asc);
-        const auto got_best = support_best_run(ls, rs, -3, count, asc);
-        CHECK(got_best.best == want.best);
-        CHECK(got_best.second == want.second);
-        CHECK(got_best.index == want.index);
+    for (const bool asc : {true, false}) {
+      const auto want = support_best_run_ref(ls, rs, -3, count, asc);
+      for (const auto& t : simd_targets()) {
+        INFO("target " << t.name << " count " << count << " ascending " << asc);
+        const ScopedTarget only(t.id);
+        const auto got = support_best_run(ls, rs, -3, count, asc);
+        CHECK(got.best == want.best);
+        CHECK(got.second == want.second);
+        CHECK(got.index == want.index);
       }
     }
   }

@@ -31,29 +31,11 @@ void descriptor_ref(ImageView<const std::uint8_t> du, ImageView<const std::uint8
 /// Texture of a descriptor: sum of |byte - 128| over its 16 bytes.
 [[nodiscard]] int descriptor_texture(const std::uint8_t* desc) noexcept;
 
-/// SAD of `left` (one descriptor) against the right-image descriptors of a run of disparities:
-/// out[k] = SAD(left, right_at_u - 16 * (d0 + k)) for k in [0, count), where right_at_u points at
-/// the right-image descriptor in the same column u (so column u - d is right_at_u - 16 d).
-/// Precondition: every addressed descriptor is inside the caller's buffer.
-void sad_run(const std::uint8_t* left, const std::uint8_t* right_at_u, int d0, int count, std::uint16_t* out) noexcept;
-void sad_run_ref(const std::uint8_t* left, const std::uint8_t* right_at_u, int d0, int count,
-                 std::uint16_t* out) noexcept;
-
-/// SAD against an arbitrary list of disparities: out[k] = SAD(left, right_at_u - 16 * ds[k]).
-void sad_list(const std::uint8_t* left, const std::uint8_t* right_at_u, std::span<const std::int16_t> ds,
-              std::uint16_t* out) noexcept;
-void sad_list_ref(const std::uint8_t* left, const std::uint8_t* right_at_u, std::span<const std::int16_t> ds,
-                  std::uint16_t* out) noexcept;
-
-/// Support-point cost over a run of disparities: the sum of sad_run over the four descriptors at
-/// (u +- 2, v +- 2). left[i] / right_at_u[i] point at corner i's descriptor in the left image and
-/// at column u + du_i of the right image's row v + dv_i. out[k] for d = d0 + k.
-void support_cost_run(const std::uint8_t* const left[4], const std::uint8_t* const right_at_u[4], int d0, int count,
-                      std::uint32_t* out) noexcept;
-void support_cost_run_ref(const std::uint8_t* const left[4], const std::uint8_t* const right_at_u[4], int d0, int count,
-                          std::uint32_t* out) noexcept;
-
-/// The support-point decision over a run (support_cost_run's costs): the smallest cost, the
+/// The support-point cost of disparity d is the sum of the descriptor SADs at the four corners
+/// (u +- 2, v +- 2): left[i] / right_at_u[i] point at corner i's descriptor in the left image and
+/// at column u + du_i of the right image's row v + dv_i; disparity d addresses right_at_u[i] -
+/// 16 d. Every addressed descriptor must be inside the caller's buffer.
+/// The support-point decision over a run of disparities d0 + k (k in [0, count)): the smallest cost, the
 /// second smallest (the smallest if it occurs twice) and the run index of the smallest, ties going
 /// to the smallest disparity: the lowest index when `ascending_d` (index k <-> d = d0 + k), else
 /// the highest (the right image's run, where index k <-> d = d_hi - k).
