@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "cli.hpp"
+#include "stereo_options.hpp"
 #include "ts/io/calibration.hpp"
 #include "ts/io/errors.hpp"
 #include "ts/io/image_files.hpp"
@@ -24,8 +25,7 @@ struct Options {
   std::string left, right, calib, out;
   bool rectified = false;
   std::string units = "mm";
-  std::string preset = "middlebury";
-  int max_disparity = 128;
+  ElasOptions elas{"middlebury", 128};
   int normal_step = 2;
   bool json = false;
 };
@@ -45,9 +45,7 @@ int run(const Options& o) {
   cv::Mat gl, gr;
   cv::cvtColor(l, gl, cv::COLOR_BGR2GRAY);
   cv::cvtColor(r, gr, cv::COLOR_BGR2GRAY);
-  auto p = kernels::stereo::elas_params(o.preset == "robotics" ? kernels::stereo::ElasPreset::robotics
-                                                               : kernels::stereo::ElasPreset::middlebury);
-  p.disp_max = o.max_disparity;
+  const auto p = elas_params_of(o.elas);
   kernels::stereo::Elas elas(p, l.cols, l.rows);
   Image<float> disparity(l.cols, l.rows), xyz(l.cols, l.rows, 3), nrm(l.cols, l.rows, 3);
   const Status s = elas.compute(io::view_of(gl), io::view_of(gr), disparity);
@@ -108,12 +106,7 @@ Subcommand cloud_subcommand() {
             sub.add_option("--calib-units", o->units, "Unit of T in the calibration file")
                 ->check(CLI::IsMember({"mm", "m"}))
                 ->capture_default_str();
-            sub.add_option("--preset", o->preset, "ELAS parameter set")
-                ->check(CLI::IsMember({"robotics", "middlebury"}))
-                ->capture_default_str();
-            sub.add_option("--max-disparity", o->max_disparity, "Largest disparity searched (inclusive)")
-                ->check(CLI::Range(10, 1023))
-                ->capture_default_str();
+            add_elas_options(sub, o->elas);
             sub.add_option("--normal-step", o->normal_step, "Pixels between the points of the normals' derivatives")
                 ->check(CLI::Range(1, 50))
                 ->capture_default_str();

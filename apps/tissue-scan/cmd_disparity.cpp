@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "cli.hpp"
+#include "stereo_options.hpp"
 #include "ts/io/errors.hpp"
 #include "ts/io/image_files.hpp"
 #include "ts/io/json_output.hpp"
@@ -18,8 +19,7 @@ namespace {
 
 struct Options {
   std::string left, right, out;
-  std::string preset = "middlebury";
-  int max_disparity = 255;
+  ElasOptions elas{"middlebury", 255};
   int repeat = 1;
   bool json = false;
   bool dense = false;
@@ -34,10 +34,7 @@ int run(const Options& o) {
                          " but RIGHT '" + o.right + "' is " + std::to_string(r.cols) + "x" + std::to_string(r.rows) +
                          ": a rectified pair has one size");
   }
-  const auto preset =
-      o.preset == "robotics" ? kernels::stereo::ElasPreset::robotics : kernels::stereo::ElasPreset::middlebury;
-  auto p = kernels::stereo::elas_params(preset);
-  p.disp_max = o.max_disparity;
+  auto p = elas_params_of(o.elas);
   p.dense = o.dense;
   p.subpixel = !o.no_subpixel;
   if (l.cols < 16 || l.rows < 16) {
@@ -68,8 +65,8 @@ int run(const Options& o) {
   if (o.json) {
     io::emit_json_object({{"width", l.cols},
                           {"height", l.rows},
-                          {"preset", o.preset},
-                          {"max_disparity", o.max_disparity},
+                          {"preset", o.elas.preset},
+                          {"max_disparity", o.elas.max_disparity},
                           {"dense", o.dense},
                           {"subpixel", !o.no_subpixel},
                           {"repeat", o.repeat},
@@ -89,7 +86,7 @@ int run(const Options& o) {
                           {"output", o.out}});
   } else {
     std::printf("%s: %dx%d, preset %s, %d support points, density %.1f %%, median %.1f ms over %d run(s) (%s)\n",
-                o.out.c_str(), l.cols, l.rows, o.preset.c_str(), s.support_points, 100.0 * s.density, median_ms,
+                o.out.c_str(), l.cols, l.rows, o.elas.preset.c_str(), s.support_points, 100.0 * s.density, median_ms,
                 o.repeat, kernels::active_target().c_str());
   }
   return kExitOk;
@@ -104,12 +101,7 @@ Subcommand disparity_subcommand() {
             sub.add_option("LEFT", o->left, "Rectified left image (colour or grey)")->required();
             sub.add_option("RIGHT", o->right, "Rectified right image")->required();
             sub.add_option("-o,--output", o->out, "Output disparity map (.pfm, +inf = no estimate)")->required();
-            sub.add_option("--preset", o->preset, "ELAS parameter set")
-                ->check(CLI::IsMember({"robotics", "middlebury"}))
-                ->capture_default_str();
-            sub.add_option("--max-disparity", o->max_disparity, "Largest disparity searched (inclusive)")
-                ->check(CLI::Range(10, 1023))
-                ->capture_default_str();
+            add_elas_options(sub, o->elas);
             sub.add_option("--repeat", o->repeat, "Run the computation N times and report the median time")
                 ->check(CLI::Range(1, 100000))
                 ->capture_default_str();

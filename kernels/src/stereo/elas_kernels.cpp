@@ -183,30 +183,24 @@ inline float adaptive_mean_pixel(const ImageView<const float>& s, int u, int v, 
   return sw > 0.0f ? sd / sw : dc;
 }
 
-// Median of n <= 7 values: Knuth's 16-comparator network for 7, insertion sort otherwise.
+// Knuth's 16-comparator sorting network for 7 values, for scalars and SIMD vectors alike
+// (mn / mx: element-wise minimum and maximum).
+template <class T, class Min, class Max>
+inline void sort7(T* x, Min&& mn, Max&& mx) {
+  static constexpr int kPairs[16][2] = {{0, 6}, {2, 3}, {4, 5}, {0, 2}, {1, 4}, {3, 6}, {0, 1}, {2, 5},
+                                        {3, 4}, {1, 2}, {4, 6}, {2, 3}, {4, 5}, {1, 2}, {3, 4}, {5, 6}};
+  for (const auto& p : kPairs) {
+    const T a = x[p[0]], b = x[p[1]];
+    x[p[0]] = mn(a, b);
+    x[p[1]] = mx(a, b);
+  }
+}
+
+// Median of n <= 7 values: the network for 7, insertion sort otherwise.
 inline float median_of(float* x, int n) {
-  auto cs = [&](int i, int j) {
-    const float a = x[i], b = x[j];
-    x[i] = std::min(a, b);
-    x[j] = std::max(a, b);
-  };
   if (n == 7) {
-    cs(0, 6);
-    cs(2, 3);
-    cs(4, 5);
-    cs(0, 2);
-    cs(1, 4);
-    cs(3, 6);
-    cs(0, 1);
-    cs(2, 5);  // NOLINT
-    cs(3, 4);
-    cs(1, 2);
-    cs(4, 6);
-    cs(2, 3);
-    cs(4, 5);
-    cs(1, 2);
-    cs(3, 4);
-    cs(5, 6);  // NOLINT
+    sort7(
+        x, [](float a, float b) { return std::min(a, b); }, [](float a, float b) { return std::max(a, b); });
     return x[3];
   }
   for (int i = 1; i < n; ++i) {
@@ -584,27 +578,8 @@ static void MedianPass(const ImageView<const float>& src, const ImageView<float>
           }
           continue;
         }
-        auto cs = [&](int i, int j) {
-          const auto a = x[i], b = x[j];
-          x[i] = hn::Min(a, b);
-          x[j] = hn::Max(a, b);
-        };
-        cs(0, 6);
-        cs(2, 3);
-        cs(4, 5);
-        cs(0, 2);
-        cs(1, 4);
-        cs(3, 6);
-        cs(0, 1);
-        cs(2, 5);  // NOLINT
-        cs(3, 4);
-        cs(1, 2);
-        cs(4, 6);
-        cs(2, 3);
-        cs(4, 5);
-        cs(1, 2);
-        cs(3, 4);
-        cs(5, 6);  // NOLINT
+        detail::sort7(
+            x, [](auto a, auto b) { return hn::Min(a, b); }, [](auto a, auto b) { return hn::Max(a, b); });
         hn::StoreU(x[3], df, out + u);
       }
     }
