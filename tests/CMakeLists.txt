@@ -34,7 +34,7 @@ ts_add_test_suite(test_io
   LIBS ts_io)
 ts_add_test_suite(test_hal
   SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp hal/test_motion.cpp hal/mock/test_actuator_plant.cpp
-          hal/canopen/test_sdo_client.cpp
+          hal/canopen/test_sdo_client.cpp hal/canopen/test_stage.cpp
   LIBS ts_hal ts_hal_mock ts_hal_canopen)
 
 add_subdirectory(cli)

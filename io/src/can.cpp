@@ -9,6 +9,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cinttypes>
 #include <cstring>
@@ -62,6 +63,7 @@ CanSocket& CanSocket::operator=(CanSocket&& o) noexcept {
     queue_head_ = o.queue_head_;
     queue_size_ = o.queue_size_;
     dropped_ = o.dropped_;
+    log_ = o.log_;
     o.fd_ = -1;
   }
   return *this;
@@ -118,6 +120,14 @@ CanSocket CanSocket::adopt(int fd, std::string name) {
   return s;
 }
 
+std::pair<CanSocket, CanSocket> CanSocket::pair(const std::string& name) {
+  int sv[2] = {-1, -1};
+  if (::socketpair(AF_UNIX, SOCK_SEQPACKET | SOCK_CLOEXEC, 0, sv) != 0) {
+    throw InputError("cannot create a local CAN bus (socketpair): " + std::string(std::strerror(errno)));
+  }
+  return {adopt(sv[0], name), adopt(sv[1], name)};
+}
+
 void CanSocket::set_filters(std::span<const can_filter> filters) {
   filters_.assign(filters.begin(), filters.end());
   // In the kernel when this is a CAN socket (ENOPROTOOPT on a socketpair: software only).
@@ -151,6 +161,9 @@ bool CanSocket::accepts(const can_frame& f) const noexcept {
 int CanSocket::write_now(const can_frame& f) noexcept {
   const ssize_t n = ::send(fd_, &f, sizeof f, MSG_DONTWAIT | MSG_NOSIGNAL);
   if (n == static_cast<ssize_t>(sizeof f)) {
+    if (log_ != nullptr) {
+      log_->log(realtime_ns(), name_, f);
+    }
     return 0;
   }
   return n < 0 ? -errno : -EIO;
@@ -225,19 +238,22 @@ int CanSocket::receive(can_frame& f, std::int64_t* time_ns, std::int64_t timeout
     if (n != static_cast<ssize_t>(sizeof f) || f.can_dlc > CAN_MAX_DLEN) {
       continue;  // not a classic CAN frame: skip
     }
+    std::int64_t t = realtime_ns();
+    for (cmsghdr* c = CMSG_FIRSTHDR(&msg); c != nullptr; c = CMSG_NXTHDR(&msg, c)) {
+      if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SO_TIMESTAMP) {
+        timeval tv{};
+        std::memcpy(&tv, CMSG_DATA(c), sizeof tv);
+        t = static_cast<std::int64_t>(tv.tv_sec) * 1'000'000'000 + static_cast<std::int64_t>(tv.tv_usec) * 1000;
+      }
+    }
+    if (log_ != nullptr) {
+      log_->log(t, name_, f);
+    }
     if (!accepts(f)) {
       continue;
     }
     if (time_ns != nullptr) {
-      *time_ns = realtime_ns();
-      for (cmsghdr* c = CMSG_FIRSTHDR(&msg); c != nullptr; c = CMSG_NXTHDR(&msg, c)) {
-        if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SO_TIMESTAMP) {
-          timeval tv{};
-          std::memcpy(&tv, CMSG_DATA(c), sizeof tv);
-          *time_ns =
-              static_cast<std::int64_t>(tv.tv_sec) * 1'000'000'000 + static_cast<std::int64_t>(tv.tv_usec) * 1000;
-        }
-      }
+      *time_ns = t;
     }
     return 1;
   }
@@ -284,37 +300,46 @@ std::string describe_error_frame(const can_frame& f) {
   return s.empty() ? "unspecified error" : s;
 }
 
+namespace {
+
+/// The frame part of a candump line ("123#DEADBEEF") into buf (at least 32 bytes); returns its length.
+std::size_t format_frame(const can_frame& f, char* buf, std::size_t cap) {
+  const canid_t c = f.can_id;
+  int n = 0;
+  if ((c & CAN_ERR_FLAG) != 0) {
+    n = std::snprintf(buf, cap, "%08X#", c & (CAN_ERR_MASK | CAN_ERR_FLAG));
+  } else if ((c & CAN_EFF_FLAG) != 0) {
+    n = std::snprintf(buf, cap, "%08X#", c & CAN_EFF_MASK);
+  } else {
+    n = std::snprintf(buf, cap, "%03X#", c & CAN_SFF_MASK);
+  }
+  auto len = static_cast<std::size_t>(n);
+  if ((c & CAN_RTR_FLAG) != 0) {
+    buf[len++] = 'R';
+    if (f.can_dlc > 0) {
+      buf[len++] = static_cast<char>('0' + std::min<int>(f.can_dlc, CAN_MAX_DLEN));
+    }
+    buf[len] = '\0';
+    return len;
+  }
+  static constexpr char kHex[] = "0123456789ABCDEF";
+  for (int i = 0; i < f.can_dlc && i < CAN_MAX_DLEN; ++i) {
+    buf[len++] = kHex[f.data[i] >> 4];
+    buf[len++] = kHex[f.data[i] & 15];
+  }
+  buf[len] = '\0';
+  return len;
+}
+
+}  // namespace
+
 std::string format_candump(const CandumpRecord& r) {
   char head[64];
-  const auto sec = r.time_ns / 1'000'000'000;
-  const auto usec = (r.time_ns % 1'000'000'000) / 1000;
-  std::snprintf(head, sizeof head, "(%" PRId64 ".%06" PRId64 ") ", static_cast<std::int64_t>(sec),
-                static_cast<std::int64_t>(usec));
-  std::string s = head + r.iface + " ";
-  char id[16];
-  const canid_t c = r.frame.can_id;
-  if ((c & CAN_ERR_FLAG) != 0) {
-    std::snprintf(id, sizeof id, "%08X", c & (CAN_ERR_MASK | CAN_ERR_FLAG));
-  } else if ((c & CAN_EFF_FLAG) != 0) {
-    std::snprintf(id, sizeof id, "%08X", c & CAN_EFF_MASK);
-  } else {
-    std::snprintf(id, sizeof id, "%03X", c & CAN_SFF_MASK);
-  }
-  s += id;
-  s += '#';
-  if ((c & CAN_RTR_FLAG) != 0) {
-    s += 'R';
-    if (r.frame.can_dlc > 0) {
-      s += static_cast<char>('0' + r.frame.can_dlc);
-    }
-    return s;
-  }
-  for (int i = 0; i < r.frame.can_dlc && i < CAN_MAX_DLEN; ++i) {
-    char b[3];
-    std::snprintf(b, sizeof b, "%02X", r.frame.data[i]);
-    s += b;
-  }
-  return s;
+  std::snprintf(head, sizeof head, "(%" PRId64 ".%06" PRId64 ") ", r.time_ns / 1'000'000'000,
+                (r.time_ns % 1'000'000'000) / 1000);
+  char frame[40];
+  format_frame(r.frame, frame, sizeof frame);
+  return head + r.iface + " " + frame;
 }
 
 CandumpRecord parse_candump(const std::string& line, const std::string& where) {
@@ -410,6 +435,16 @@ void CandumpWriter::write(const CandumpRecord& r) {
   const std::string s = format_candump(r) + "\n";
   if (std::fputs(s.c_str(), f_) < 0 || std::fflush(f_) != 0) {
     throw InputError("cannot write CAN log '" + path_ + "': " + std::strerror(errno));
+  }
+}
+
+void CandumpWriter::log(std::int64_t time_ns, const std::string& iface, const can_frame& f) noexcept {
+  char frame[40];
+  format_frame(f, frame, sizeof frame);
+  if (std::fprintf(f_, "(%" PRId64 ".%06" PRId64 ") %s %s\n", time_ns / 1'000'000'000,
+                   (time_ns % 1'000'000'000) / 1000, iface.c_str(), frame) < 0 ||
+      std::fflush(f_) != 0) {
+    ++failed_;
   }
 }
 

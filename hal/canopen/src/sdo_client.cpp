@@ -44,6 +44,9 @@ SdoClient::Wait SdoClient::await(co::SdoResponse& r) {
       r = *p;
       return r.kind == co::SdoResponse::Kind::abort ? Wait::aborted : Wait::ok;
     }
+    if (other_) {
+      other_(f);
+    }
   }
 }
 

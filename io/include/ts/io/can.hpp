@@ -20,9 +20,12 @@
 #include <initializer_list>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace ts::io {
+
+class CandumpWriter;
 
 /// A classic CAN frame with a standard (or flagged) id and up to 8 data bytes (extra bytes are
 /// ignored).
@@ -54,6 +57,9 @@ class CanSocket {
   [[nodiscard]] static CanSocket open(const std::string& iface);
   /// Adopts a connected descriptor carrying can_frame records (made non-blocking; closed by us).
   [[nodiscard]] static CanSocket adopt(int fd, std::string name = "socketpair");
+  /// Two ends of a local "bus" (socketpair(AF_UNIX, SOCK_SEQPACKET): one record per frame): what one
+  /// end sends the other receives, as on a two-node CAN bus. Both ends carry `name`.
+  [[nodiscard]] static std::pair<CanSocket, CanSocket> pair(const std::string& name = "sim");
 
   [[nodiscard]] bool is_open() const noexcept { return fd_ >= 0; }
   [[nodiscard]] int fd() const noexcept { return fd_; }
@@ -63,6 +69,9 @@ class CanSocket {
   /// An empty list accepts everything. Error frames pass when enabled (default on).
   void set_filters(std::span<const can_filter> filters);
   void set_error_frames(bool on);
+  /// Records every frame written to the bus and every classic frame received (before the filters,
+  /// as candump sees the bus) in `log` (nullptr: off). The writer must outlive its use here.
+  void set_log(CandumpWriter* log) noexcept { log_ = log; }
 
   /// Queues or sends one frame; returns 0 when sent or queued, -ENOBUFS when dropped, -errno on
   /// another error (the link is gone).
@@ -87,6 +96,7 @@ class CanSocket {
   std::array<can_frame, kQueueCapacity> queue_{};
   std::size_t queue_head_ = 0, queue_size_ = 0;
   std::uint64_t dropped_ = 0;
+  CandumpWriter* log_ = nullptr;
 };
 
 /// What an error frame (CAN_ERR_FLAG) reports, in words ("bus-off", "controller: rx error
@@ -115,10 +125,14 @@ class CandumpWriter {
   CandumpWriter(const CandumpWriter&) = delete;
   CandumpWriter& operator=(const CandumpWriter&) = delete;
   void write(const CandumpRecord& r);
+  /// The real-time form: formats into a stack buffer, never throws; a failed write is counted.
+  void log(std::int64_t time_ns, const std::string& iface, const can_frame& f) noexcept;
+  [[nodiscard]] std::uint64_t failed_writes() const noexcept { return failed_; }
 
  private:
   std::FILE* f_ = nullptr;
   std::string path_;
+  std::uint64_t failed_ = 0;
 };
 
 /// Reads a whole log; throws io::InputError at the first malformed line (file:line).

@@ -90,15 +90,50 @@ struct SdoResponse {
 /// The CiA 301 text of an abort code ("SDO protocol timed out", "Object does not exist ...").
 [[nodiscard]] std::string describe_sdo_abort(std::uint32_t code);
 inline constexpr std::uint32_t kAbortTimeout = 0x05040000, kAbortToggle = 0x05030000, kAbortNoObject = 0x06020000,
-                               kAbortGeneral = 0x08000000;
+                               kAbortGeneral = 0x08000000, kAbortReadOnly = 0x06010002, kAbortWriteOnly = 0x06010001,
+                               kAbortNoSubindex = 0x06090011, kAbortValueRange = 0x06090030,
+                               kAbortNotMappable = 0x06040041, kAbortPdoLength = 0x06040042,
+                               kAbortLength = 0x06070010, kAbortDeviceState = 0x08000022,
+                               kAbortUnknownCommand = 0x05040001;
+
+// --- Communication objects (CiA 301) and PDOs --------------------------------------------------------
+inline constexpr std::uint16_t kDeviceType = 0x1000, kErrorRegister = 0x1001, kDeviceName = 0x1008,
+                               kHeartbeatProducer = 0x1017;
+/// Communication (COB-ID in :01, transmission type in :02) and mapping (count in :00, entries
+/// in :01..) parameters of PDO n (1..4).
+[[nodiscard]] constexpr std::uint16_t rpdo_communication(int n) { return static_cast<std::uint16_t>(0x1400 + n - 1); }
+[[nodiscard]] constexpr std::uint16_t rpdo_mapping(int n) { return static_cast<std::uint16_t>(0x1600 + n - 1); }
+[[nodiscard]] constexpr std::uint16_t tpdo_communication(int n) { return static_cast<std::uint16_t>(0x1800 + n - 1); }
+[[nodiscard]] constexpr std::uint16_t tpdo_mapping(int n) { return static_cast<std::uint16_t>(0x1A00 + n - 1); }
+/// Bit 31 of a PDO COB-ID: the PDO is not valid (disabled).
+inline constexpr std::uint32_t kPdoInvalid = 0x80000000u;
+/// Transmission type 1: synchronous, every SYNC (RPDO: actuated at the next SYNC).
+inline constexpr std::uint8_t kTransmitEverySync = 1, kTransmitAsync = 255;
+/// A mapping entry: index, sub-index and length in bits, as written to 0x1600:n / 0x1A00:n.
+[[nodiscard]] constexpr std::uint32_t mapping_entry(std::uint16_t index, std::uint8_t sub, std::uint8_t bits) {
+  return static_cast<std::uint32_t>(index) << 16 | static_cast<std::uint32_t>(sub) << 8 | bits;
+}
+/// CiA 402 device type in 0x1000 bits 0-15.
+inline constexpr std::uint32_t kProfileCia402 = 402;
 
 // --- CiA 402 drive profile -------------------------------------------------------------------------
-inline constexpr std::uint16_t kControlword = 0x6040, kStatusword = 0x6041, kModesOfOperation = 0x6060,
-                               kPositionActual = 0x6064, kFollowingErrorWindow = 0x6065, kTargetPosition = 0x607A;
+inline constexpr std::uint16_t kErrorCode = 0x603F, kControlword = 0x6040, kStatusword = 0x6041,
+                               kModesOfOperation = 0x6060, kModesDisplay = 0x6061, kPositionActual = 0x6064,
+                               kFollowingErrorWindow = 0x6065, kTargetPosition = 0x607A, kProfileVelocity = 0x6081,
+                               kProfileAcceleration = 0x6083, kInterpolationPeriod = 0x60C2,
+                               kFollowingErrorActual = 0x60F4, kSupportedModes = 0x6502;
+/// 0x6502 bits: profile position (bit 0), cyclic synchronous position (bit 7).
+inline constexpr std::uint32_t kSupportsPp = 1u << 0, kSupportsCsp = 1u << 7;
+namespace statusword {
+inline constexpr std::uint16_t kFault = 1u << 3, kVoltageEnabled = 1u << 4, kWarning = 1u << 7, kRemote = 1u << 9,
+                               kTargetReached = 1u << 10, kSetpointAck = 1u << 12, kFollowingError = 1u << 13;
+}  // namespace statusword
 enum class Mode : std::int8_t { profile_position = 1, cyclic_synchronous_position = 8 };
 namespace controlword {
 inline constexpr std::uint16_t kDisableVoltage = 0x0000, kQuickStop = 0x0002, kShutdown = 0x0006, kSwitchOn = 0x0007,
                                kEnableOperation = 0x000F, kFaultReset = 0x0080;
+/// Profile position: bit 4 new set-point (rising edge), bit 5 change set immediately.
+inline constexpr std::uint16_t kNewSetpoint = 1u << 4, kChangeImmediately = 1u << 5;
 }  // namespace controlword
 enum class DriveState : std::uint8_t {
   not_ready_to_switch_on,

@@ -9,6 +9,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <span>
 #include <vector>
 
@@ -35,6 +36,9 @@ class SdoClient {
   /// The abort code of the last failed transaction (0 if none; 0x05040000 for a timeout).
   [[nodiscard]] std::uint32_t last_abort() const noexcept { return last_abort_; }
   [[nodiscard]] int node() const noexcept { return node_; }
+  /// Frames that arrive while waiting and are not this node's SDO answers (heartbeats, EMCY,
+  /// PDOs) go to `handler` instead of being dropped.
+  void set_other_frames(std::function<void(const can_frame&)> handler) { other_ = std::move(handler); }
 
  private:
   enum class Wait { ok, aborted, timeout, io_error };
@@ -45,6 +49,7 @@ class SdoClient {
   int node_;
   std::int64_t timeout_ns_;
   std::uint32_t last_abort_ = 0;
+  std::function<void(const can_frame&)> other_;
 };
 
 }  // namespace ts::hal::canopen
