@@ -9,6 +9,8 @@
 #include <functional>
 #include <string>
 
+#include "ts/io/errors.hpp"
+
 namespace ts::app {
 
 inline constexpr int kExitOk = 0;
@@ -23,6 +25,21 @@ struct Subcommand {
   std::function<Action(CLI::App& sub)> setup;
 };
 
+/// A CLI11 validator from a parser that throws io::InputError: bad values are usage errors (exit 2).
+template <typename Parse>
+CLI::Validator parses_as(const char* description, Parse parse) {
+  return CLI::Validator(
+      [parse](std::string& value) {
+        try {
+          (void)parse(value);
+          return std::string();
+        } catch (const io::InputError& e) {
+          return std::string(e.what());
+        }
+      },
+      description);
+}
+
 /// One-line description of this build (version, git, build type, compiler, SIMD targets).
 [[nodiscard]] std::string version_line();
 
@@ -30,5 +47,6 @@ Subcommand info_subcommand();
 Subcommand board_emulator_subcommand();
 Subcommand disparity_subcommand();
 Subcommand cloud_subcommand();
+Subcommand stage_subcommand();
 
 }  // namespace ts::app

@@ -37,21 +37,6 @@ std::vector<std::uint8_t> parse_board_list(const std::string& text) {
   return ids;
 }
 
-/// A CLI11 validator from a parser that throws io::InputError: bad values are usage errors (exit 2).
-template <typename Parse>
-CLI::Validator parses_as(const char* description, Parse parse) {
-  return CLI::Validator(
-      [parse](std::string& value) {
-        try {
-          (void)parse(value);
-          return std::string();
-        } catch (const io::InputError& e) {
-          return std::string(e.what());
-        }
-      },
-      description);
-}
-
 struct Options {
   std::string bind = "127.0.0.1";
   int port = fw::kUdpPort;

@@ -11,7 +11,7 @@ namespace {
 
 std::vector<ts::app::Subcommand> all_subcommands() {
   return {ts::app::info_subcommand(), ts::app::board_emulator_subcommand(), ts::app::disparity_subcommand(),
-          ts::app::cloud_subcommand()};
+          ts::app::cloud_subcommand(), ts::app::stage_subcommand()};
 }
 
 std::string subcommand_names(const std::vector<ts::app::Subcommand>& subs) {

@@ -441,8 +441,8 @@ void CandumpWriter::write(const CandumpRecord& r) {
 void CandumpWriter::log(std::int64_t time_ns, const std::string& iface, const can_frame& f) noexcept {
   char frame[40];
   format_frame(f, frame, sizeof frame);
-  if (std::fprintf(f_, "(%" PRId64 ".%06" PRId64 ") %s %s\n", time_ns / 1'000'000'000,
-                   (time_ns % 1'000'000'000) / 1000, iface.c_str(), frame) < 0 ||
+  if (std::fprintf(f_, "(%" PRId64 ".%06" PRId64 ") %s %s\n", time_ns / 1'000'000'000, (time_ns % 1'000'000'000) / 1000,
+                   iface.c_str(), frame) < 0 ||
       std::fflush(f_) != 0) {
     ++failed_;
   }

@@ -1,16 +1,17 @@
 # Command-line contract tests: run the real binary and check exit codes and output.
 function(ts_cli_test name expected_exit)
-  cmake_parse_arguments(ARG "" "STDOUT;STDERR" "ARGS" ${ARGN})
+  cmake_parse_arguments(ARG "" "STDOUT;STDERR;FILE;FILE_REGEX" "ARGS" ${ARGN})
   add_test(NAME cli:${name}
            COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:tissue-scan> "-DARGS=${ARG_ARGS}"
                    -DEXPECTED_EXIT=${expected_exit} "-DSTDOUT_REGEX=${ARG_STDOUT}" "-DSTDERR_REGEX=${ARG_STDERR}"
+                   "-DFILE=${ARG_FILE}" "-DFILE_REGEX=${ARG_FILE_REGEX}"
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/run_cli.cmake)
 endfunction()
 
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
@@ -36,3 +37,23 @@ ts_cli_test(cloud_wrong_calib 1 ARGS cloud ${TS_STEREO}/tsukuba/imL.png ${TS_STE
             --calib ${TS_INVIVO}/calibration_720x576.yaml -o x.ply STDERR "made for 720x576 images but the frames are 384x288")
 ts_cli_test(cloud_bad_calib 1 ARGS cloud ${TS_INVIVO}/left_0000.png ${TS_INVIVO}/right_0000.png
             --calib ${CMAKE_SOURCE_DIR}/CMakePresets.json -o x.ply STDERR "calibration")
+
+# The motion platform over CANopen, on the simulated drives (real time: the profile runs 6 s).
+set(TS_STAGE_LOG ${CMAKE_CURRENT_BINARY_DIR}/stage_profile1.log)
+ts_cli_test(stage_sim_profile1 0 ARGS stage --can sim --motion profile1 --axis x --seconds 6 --log ${TS_STAGE_LOG} --json
+            STDOUT "^{\"axes\":.{\"axis\":\"x\",.*\"mode\":\"csp\".*\"rms_error_mm\":0\\.000[0-9]*.*\"cycles\":601,.*\"fault\":null.*}\n$"
+            STDERR "601 SYNC cycles"
+            FILE ${TS_STAGE_LOG}
+            FILE_REGEX "sim 601#2B40600006000000.*sim 601#2B40600007000000.*sim 601#2B4060000F000000.*sim 000#0101.*sim 080#\n.*sim 201#0F00")
+ts_cli_test(stage_drive_fault 1 ARGS stage --can sim --motion profile3 --seconds 3 --sim-fault fault=2@1.0
+            STDERR "FAULT: node 2 \\(y axis\\): drive fault, EMCY 0x2310 \\(.*\\); all axes stopped")
+ts_cli_test(stage_link_loss 1 ARGS stage --can sim --motion profile2 --seconds 3 --sim-fault silent=1@1
+            STDERR "FAULT: node 1 \\(x axis\\): (no TPDO1 for 10 SYNC cycles|heartbeat lost)")
+ts_cli_test(stage_node_never_answers 1 ARGS stage --can sim --motion profile1 --sim-fault silent=3
+            STDERR "node 3 \\(z axis\\) sent no boot-up within 1000 ms")
+ts_cli_test(stage_no_csp 0 ARGS stage --can sim --motion free-form --seconds 1 --sim-fault no-csp=2
+            STDERR "node 2: cyclic synchronous position refused.*falling back to profile position")
+ts_cli_test(stage_unknown_interface 1 ARGS stage --can nosuchcan0 --motion profile1 STDERR "nosuchcan0")
+ts_cli_test(stage_in_hand 2 ARGS stage --motion in-hand STDERR "translations only")
+ts_cli_test(stage_bad_nodes 2 ARGS stage --motion profile1 --nodes 1,2 STDERR "three node ids")
+ts_cli_test(stage_no_motion 2 ARGS stage STDERR "--motion is required")

@@ -285,16 +285,20 @@ Status CanopenStage::configure_node(int axis) {
     std::uint32_t entries[2];
   };
   const PdoPlan plans[2] = {
-      {co::rpdo_communication(1), co::rpdo_mapping(1), co::rpdo(1, ax.node),
+      {co::rpdo_communication(1),
+       co::rpdo_mapping(1),
+       co::rpdo(1, ax.node),
        {co::mapping_entry(co::kControlword, 0, 16), co::mapping_entry(co::kTargetPosition, 0, 32)}},
-      {co::tpdo_communication(1), co::tpdo_mapping(1), co::tpdo(1, ax.node),
+      {co::tpdo_communication(1),
+       co::tpdo_mapping(1),
+       co::tpdo(1, ax.node),
        {co::mapping_entry(co::kStatusword, 0, 16), co::mapping_entry(co::kPositionActual, 0, 32)}}};
   for (const PdoPlan& p : plans) {
     const std::pair<std::uint16_t, std::uint8_t> steps_object[] = {
-        {p.communication, 1}, {p.mapping, 0}, {p.mapping, 1}, {p.mapping, 2}, {p.mapping, 0}, {p.communication, 2},
-        {p.communication, 1}};
-    const std::uint32_t steps_value[] = {co::kPdoInvalid | p.cob, 0, p.entries[0], p.entries[1], 2,
-                                         co::kTransmitEverySync, p.cob};
+        {p.communication, 1}, {p.mapping, 0},       {p.mapping, 1},      {p.mapping, 2},
+        {p.mapping, 0},       {p.communication, 2}, {p.communication, 1}};
+    const std::uint32_t steps_value[] = {co::kPdoInvalid | p.cob, 0,    p.entries[0], p.entries[1], 2,
+                                         co::kTransmitEverySync,  p.cob};
     const int steps_bytes[] = {4, 1, 4, 4, 1, 1, 4};
     for (int i = 0; i < 7; ++i) {
       if (const Status w = write(steps_object[i].first, steps_object[i].second, steps_value[i], steps_bytes[i]); !w) {
@@ -416,8 +420,8 @@ Status CanopenStage::activate() {
   cycles_ = 0;
   sample_time_ns_ = now;
   lifecycle_.commit(LifecycleState::active);
-  log("stage: drives enabled at home (" + std::to_string(axes_[0].home_counts) + ", " +
-      std::to_string(axes_[1].home_counts) + ", " + std::to_string(axes_[2].home_counts) + ") counts; NMT start");
+  log("drives enabled at home (" + std::to_string(axes_[0].home_counts) + ", " + std::to_string(axes_[1].home_counts) +
+      ", " + std::to_string(axes_[2].home_counts) + ") counts; NMT start");
   return Status::ok();
 }
 
@@ -483,8 +487,8 @@ Status CanopenStage::check_health() noexcept {
                   static_cast<double>(config_.heartbeat_timeout_ns) * 1e-6);
     }
     if (confirmed_operational_[static_cast<std::size_t>(a)] && ax.nmt != co::NmtState::operational) {
-      return trip(a, stage_fault::kCommunication, "node %d (%c axis): left NMT operational (now %s)", ax.node,
-                  'x' + a, co::to_string(ax.nmt).c_str());
+      return trip(a, stage_fault::kCommunication, "node %d (%c axis): left NMT operational (now %s)", ax.node, 'x' + a,
+                  co::to_string(ax.nmt).c_str());
     }
     if (missed_[static_cast<std::size_t>(a)] >= config_.max_missed_tpdos) {
       return trip(a, stage_fault::kCommunication, "node %d (%c axis): no TPDO1 for %d SYNC cycles", ax.node, 'x' + a,

@@ -188,16 +188,17 @@ struct Drive {
     error_register |= 0x01;
     target_od = target_actuated = actual();  // amplifier off: the axis stays where it is
     setpoint_ack = false;
-    send(io::make_can_frame(co::kEmcyBase + static_cast<canid_t>(node),
-                            {static_cast<std::uint8_t>(code), static_cast<std::uint8_t>(code >> 8), error_register, 0,
-                             0, 0, 0, 0}));
+    send(io::make_can_frame(
+        co::kEmcyBase + static_cast<canid_t>(node),
+        {static_cast<std::uint8_t>(code), static_cast<std::uint8_t>(code >> 8), error_register, 0, 0, 0, 0, 0}));
   }
 
   void apply_controlword(std::uint16_t cw) {
     if (cw != controlword || controlwords.empty()) {
       controlwords.push_back(cw);
     }
-    const bool reset_edge = (cw & co::controlword::kFaultReset) != 0 && (controlword & co::controlword::kFaultReset) == 0;
+    const bool reset_edge =
+        (cw & co::controlword::kFaultReset) != 0 && (controlword & co::controlword::kFaultReset) == 0;
     const bool setpoint_edge =
         (cw & co::controlword::kNewSetpoint) != 0 && (controlword & co::controlword::kNewSetpoint) == 0;
     controlword = cw;
@@ -818,8 +819,7 @@ struct SimulatedDrives::Impl {
   }
 };
 
-SimulatedDrives::SimulatedDrives(io::CanSocket bus, std::vector<int> nodes, std::uint64_t seed,
-                                 SimDriveOptions options)
+SimulatedDrives::SimulatedDrives(io::CanSocket bus, std::vector<int> nodes, std::uint64_t seed, SimDriveOptions options)
     : nodes_(std::move(nodes)), impl_(std::make_unique<Impl>()) {
   if (nodes_.empty()) {
     throw std::invalid_argument("simulated drives: no node ids");

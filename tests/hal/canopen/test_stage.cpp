@@ -5,6 +5,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <cstring>
 #include <memory>
 #include <string>
 #include <thread>
@@ -70,9 +71,8 @@ TEST_CASE("Bring-up: NMT, SDO configuration, PDO mapping and the CiA 402 enable 
   b.bring_up();
   CHECK(b.stage->state() == hal::LifecycleState::active);
   for (const int node : {1, 2, 3}) {
-    CHECK(eventually([&] {
-      return b.drives->snapshot(node).nmt_state == static_cast<std::uint8_t>(co::NmtState::operational);
-    }));
+    CHECK(eventually(
+        [&] { return b.drives->snapshot(node).nmt_state == static_cast<std::uint8_t>(co::NmtState::operational); }));
     const auto snap = b.drives->snapshot(node);
     CHECK(snap.mode == static_cast<std::int8_t>(co::Mode::cyclic_synchronous_position));
     CHECK(snap.heartbeat_ms == 100);
@@ -143,9 +143,8 @@ TEST_CASE("A drive fault mid-run stops all axes and is reported", "[hal][canopen
   CHECK((b.stage->axes()[1].faults & hal::stage_fault::kDriveFault) != 0);
   // The other axes received quick stop: switch on disabled, amplifiers off.
   for (const int node : {1, 3}) {
-    CHECK(eventually([&] {
-      return co::drive_state(b.drives->snapshot(node).statusword) == co::DriveState::switch_on_disabled;
-    }));
+    CHECK(eventually(
+        [&] { return co::drive_state(b.drives->snapshot(node).statusword) == co::DriveState::switch_on_disabled; }));
   }
   CHECK(co::drive_state(b.drives->snapshot(2).statusword) == co::DriveState::fault);
   // Every later cycle keeps saying so; reads report it too.
@@ -244,4 +243,64 @@ TEST_CASE("Without cyclic synchronous position the master falls back to profile 
   hal::StageState st;
   REQUIRE(b.stage->read(st).is_ok());
   CHECK(st.position_m.y() == Approx(0.001).margin(quantum_m(*b.stage)));
+}
+
+TEST_CASE("The candump log of a run shows the bring-up, SYNC and the profile's targets", "[hal][canopen][stage]") {
+  const std::string path = "ts_test_stage.log";
+  std::uint64_t cycles = 0;
+  std::array<std::int32_t, 3> home{};
+  {
+    io::CandumpWriter writer(path);
+    Bench b;
+    b.master.set_log(&writer);
+    b.bring_up();
+    const hal::TissueMotion motion({hal::MotionKind::profile1, hal::Axis::x, 1});
+    for (int k = 0; k <= 300; ++k) {
+      REQUIRE(b.stage->command_position(motion.pose(k * 0.01).translation()).is_ok());
+    }
+    cycles = b.stage->cycles();
+    for (std::size_t a = 0; a < 3; ++a) {
+      home[a] = b.stage->axes()[a].home_counts;
+    }
+    b.stage->finalize();
+    b.master.set_log(nullptr);
+  }
+  const auto records = io::read_candump(path);
+  std::array<std::vector<std::uint16_t>, 3> controlwords;
+  std::array<bool, 3> started{};
+  std::uint64_t syncs = 0;
+  std::vector<double> x_targets_mm;
+  for (const auto& r : records) {
+    const can_frame& f = r.frame;
+    CHECK(r.iface == "sim");
+    const int id = static_cast<int>(f.can_id & CAN_SFF_MASK);
+    if (id >= 0x601 && id <= 0x603 && f.data[0] == 0x2B && f.data[1] == 0x40 && f.data[2] == 0x60) {
+      controlwords[static_cast<std::size_t>(id - 0x601)].push_back(
+          static_cast<std::uint16_t>(f.data[4] | f.data[5] << 8));
+    } else if (id == 0x000 && f.data[0] == 0x01) {
+      const int node = f.data[1];
+      REQUIRE((node >= 1 && node <= 3));
+      CHECK(controlwords[static_cast<std::size_t>(node - 1)].size() == 3);  // enabled before NMT start
+      started[static_cast<std::size_t>(node - 1)] = true;
+    } else if (id == 0x080 && f.can_dlc == 0) {
+      ++syncs;
+    } else if (id == 0x201 && f.data[0] == 0x0F) {
+      std::int32_t t = 0;
+      std::memcpy(&t, f.data + 2, 4);
+      x_targets_mm.push_back((t - home[0]) * 1e-3);  // 1000 counts/mm
+    }
+  }
+  for (std::size_t a = 0; a < 3; ++a) {
+    CHECK(started[a]);
+    REQUIRE(controlwords[a].size() >= 3);
+    CHECK(std::vector<std::uint16_t>(controlwords[a].begin(), controlwords[a].begin() + 3) ==
+          std::vector<std::uint16_t>{0x06, 0x07, 0x0F});
+    CHECK(controlwords[a].back() == 0x06);  // bring-down: shutdown, amplifiers off
+  }
+  CHECK(syncs == cycles);
+  REQUIRE(x_targets_mm.size() == 301);
+  for (std::size_t k = 0; k < x_targets_mm.size(); ++k) {
+    const double expected = 1.5 * std::sin(2.0 * M_PI * static_cast<double>(k) * 0.01 / 3.0);
+    CHECK(x_targets_mm[k] == Approx(expected).margin(0.0005 + 1e-9));
+  }
 }

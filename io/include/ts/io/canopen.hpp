@@ -92,9 +92,8 @@ struct SdoResponse {
 inline constexpr std::uint32_t kAbortTimeout = 0x05040000, kAbortToggle = 0x05030000, kAbortNoObject = 0x06020000,
                                kAbortGeneral = 0x08000000, kAbortReadOnly = 0x06010002, kAbortWriteOnly = 0x06010001,
                                kAbortNoSubindex = 0x06090011, kAbortValueRange = 0x06090030,
-                               kAbortNotMappable = 0x06040041, kAbortPdoLength = 0x06040042,
-                               kAbortLength = 0x06070010, kAbortDeviceState = 0x08000022,
-                               kAbortUnknownCommand = 0x05040001;
+                               kAbortNotMappable = 0x06040041, kAbortPdoLength = 0x06040042, kAbortLength = 0x06070010,
+                               kAbortDeviceState = 0x08000022, kAbortUnknownCommand = 0x05040001;
 
 // --- Communication objects (CiA 301) and PDOs --------------------------------------------------------
 inline constexpr std::uint16_t kDeviceType = 0x1000, kErrorRegister = 0x1001, kDeviceName = 0x1008,
