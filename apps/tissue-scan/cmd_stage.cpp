@@ -4,6 +4,7 @@
 // drives on a local bus; --can IFACE a SocketCAN interface (can0, vcan0).
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <csignal>
@@ -213,6 +214,8 @@ int run(const Options& o) {
   std::string fault;
   std::uint64_t overruns = 0, cycle_errors = 0;
   Vec3 previous = Vec3::Zero();
+  std::vector<double> reply_us;
+  reply_us.reserve(static_cast<std::size_t>(cycles) + 1);
   const bool tty = isatty(STDERR_FILENO) != 0;
   const std::int64_t t_start = clock.now_ns();
   std::int64_t next = t_start;
@@ -228,9 +231,13 @@ int run(const Options& o) {
     if (!s.is_ok()) {
       ++cycle_errors;
     }
+    if (stage.last_reply_ns() >= 0) {
+      reply_us.push_back(static_cast<double>(stage.last_reply_ns()) * 1e-3);
+    }
     hal::StageState st;
-    if (stage.read(st).is_ok() && k > 0) {
-      // CSP: the sample at SYNC k is the position reached for the target of SYNC k-1.
+    if (stage.read(st).is_ok() && k > 0 && stage.last_reply_ns() >= 0) {
+      // CSP: the sample at SYNC k is the position reached for the target of SYNC k-1 (a cycle
+      // whose TPDOs came late is not a sample).
       for (int a = 0; a < 3; ++a) {
         auto& e = err[static_cast<std::size_t>(a)];
         const double d = st.position_m[a] - previous[a];
@@ -246,10 +253,14 @@ int run(const Options& o) {
       std::fprintf(stderr, "\rstage: %5.1f / %.1f s  position (%+.3f, %+.3f, %+.3f) mm", t, o.seconds,
                    st.position_m.x() * 1e3, st.position_m.y() * 1e3, st.position_m.z() * 1e3);
     }
+    // Next slot on the fixed grid; slots already past are skipped (counted), never caught up with
+    // a burst, and the profile time stays the wall time of the slot.
     next += period;
-    if (clock.now_ns() > next) {
-      ++overruns;
-      next = clock.now_ns();  // skip, never catch up with a burst of cycles
+    if (const std::int64_t late = clock.now_ns() - next; late > 0) {
+      const std::int64_t skipped = late / period + 1;
+      overruns += static_cast<std::uint64_t>(skipped);
+      k += skipped;
+      next += skipped * period;
     }
     clock.sleep_until_ns(next);
   }
@@ -266,9 +277,14 @@ int run(const Options& o) {
 
   // Report.
   const double quantum_mm = 1.0 / o.counts_per_mm;
-  std::fprintf(stderr, "\nstage: %s, %lld SYNC cycles in %.2f s (%.1f Hz measured, %llu overruns)\n",
-               motion.describe().c_str(), static_cast<long long>(k), elapsed_s,
-               elapsed_s > 0 ? static_cast<double>(k) / elapsed_s : 0.0, static_cast<unsigned long long>(overruns));
+  std::sort(reply_us.begin(), reply_us.end());
+  auto percentile = [&](double q) {
+    return reply_us.empty() ? 0.0 : reply_us[static_cast<std::size_t>(q * static_cast<double>(reply_us.size() - 1))];
+  };
+  const auto sent = static_cast<long long>(stage.cycles());
+  std::fprintf(stderr, "\nstage: %s, %lld SYNC cycles in %.2f s (%.1f Hz measured, %llu slots skipped)\n",
+               motion.describe().c_str(), sent, elapsed_s, elapsed_s > 0 ? static_cast<double>(sent) / elapsed_s : 0.0,
+               static_cast<unsigned long long>(overruns));
   std::fprintf(stderr,
                "  axis  node  mode                          commanded p-p   RMS error    max error   late TPDOs\n");
   nlohmann::json axes = nlohmann::json::array();
@@ -289,6 +305,8 @@ int run(const Options& o) {
                     {"late_tpdos", ax.late_tpdos},
                     {"faults", ax.faults}});
   }
+  std::fprintf(stderr, "  SYNC to last TPDO1: median %.0f us, p99 %.0f us, max %.0f us\n", percentile(0.5),
+               percentile(0.99), percentile(1.0));
   std::fprintf(stderr, "  position quantum %.4f mm (%g counts/mm)%s%s\n", quantum_mm, o.counts_per_mm,
                o.log.empty() ? "" : "; CAN log: ", o.log.c_str());
   if (!fault.empty()) {
@@ -297,20 +315,22 @@ int run(const Options& o) {
     std::fprintf(stderr, "stage: interrupted; drives brought down\n");
   }
   if (o.json) {
-    io::emit_json_object({{"motion", hal::to_string(spec.kind)},
-                          {"axis", o.axis},
-                          {"seconds", o.seconds},
-                          {"can", o.can},
-                          {"rate_hz", o.rate},
-                          {"cycles", k},
-                          {"elapsed_s", elapsed_s},
-                          {"overruns", overruns},
-                          {"cycle_errors", cycle_errors},
-                          {"quantum_mm", quantum_mm},
-                          {"axes", axes},
-                          {"fault", fault.empty() ? nlohmann::json(nullptr) : nlohmann::json(fault)},
-                          {"interrupted", interrupted},
-                          {"log", o.log.empty() ? nlohmann::json(nullptr) : nlohmann::json(o.log)}});
+    io::emit_json_object(
+        {{"motion", hal::to_string(spec.kind)},
+         {"axis", o.axis},
+         {"seconds", o.seconds},
+         {"can", o.can},
+         {"rate_hz", o.rate},
+         {"cycles", stage.cycles()},
+         {"elapsed_s", elapsed_s},
+         {"overruns", overruns},
+         {"cycle_errors", cycle_errors},
+         {"quantum_mm", quantum_mm},
+         {"reply_us", {{"median", percentile(0.5)}, {"p99", percentile(0.99)}, {"max", percentile(1.0)}}},
+         {"axes", axes},
+         {"fault", fault.empty() ? nlohmann::json(nullptr) : nlohmann::json(fault)},
+         {"interrupted", interrupted},
+         {"log", o.log.empty() ? nlohmann::json(nullptr) : nlohmann::json(o.log)}});
   }
   if (!fault.empty()) {
     return kExitFailure;

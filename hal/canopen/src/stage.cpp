@@ -540,7 +540,8 @@ Status CanopenStage::command_position(const Vec3& position_m) noexcept {
   }
   ++cycles_;
   // Collect this SYNC's TPDOs within the reply budget.
-  const std::int64_t deadline = monotonic_ns() + static_cast<std::int64_t>(0.4e9 / config_.rate_hz);
+  const std::int64_t sync_sent = monotonic_ns();
+  const std::int64_t deadline = sync_sent + static_cast<std::int64_t>(0.4e9 / config_.rate_hz);
   while (std::count(tpdo_this_cycle_.begin(), tpdo_this_cycle_.end(), true) < 3) {
     const std::int64_t left = deadline - monotonic_ns();
     if (left <= 0) {
@@ -555,6 +556,8 @@ Status CanopenStage::command_position(const Vec3& position_m) noexcept {
       on_frame(f);
     }
   }
+  last_reply_ns_ =
+      std::count(tpdo_this_cycle_.begin(), tpdo_this_cycle_.end(), true) == 3 ? monotonic_ns() - sync_sent : -1;
   const double dt = 1.0 / config_.rate_hz;
   for (std::size_t a = 0; a < 3; ++a) {
     auto& ax = axes_[a];

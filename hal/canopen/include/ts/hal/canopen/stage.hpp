@@ -89,6 +89,9 @@ class CanopenStage final : public MotionStage {
   /// The full text of the first fault or failure (Status reasons are truncated); empty if none.
   [[nodiscard]] const std::string& fault_text() const noexcept { return fault_text_; }
   [[nodiscard]] std::uint64_t cycles() const noexcept { return cycles_; }
+  /// Time from sending the last cycle's SYNC to the arrival of its last TPDO1 (ns; -1 when one
+  /// was missing).
+  [[nodiscard]] std::int64_t last_reply_ns() const noexcept { return last_reply_ns_; }
   [[nodiscard]] const StageConfig& config() const noexcept { return config_; }
   /// Counts per metre.
   [[nodiscard]] double scale() const noexcept { return config_.counts_per_mm * 1000.0; }
@@ -124,6 +127,7 @@ class CanopenStage final : public MotionStage {
   std::array<double, 3> velocity_mps_{};
   std::array<bool, 3> confirmed_operational_{};  ///< an operational heartbeat or a TPDO seen since NMT start
   std::int64_t sample_time_ns_ = 0;
+  std::int64_t last_reply_ns_ = -1;
 };
 
 }  // namespace ts::hal::canopen
