@@ -48,5 +48,6 @@ Subcommand board_emulator_subcommand();
 Subcommand disparity_subcommand();
 Subcommand cloud_subcommand();
 Subcommand stage_subcommand();
+Subcommand sim_subcommand();
 
 }  // namespace ts::app

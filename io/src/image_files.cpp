@@ -8,6 +8,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
+#include <stdexcept>
 #include <vector>
 
 #include "ts/io/errors.hpp"
@@ -42,6 +43,25 @@ cv::Mat load_bgr(const std::string& path) { return load(path, cv::IMREAD_COLOR);
 
 ImageView<const std::uint8_t> view_of(const cv::Mat& gray) {
   return {gray.ptr<std::uint8_t>(0), gray.cols, gray.rows, static_cast<std::ptrdiff_t>(gray.step)};
+}
+
+ImageView<const float> float_view_of(const cv::Mat& map) {
+  if (map.type() != CV_32FC1) {
+    throw std::invalid_argument("float_view_of: the map must be CV_32FC1");
+  }
+  return {map.ptr<float>(), map.cols, map.rows, static_cast<std::ptrdiff_t>(map.step)};
+}
+
+void write_image(const std::string& path, const cv::Mat& image) {
+  bool ok = false;
+  try {
+    ok = cv::imwrite(path, image);
+  } catch (const cv::Exception& e) {
+    throw InputError("cannot write image '" + path + "': " + e.what());
+  }
+  if (!ok) {
+    throw InputError("cannot write image '" + path + "' (does the directory exist and is it writable?)");
+  }
 }
 
 void write_pfm(const std::string& path, ImageView<const float> map) {

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <memory>
 #include <string>
 #include <thread>
@@ -246,7 +247,7 @@ TEST_CASE("Without cyclic synchronous position the master falls back to profile 
 }
 
 TEST_CASE("The candump log of a run shows the bring-up, SYNC and the profile's targets", "[hal][canopen][stage]") {
-  const std::string path = "ts_test_stage.log";
+  const std::string path = (std::filesystem::temp_directory_path() / "ts_test_stage.log").string();
   std::uint64_t cycles = 0;
   std::array<std::int32_t, 3> home{};
   {

@@ -18,6 +18,12 @@ namespace ts::io {
 
 /// A read-only view of a continuous or strided 8-bit single-channel cv::Mat.
 [[nodiscard]] ImageView<const std::uint8_t> view_of(const cv::Mat& gray);
+/// A read-only view of a CV_32F single-channel cv::Mat (throws std::invalid_argument otherwise).
+[[nodiscard]] ImageView<const float> float_view_of(const cv::Mat& map);
+
+/// Writes an image (PNG, JPEG, ... by extension) with OpenCV. Throws InputError naming the file when
+/// it cannot be written.
+void write_image(const std::string& path, const cv::Mat& image);
 
 /// Writes a float32 PFM in the Middlebury convention: header exactly "Pf\nW H\n-1.0\n", then
 /// little-endian floats, rows bottom to top, +inf where the map is negative (no estimate),

@@ -1,0 +1,501 @@
+#include "ts/hal/mock/stereo_renderer.hpp"
+
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <random>
+
+namespace ts::hal::mock {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+
+constexpr float kNear = 0.005f;  // triangles closer than 5 mm are not drawn
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+std::uint64_t mix(std::uint64_t x) {
+  x ^= x >> 30;
+  x *= 0xbf58476d1ce4e5b9ULL;
+  x ^= x >> 27;
+  x *= 0x94d049bb133111ebULL;
+  x ^= x >> 31;
+  return x;
+}
+
+using Mesh = StereoRenderer::Mesh;
+using Vertex = StereoRenderer::Vertex;
+
+void add_quad(Mesh& m, std::uint32_t a, std::uint32_t b, std::uint32_t c, std::uint32_t d) {
+  m.indices.insert(m.indices.end(), {a, b, c, a, c, d});
+}
+
+Mesh grid_mesh(Label label, double x0, double x1, double y0, double y1, int nx, int ny,
+               const std::function<Vertex(double, double)>& make) {
+  Mesh m;
+  m.label = label;
+  for (int j = 0; j < ny; ++j) {
+    for (int i = 0; i < nx; ++i) {
+      const double x = x0 + (x1 - x0) * i / (nx - 1), y = y0 + (y1 - y0) * j / (ny - 1);
+      m.vertices.push_back(make(x, y));
+    }
+  }
+  for (int j = 0; j + 1 < ny; ++j) {
+    for (int i = 0; i + 1 < nx; ++i) {
+      const auto a = static_cast<std::uint32_t>(j * nx + i);
+      add_quad(m, a, a + 1, a + 1 + static_cast<std::uint32_t>(nx), a + static_cast<std::uint32_t>(nx));
+    }
+  }
+  return m;
+}
+
+Vertex vertex(const Vec3& p, const Vec3& n, double u = 0.0, double v = 0.0) {
+  return {p.cast<float>(), n.cast<float>(), static_cast<float>(u), static_cast<float>(v)};
+}
+
+/// A box face list without the top (z = z1) face: the plate covers it.
+Mesh box_mesh(double x0, double x1, double y0, double y1, double z0, double z1) {
+  Mesh m;
+  m.label = Label::probe;
+  auto face = [&](const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d, const Vec3& n) {
+    const auto base = static_cast<std::uint32_t>(m.vertices.size());
+    for (const Vec3& p : {a, b, c, d}) {
+      m.vertices.push_back(vertex(p, n));
+    }
+    add_quad(m, base, base + 1, base + 2, base + 3);
+  };
+  face({x0, y0, z0}, {x1, y0, z0}, {x1, y1, z0}, {x0, y1, z0}, -Vec3::UnitZ());
+  face({x0, y0, z0}, {x1, y0, z0}, {x1, y0, z1}, {x0, y0, z1}, -Vec3::UnitY());
+  face({x0, y1, z0}, {x1, y1, z0}, {x1, y1, z1}, {x0, y1, z1}, Vec3::UnitY());
+  face({x0, y0, z0}, {x0, y1, z0}, {x0, y1, z1}, {x0, y0, z1}, -Vec3::UnitX());
+  face({x1, y0, z0}, {x1, y1, z0}, {x1, y1, z1}, {x1, y0, z1}, Vec3::UnitX());
+  return m;
+}
+
+/// An open cylinder in rings every 5 mm, so the part behind the near plane can be dropped alone.
+Mesh cylinder_mesh(const Vec3& origin, const Vec3& dir, double radius, double length, int segments) {
+  Mesh m;
+  m.label = Label::shaft;
+  const Vec3 a = dir.normalized();
+  const Vec3 u = a.unitOrthogonal(), w = a.cross(u);
+  const int rings = std::max(2, static_cast<int>(std::ceil(length / 0.005)) + 1);
+  for (int r = 0; r < rings; ++r) {
+    const double s = length * r / (rings - 1);
+    for (int k = 0; k <= segments; ++k) {
+      const double phi = 2.0 * kPi * k / segments;
+      const Vec3 n = std::cos(phi) * u + std::sin(phi) * w;
+      m.vertices.push_back(vertex(origin + radius * n + s * a, n));
+    }
+  }
+  const auto per_ring = static_cast<std::uint32_t>(segments + 1);
+  for (int r = 0; r + 1 < rings; ++r) {
+    for (int k = 0; k < segments; ++k) {
+      const auto b = static_cast<std::uint32_t>(r) * per_ring + static_cast<std::uint32_t>(k);
+      add_quad(m, b, b + 1, b + 1 + per_ring, b + per_ring);
+    }
+  }
+  return m;
+}
+
+/// Bilinear sample of an 8-bit BGR image at (x, y) pixels, clamped to the border.
+inline void sample_bgr(const cv::Mat& img, float x, float y, float out[3]) {
+  x = std::clamp(x, 0.0f, static_cast<float>(img.cols - 1) - 1e-3f);
+  y = std::clamp(y, 0.0f, static_cast<float>(img.rows - 1) - 1e-3f);
+  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+  const float fx = x - static_cast<float>(x0), fy = y - static_cast<float>(y0);
+  const std::uint8_t* r0 = img.ptr<std::uint8_t>(y0) + 3 * x0;
+  const std::uint8_t* r1 = img.ptr<std::uint8_t>(y0 + 1) + 3 * x0;
+  for (int c = 0; c < 3; ++c) {
+    const float top = static_cast<float>(r0[c]) + fx * static_cast<float>(r0[3 + c] - r0[c]);
+    const float bottom = static_cast<float>(r1[c]) + fx * static_cast<float>(r1[3 + c] - r1[c]);
+    out[c] = top + fy * (bottom - top);
+  }
+}
+
+/// x^n for an integer n >= 0 by repeated squaring (std::pow costs more than the rest of a pixel).
+inline float ipow(float x, int n) {
+  float r = 1.0f;
+  while (n > 0) {
+    if ((n & 1) != 0) {
+      r *= x;
+    }
+    x *= x;
+    n >>= 1;
+  }
+  return r;
+}
+
+}  // namespace
+
+StereoRenderer::StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, const ProbeModel& probe,
+                               RenderOptions options, std::uint64_t seed)
+    : rig_(rig), phantom_(phantom), probe_(probe), options_(options), seed_(seed) {
+  const auto& sh = phantom_.shape();
+  const int nx = static_cast<int>(std::lround(sh.width_m / 0.001)) + 1;
+  const int ny = static_cast<int>(std::lround(sh.depth_m / 0.001)) + 1;
+  tissue_ = grid_mesh(Label::tissue, -0.5 * sh.width_m, 0.5 * sh.width_m, -0.5 * sh.depth_m, 0.5 * sh.depth_m, nx, ny,
+                      [&](double x, double y) {
+                        return vertex(phantom_.point(x, y), phantom_.normal(x, y), x / sh.width_m + 0.5,
+                                      y / sh.depth_m + 0.5);
+                      });
+  platform_ = grid_mesh(Label::platform, -0.12, 0.12, -0.10, 0.10, 9, 9,
+                        [](double x, double y) { return vertex(Vec3(x, y, -0.002), Vec3::UnitZ(), x, y); });
+  const auto pl = probe_.marker.plate();
+  plate_ = grid_mesh(Label::marker, pl[0], pl[1], pl[2], pl[3], 4, 2,
+                     [](double x, double y) { return vertex(Vec3(x, y, 0.0), Vec3::UnitZ(), x, y); });
+  body_ = box_mesh(pl[0], pl[1], pl[2], pl[3], -probe_.body_height_m, 0.0);
+  shaft_ =
+      cylinder_mesh(probe_.shaft_origin_M, probe_.shaft_direction_M, probe_.shaft_radius_m, probe_.shaft_length_m, 24);
+
+  // The platform's cloth: seeded value noise, smoothed, dark green-grey (tiles every 50 mm).
+  std::mt19937_64 rng(seed ^ 0x5eedc10d);
+  cv::Mat cloth(256, 256, CV_8UC1);
+  for (int y = 0; y < cloth.rows; ++y) {
+    for (int x = 0; x < cloth.cols; ++x) {
+      cloth.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(rng() % 256);
+    }
+  }
+  cv::GaussianBlur(cloth, cloth, cv::Size(0, 0), 1.5, 1.5, cv::BORDER_REFLECT);
+  cv::normalize(cloth, cloth, 0, 255, cv::NORM_MINMAX);
+  std::vector<cv::Mat> ch = {cloth * 0.25 + 20, cloth * 0.35 + 28, cloth * 0.30 + 24};
+  cv::merge(ch, platform_texture_);
+
+  // Vignetting: smooth radial gain, 1 at the centre, 1 - vignetting at the corners.
+  vignette_.create(rig_.height_px, rig_.width_px, CV_32F);
+  const double rmax2 = 0.25 * (static_cast<double>(rig_.width_px) * rig_.width_px +
+                               static_cast<double>(rig_.height_px) * rig_.height_px);
+  for (int y = 0; y < rig_.height_px; ++y) {
+    for (int x = 0; x < rig_.width_px; ++x) {
+      const double dx = x - rig_.camera.cx, dy = y - rig_.camera.cy;
+      const double r2 = std::min(1.0, (dx * dx + dy * dy) / rmax2);
+      vignette_.at<float>(y, x) = static_cast<float>(1.0 - options_.vignetting * r2 * (2.0 - r2));
+    }
+  }
+
+  // Sensor noise table: N(0, sigma) rounded to grey levels.
+  noise_table_.resize(std::size_t{1} << 21);
+  std::mt19937_64 nrng(mix(seed) ^ 0xA11CE);
+  std::normal_distribution<double> normal(0.0, options_.noise_sigma);
+  for (auto& v : noise_table_) {
+    v = static_cast<std::int8_t>(std::clamp(std::lround(normal(nrng)), -100L, 100L));
+  }
+  for (GBuffer* g : {&g_left_, &g_right_}) {
+    for (cv::Mat* m : {&g->z, &g->nx, &g->ny, &g->nz, &g->u, &g->v}) {
+      m->create(rig_.height_px, rig_.width_px, CV_32F);
+    }
+    g->label.create(rig_.height_px, rig_.width_px, CV_8U);
+  }
+}
+
+void StereoRenderer::rasterise(const Mesh& mesh, const Pose& C_T_mesh, double view_x, GBuffer& g) const {
+  const Eigen::Matrix3f R = C_T_mesh.linear().cast<float>();
+  const Eigen::Vector3f t = (C_T_mesh.translation() - Vec3(view_x, 0.0, 0.0)).cast<float>();
+  const float f = rig_.camera.f_px, cx = rig_.camera.cx, cy = rig_.camera.cy;
+  const int W = rig_.width_px, H = rig_.height_px;
+  struct Projected {
+    float x, y, iz;  // screen position, 1/z
+    Eigen::Vector3f n;
+    float u, v;
+  };
+  std::vector<Projected> pv(mesh.vertices.size());
+  for (std::size_t i = 0; i < mesh.vertices.size(); ++i) {
+    const Vertex& vx = mesh.vertices[i];
+    const Eigen::Vector3f p = R * vx.p + t;
+    Projected& q = pv[i];
+    q.iz = p.z() > kNear ? 1.0f / p.z() : -1.0f;
+    q.x = f * p.x() * q.iz + cx;
+    q.y = f * p.y() * q.iz + cy;
+    q.n = R * vx.n;
+    q.u = vx.u;
+    q.v = vx.v;
+  }
+  const auto label = static_cast<std::uint8_t>(mesh.label);
+  for (std::size_t k = 0; k + 2 < mesh.indices.size(); k += 3) {
+    const Projected& a = pv[mesh.indices[k]];
+    const Projected& b = pv[mesh.indices[k + 1]];
+    const Projected& c = pv[mesh.indices[k + 2]];
+    if (a.iz <= 0.0f || b.iz <= 0.0f || c.iz <= 0.0f) {
+      continue;
+    }
+    const float area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
+    if (std::abs(area) < 1e-12f) {
+      continue;
+    }
+    const int x0 = std::max(0, static_cast<int>(std::ceil(std::min({a.x, b.x, c.x}))));
+    const int x1 = std::min(W - 1, static_cast<int>(std::floor(std::max({a.x, b.x, c.x}))));
+    const int y0 = std::max(0, static_cast<int>(std::ceil(std::min({a.y, b.y, c.y}))));
+    const int y1 = std::min(H - 1, static_cast<int>(std::floor(std::max({a.y, b.y, c.y}))));
+    if (x0 > x1 || y0 > y1) {
+      continue;
+    }
+    const float inv_area = 1.0f / area;
+    // Barycentric weights as affine functions of (x, y): w_i = A_i x + B_i y + C_i.
+    const float A0 = (b.y - c.y) * inv_area, B0 = (c.x - b.x) * inv_area;
+    const float C0 = (b.x * c.y - c.x * b.y) * inv_area;
+    const float A1 = (c.y - a.y) * inv_area, B1 = (a.x - c.x) * inv_area;
+    const float C1 = (c.x * a.y - a.x * c.y) * inv_area;
+    // Attributes divided by z, interpolated affinely in screen space.
+    const float az = a.iz, bz = b.iz, cz = c.iz;
+    const float A2 = -A0 - A1, B2 = -B0 - B1, C2 = 1.0f - C0 - C1;
+    for (int y = y0; y <= y1; ++y) {
+      // The span of this row where all three weights are >= 0 (so the cost follows the covered
+      // pixels, not the bounding box of a large triangle).
+      const auto fy = static_cast<float>(y);
+      float lo = static_cast<float>(x0), hi = static_cast<float>(x1);
+      bool empty = false;
+      for (const auto& [A, B, C] :
+           {std::array<float, 3>{A0, B0, C0}, std::array<float, 3>{A1, B1, C1}, std::array<float, 3>{A2, B2, C2}}) {
+        const float rest = B * fy + C;
+        if (A > 0.0f) {
+          lo = std::max(lo, -rest / A);
+        } else if (A < 0.0f) {
+          hi = std::min(hi, -rest / A);
+        } else if (rest < 0.0f) {
+          empty = true;
+        }
+      }
+      if (empty || lo > hi) {
+        continue;
+      }
+      const int xs = std::max(x0, static_cast<int>(std::ceil(lo)) - 1);
+      const int xe = std::min(x1, static_cast<int>(std::floor(hi)) + 1);
+      float* zr = g.z.ptr<float>(y);
+      float* nxr = g.nx.ptr<float>(y);
+      float* nyr = g.ny.ptr<float>(y);
+      float* nzr = g.nz.ptr<float>(y);
+      float* ur = g.u.ptr<float>(y);
+      float* vr = g.v.ptr<float>(y);
+      std::uint8_t* lr = g.label.ptr<std::uint8_t>(y);
+      for (int x = xs; x <= xe; ++x) {
+        const auto fx = static_cast<float>(x);
+        const float w0 = A0 * fx + B0 * fy + C0;
+        const float w1 = A1 * fx + B1 * fy + C1;
+        const float w2 = 1.0f - w0 - w1;
+        if (w0 < 0.0f || w1 < 0.0f || w2 < 0.0f) {
+          continue;
+        }
+        const float iz = w0 * az + w1 * bz + w2 * cz;
+        const float z = 1.0f / iz;
+        if (z >= zr[x]) {
+          continue;
+        }
+        const float p0 = w0 * az * z, p1 = w1 * bz * z, p2 = w2 * cz * z;  // perspective-correct weights
+        zr[x] = z;
+        nxr[x] = p0 * a.n.x() + p1 * b.n.x() + p2 * c.n.x();
+        nyr[x] = p0 * a.n.y() + p1 * b.n.y() + p2 * c.n.y();
+        nzr[x] = p0 * a.n.z() + p1 * b.n.z() + p2 * c.n.z();
+        ur[x] = p0 * a.u + p1 * b.u + p2 * c.u;
+        vr[x] = p0 * a.v + p1 * b.v + p2 * c.v;
+        lr[x] = label;
+      }
+    }
+  }
+}
+
+void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image) const {
+  const float f = rig_.camera.f_px, cx = rig_.camera.cx, cy = rig_.camera.cy;
+  const float inv_f = 1.0f / f;
+  // The light sits on the endoscope tip between the two lenses.
+  const Eigen::Vector3f light(static_cast<float>(0.5 * static_cast<double>(rig_.camera.baseline_m) - view_x), 0.0f,
+                              0.0f);
+  const cv::Mat& tex = phantom_.texture();
+  const auto tw = static_cast<float>(tex.cols - 1), th = static_cast<float>(tex.rows - 1);
+  const KeyDot& kd = probe_.marker;
+  const auto ambient = static_cast<float>(options_.ambient);
+  const int shininess = std::max(1, static_cast<int>(std::lround(options_.shininess)));
+  const auto exposure = static_cast<float>(options_.exposure);
+  constexpr float kRef2 = 0.068f * 0.068f;
+  for (int y = 0; y < rig_.height_px; ++y) {
+    const float* zr = g.z.ptr<float>(y);
+    const float* nxr = g.nx.ptr<float>(y);
+    const float* nyr = g.ny.ptr<float>(y);
+    const float* nzr = g.nz.ptr<float>(y);
+    const float* ur = g.u.ptr<float>(y);
+    const float* vr = g.v.ptr<float>(y);
+    const std::uint8_t* lr = g.label.ptr<std::uint8_t>(y);
+    const float* vg = vignette_.ptr<float>(y);
+    std::uint8_t* out = image.ptr<std::uint8_t>(y);
+    for (int x = 0; x < rig_.width_px; ++x) {
+      const auto lab = static_cast<Label>(lr[x]);
+      if (lab == Label::background) {
+        out[3 * x] = out[3 * x + 1] = out[3 * x + 2] = 6;
+        continue;
+      }
+      const float z = zr[x];
+      const Eigen::Vector3f P((static_cast<float>(x) - cx) * inv_f * z, (static_cast<float>(y) - cy) * inv_f * z, z);
+      Eigen::Vector3f n(nxr[x], nyr[x], nzr[x]);
+      n.normalize();
+      const Eigen::Vector3f V = -P.normalized();
+      if (n.dot(V) < 0.0f) {
+        n = -n;
+      }
+      Eigen::Vector3f L = light - P;
+      const float d2 = L.squaredNorm();
+      L /= std::sqrt(d2);
+      const Eigen::Vector3f Hh = (L + V).normalized();
+      const float diffuse = std::max(0.0f, n.dot(L));
+      const float spec = ipow(std::max(0.0f, n.dot(Hh)), shininess);
+      const float falloff = std::min(1.6f, kRef2 / d2);
+      float albedo[3];
+      float ks = 0.0f;
+      switch (lab) {
+        case Label::tissue:
+          sample_bgr(tex, ur[x] * tw, vr[x] * th, albedo);
+          ks = static_cast<float>(options_.specular);
+          break;
+        case Label::marker: {
+          // Distance to the nearest circle centre, anti-aliased over one pixel footprint.
+          const float u = ur[x], v = vr[x];
+          const auto s = static_cast<float>(kd.spacing_m);
+          float best = 1e9f;
+          const int i0 = std::clamp(static_cast<int>(std::lround(v / s)), 0, KeyDot::kRows - 1);
+          for (int i = std::max(0, i0 - 1); i <= std::min(KeyDot::kRows - 1, i0 + 1); ++i) {
+            const float off = static_cast<float>(i % 2);
+            const int j = std::clamp(static_cast<int>(std::lround((u / s - off) * 0.5f)), 0, KeyDot::kCols - 1);
+            const float dx = u - (2.0f * static_cast<float>(j) + off) * s, dy = v - static_cast<float>(i) * s;
+            best = std::min(best, dx * dx + dy * dy);
+          }
+          const float footprint = z * inv_f;
+          const float cover =
+              std::clamp((static_cast<float>(kd.radius_m) - std::sqrt(best)) / footprint + 0.5f, 0.0f, 1.0f);
+          const float grey = 235.0f - cover * (235.0f - 22.0f);
+          albedo[0] = albedo[1] = albedo[2] = grey;
+          ks = 0.12f;
+          break;
+        }
+        case Label::probe:
+          albedo[0] = 175.0f;
+          albedo[1] = 170.0f;
+          albedo[2] = 160.0f;
+          ks = 0.3f;
+          break;
+        case Label::shaft:
+          albedo[0] = 62.0f;
+          albedo[1] = 60.0f;
+          albedo[2] = 58.0f;
+          ks = 0.9f;
+          break;
+        case Label::platform:
+        default: {
+          const float tu = std::fmod(std::fmod(ur[x], 0.05f) + 0.05f, 0.05f) / 0.05f;
+          const float tv = std::fmod(std::fmod(vr[x], 0.05f) + 0.05f, 0.05f) / 0.05f;
+          sample_bgr(platform_texture_, tu * static_cast<float>(platform_texture_.cols - 1),
+                     tv * static_cast<float>(platform_texture_.rows - 1), albedo);
+          ks = 0.05f;
+          break;
+        }
+      }
+      const float shade_d = ambient + (1.0f - ambient) * diffuse * falloff;
+      const float highlight = 255.0f * ks * spec * falloff;
+      const float gain = vg[x] * exposure;
+      for (int c = 0; c < 3; ++c) {
+        const float value = (albedo[c] * shade_d + highlight) * gain;
+        out[3 * x + c] = static_cast<std::uint8_t>(std::clamp(value + 0.5f, 0.0f, 255.0f));
+      }
+    }
+  }
+}
+
+void StereoRenderer::add_noise(cv::Mat& image, std::uint64_t key) const {
+  const std::size_t mask = noise_table_.size() - 1;
+  std::size_t k = mix(key) & mask;
+  for (int y = 0; y < image.rows; ++y) {
+    std::uint8_t* p = image.ptr<std::uint8_t>(y);
+    const int n = image.cols * 3;
+    for (int i = 0; i < n; ++i) {
+      const int v = p[i] + noise_table_[k];
+      p[i] = static_cast<std::uint8_t>(std::clamp(v, 0, 255));
+      k = (k + 1) & mask;
+    }
+  }
+}
+
+void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, RenderedPair& out) {
+  const auto t0 = Clock::now();
+  const int W = rig_.width_px, H = rig_.height_px;
+  for (cv::Mat* m : {&out.left, &out.right}) {
+    m->create(H, W, CV_8UC3);
+  }
+  const std::array<double, 2> view_x{0.0, static_cast<double>(rig_.camera.baseline_m)};
+  std::array<GBuffer*, 2> gs{&g_left_, &g_right_};
+  for (int v = 0; v < 2; ++v) {
+    GBuffer& g = *gs[static_cast<std::size_t>(v)];
+    g.z.setTo(kInf);
+    g.label.setTo(0);
+    rasterise(tissue_, scene.C_T_T, view_x[static_cast<std::size_t>(v)], g);
+    rasterise(platform_, scene.C_T_T, view_x[static_cast<std::size_t>(v)], g);
+    if (scene.probe_visible) {
+      rasterise(body_, scene.C_T_M, view_x[static_cast<std::size_t>(v)], g);
+      rasterise(plate_, scene.C_T_M, view_x[static_cast<std::size_t>(v)], g);
+      rasterise(shaft_, scene.C_T_M, view_x[static_cast<std::size_t>(v)], g);
+    }
+  }
+  const auto t1 = Clock::now();
+  times_.raster_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+  shade(g_left_, view_x[0], out.left);
+  shade(g_right_, view_x[1], out.right);
+  const auto t2 = Clock::now();
+  times_.shade_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
+
+  // Optics blur, then sensor noise (independent per view and frame).
+  if (options_.blur_sigma_px > 0.0) {
+    for (cv::Mat* m : {&out.left, &out.right}) {
+      cv::GaussianBlur(*m, blur_tmp_, cv::Size(5, 5), options_.blur_sigma_px, options_.blur_sigma_px,
+                       cv::BORDER_REPLICATE);
+      blur_tmp_.copyTo(*m);
+    }
+  }
+  if (options_.noise_sigma > 0.0) {
+    add_noise(out.left, seed_ * 0x9E3779B97F4A7C15ULL + 2 * frame);
+    add_noise(out.right, seed_ * 0x9E3779B97F4A7C15ULL + 2 * frame + 1);
+  }
+
+  // Ground truth.
+  out.depth_left_m.create(H, W, CV_32F);
+  out.depth_right_m.create(H, W, CV_32F);
+  out.disparity_left_px.create(H, W, CV_32F);
+  out.normals_left.create(H, W, CV_32FC3);
+  g_left_.label.copyTo(out.labels_left);
+  g_right_.label.copyTo(out.labels_right);
+  const float fb = rig_.camera.f_px * rig_.camera.baseline_m;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (int y = 0; y < H; ++y) {
+    const float* zl = g_left_.z.ptr<float>(y);
+    const float* zr = g_right_.z.ptr<float>(y);
+    float* dl = out.depth_left_m.ptr<float>(y);
+    float* dr = out.depth_right_m.ptr<float>(y);
+    float* disp = out.disparity_left_px.ptr<float>(y);
+    float* nrm = out.normals_left.ptr<float>(y);
+    const float* nx = g_left_.nx.ptr<float>(y);
+    const float* ny = g_left_.ny.ptr<float>(y);
+    const float* nz = g_left_.nz.ptr<float>(y);
+    for (int x = 0; x < W; ++x) {
+      const bool hit = std::isfinite(zl[x]);
+      dl[x] = hit ? zl[x] : nan;
+      dr[x] = std::isfinite(zr[x]) ? zr[x] : nan;
+      disp[x] = hit ? fb / zl[x] : nan;
+      Eigen::Vector3f n(nx[x], ny[x], nz[x]);
+      if (hit) {
+        n.normalize();
+        const Eigen::Vector3f P((static_cast<float>(x) - rig_.camera.cx) / rig_.camera.f_px,
+                                (static_cast<float>(y) - rig_.camera.cy) / rig_.camera.f_px, 1.0f);
+        if (n.dot(P) > 0.0f) {
+          n = -n;  // towards the camera
+        }
+      } else {
+        n.setConstant(nan);
+      }
+      nrm[3 * x] = n.x();
+      nrm[3 * x + 1] = n.y();
+      nrm[3 * x + 2] = n.z();
+    }
+  }
+  times_.post_ms = ms_since(t2);
+  times_.total_ms = ms_since(t0);
+}
+
+}  // namespace ts::hal::mock
