@@ -57,3 +57,15 @@ ts_cli_test(stage_unknown_interface 1 ARGS stage --can nosuchcan0 --motion profi
 ts_cli_test(stage_in_hand 2 ARGS stage --motion in-hand STDERR "translations only")
 ts_cli_test(stage_bad_nodes 2 ARGS stage --motion profile1 --nodes 1,2 STDERR "three node ids")
 ts_cli_test(stage_no_motion 2 ARGS stage STDERR "--motion is required")
+
+# The bench world's renderer: frames, ground truth and poses a person can look at.
+set(TS_SIM_DIR ${CMAKE_CURRENT_BINARY_DIR}/sim_render)
+ts_cli_test(sim_render 0 ARGS sim render --motion profile1 --axis y --seconds 0.2 --fps 10 -o ${TS_SIM_DIR} --json
+            STDOUT "^{\"fps\":10\\.0,\"frames\":3,\"motion\":\"profile1\",.*}\n$"
+            STDERR "3 stereo pairs"
+            FILE ${TS_SIM_DIR}/poses.csv
+            FILE_REGEX "frame,t_s,capture_ns,tissue_tx.*\n0,0,0,.*\n1,0\\.1,100000000,.*\n2,0\\.2,200000000,")
+ts_cli_test(sim_render_bad_texture 1 ARGS sim render --motion static --texture /nonexistent.png -o ${TS_SIM_DIR}
+            STDERR "cannot open image '/nonexistent.png'")
+ts_cli_test(sim_render_no_output 2 ARGS sim render --motion static STDERR "--output is required")
+ts_cli_test(sim_no_subcommand 2 ARGS sim STDERR "subcommand")

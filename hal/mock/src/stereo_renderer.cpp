@@ -175,6 +175,16 @@ StereoRenderer::StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, 
       vignette_.at<float>(y, x) = static_cast<float>(1.0 - options_.vignetting * r2 * (2.0 - r2));
     }
   }
+  view_dirs_.create(rig_.height_px, rig_.width_px, CV_32FC3);
+  for (int y = 0; y < rig_.height_px; ++y) {
+    for (int x = 0; x < rig_.width_px; ++x) {
+      const Vec3 r((x - static_cast<double>(rig_.camera.cx)) / static_cast<double>(rig_.camera.f_px),
+                   (y - static_cast<double>(rig_.camera.cy)) / static_cast<double>(rig_.camera.f_px), 1.0);
+      const Vec3 v = -r.normalized();
+      view_dirs_.at<cv::Vec3f>(y, x) =
+          cv::Vec3f(static_cast<float>(v.x()), static_cast<float>(v.y()), static_cast<float>(v.z()));
+    }
+  }
 
   // Sensor noise table: N(0, sigma) rounded to grey levels.
   noise_table_.resize(std::size_t{1} << 21);
@@ -214,6 +224,7 @@ void StereoRenderer::rasterise(const Mesh& mesh, const Pose& C_T_mesh, double vi
     q.v = vx.v;
   }
   const auto label = static_cast<std::uint8_t>(mesh.label);
+  const bool fill_only = mesh.fill_only;
   for (std::size_t k = 0; k + 2 < mesh.indices.size(); k += 3) {
     const Projected& a = pv[mesh.indices[k]];
     const Projected& b = pv[mesh.indices[k + 1]];
@@ -275,7 +286,7 @@ void StereoRenderer::rasterise(const Mesh& mesh, const Pose& C_T_mesh, double vi
         const float w0 = A0 * fx + B0 * fy + C0;
         const float w1 = A1 * fx + B1 * fy + C1;
         const float w2 = 1.0f - w0 - w1;
-        if (w0 < 0.0f || w1 < 0.0f || w2 < 0.0f) {
+        if (w0 < 0.0f || w1 < 0.0f || w2 < 0.0f || (fill_only && lr[x] != 0)) {
           continue;
         }
         const float iz = w0 * az + w1 * bz + w2 * cz;
@@ -318,6 +329,7 @@ void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image) cons
     const float* vr = g.v.ptr<float>(y);
     const std::uint8_t* lr = g.label.ptr<std::uint8_t>(y);
     const float* vg = vignette_.ptr<float>(y);
+    const float* vd = view_dirs_.ptr<float>(y);
     std::uint8_t* out = image.ptr<std::uint8_t>(y);
     for (int x = 0; x < rig_.width_px; ++x) {
       const auto lab = static_cast<Label>(lr[x]);
@@ -328,15 +340,16 @@ void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image) cons
       const float z = zr[x];
       const Eigen::Vector3f P((static_cast<float>(x) - cx) * inv_f * z, (static_cast<float>(y) - cy) * inv_f * z, z);
       Eigen::Vector3f n(nxr[x], nyr[x], nzr[x]);
-      n.normalize();
-      const Eigen::Vector3f V = -P.normalized();
+      n *= 1.0f / std::sqrt(n.squaredNorm());
+      const Eigen::Vector3f V(vd[3 * x], vd[3 * x + 1], vd[3 * x + 2]);
       if (n.dot(V) < 0.0f) {
         n = -n;
       }
       Eigen::Vector3f L = light - P;
       const float d2 = L.squaredNorm();
-      L /= std::sqrt(d2);
-      const Eigen::Vector3f Hh = (L + V).normalized();
+      L *= 1.0f / std::sqrt(d2);
+      Eigen::Vector3f Hh = L + V;
+      Hh *= 1.0f / std::sqrt(Hh.squaredNorm());
       const float diffuse = std::max(0.0f, n.dot(L));
       const float spec = ipow(std::max(0.0f, n.dot(Hh)), shininess);
       const float falloff = std::min(1.6f, kRef2 / d2);

@@ -61,6 +61,8 @@ class StereoRenderer {
     std::vector<Vertex> vertices;
     std::vector<std::uint32_t> indices;  ///< triangles
     Label label;
+    /// Drawn only where nothing is drawn yet (the platform: the tissue on it is always nearer).
+    bool fill_only = false;
   };
 
  private:
@@ -80,6 +82,7 @@ class StereoRenderer {
   Mesh tissue_, platform_, body_, plate_, shaft_;
   cv::Mat platform_texture_;  ///< CV_8UC3
   cv::Mat vignette_;          ///< CV_32F gain per pixel
+  cv::Mat view_dirs_;         ///< CV_32FC3: unit vector from each pixel's surface point to the camera
   std::vector<std::int8_t> noise_table_;
   GBuffer g_left_, g_right_;
   cv::Mat blur_tmp_;
