@@ -1,5 +1,7 @@
 #include "ts/hal/mock/stereo_renderer.hpp"
 
+#include "shading.hpp"
+
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -175,6 +177,7 @@ StereoRenderer::StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, 
       vignette_.at<float>(y, x) = static_cast<float>(1.0 - options_.vignetting * r2 * (2.0 - r2));
     }
   }
+  gain_ = vignette_ * options_.exposure;
   view_dirs_.create(rig_.height_px, rig_.width_px, CV_32FC3);
   for (int y = 0; y < rig_.height_px; ++y) {
     for (int x = 0; x < rig_.width_px; ++x) {
@@ -194,10 +197,12 @@ StereoRenderer::StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, 
     v = static_cast<std::int8_t>(std::clamp(std::lround(normal(nrng)), -100L, 100L));
   }
   for (GBuffer* g : {&g_left_, &g_right_}) {
+    // One spare row under each plane: the SIMD rasteriser's vector loads may run past a row's end.
     for (cv::Mat* m : {&g->z, &g->nx, &g->ny, &g->nz, &g->u, &g->v}) {
-      m->create(rig_.height_px, rig_.width_px, CV_32F);
+      *m = cv::Mat(cv::Mat::zeros(rig_.height_px + 1, rig_.width_px, CV_32F)).rowRange(0, rig_.height_px);
     }
     g->label.create(rig_.height_px, rig_.width_px, CV_8U);
+    g->label32 = cv::Mat(cv::Mat::zeros(rig_.height_px + 1, rig_.width_px, CV_32S)).rowRange(0, rig_.height_px);
   }
 }
 
@@ -223,7 +228,7 @@ void StereoRenderer::rasterise(const Mesh& mesh, const Pose& C_T_mesh, double vi
     q.u = vx.u;
     q.v = vx.v;
   }
-  const auto label = static_cast<std::uint8_t>(mesh.label);
+  const auto label = static_cast<std::int32_t>(mesh.label);
   const bool fill_only = mesh.fill_only;
   for (std::size_t k = 0; k + 2 < mesh.indices.size(); k += 3) {
     const Projected& a = pv[mesh.indices[k]];
@@ -250,133 +255,104 @@ void StereoRenderer::rasterise(const Mesh& mesh, const Pose& C_T_mesh, double vi
     const float A1 = (c.y - a.y) * inv_area, B1 = (a.x - c.x) * inv_area;
     const float C1 = (c.x * a.y - a.x * c.y) * inv_area;
     // Attributes divided by z, interpolated affinely in screen space.
-    const float az = a.iz, bz = b.iz, cz = c.iz;
-    const float A2 = -A0 - A1, B2 = -B0 - B1, C2 = 1.0f - C0 - C1;
-    for (int y = y0; y <= y1; ++y) {
-      // The span of this row where all three weights are >= 0 (so the cost follows the covered
-      // pixels, not the bounding box of a large triangle).
-      const auto fy = static_cast<float>(y);
-      float lo = static_cast<float>(x0), hi = static_cast<float>(x1);
-      bool empty = false;
-      for (const auto& [A, B, C] :
-           {std::array<float, 3>{A0, B0, C0}, std::array<float, 3>{A1, B1, C1}, std::array<float, 3>{A2, B2, C2}}) {
-        const float rest = B * fy + C;
-        if (A > 0.0f) {
-          lo = std::max(lo, -rest / A);
-        } else if (A < 0.0f) {
-          hi = std::min(hi, -rest / A);
-        } else if (rest < 0.0f) {
-          empty = true;
-        }
-      }
-      if (empty || lo > hi) {
-        continue;
-      }
-      const int xs = std::max(x0, static_cast<int>(std::ceil(lo)) - 1);
-      const int xe = std::min(x1, static_cast<int>(std::floor(hi)) + 1);
-      float* zr = g.z.ptr<float>(y);
-      float* nxr = g.nx.ptr<float>(y);
-      float* nyr = g.ny.ptr<float>(y);
-      float* nzr = g.nz.ptr<float>(y);
-      float* ur = g.u.ptr<float>(y);
-      float* vr = g.v.ptr<float>(y);
-      std::uint8_t* lr = g.label.ptr<std::uint8_t>(y);
-      for (int x = xs; x <= xe; ++x) {
-        const auto fx = static_cast<float>(x);
-        const float w0 = A0 * fx + B0 * fy + C0;
-        const float w1 = A1 * fx + B1 * fy + C1;
-        const float w2 = 1.0f - w0 - w1;
-        if (w0 < 0.0f || w1 < 0.0f || w2 < 0.0f || (fill_only && lr[x] != 0)) {
-          continue;
-        }
-        const float iz = w0 * az + w1 * bz + w2 * cz;
-        const float z = 1.0f / iz;
-        if (z >= zr[x]) {
-          continue;
-        }
-        const float p0 = w0 * az * z, p1 = w1 * bz * z, p2 = w2 * cz * z;  // perspective-correct weights
-        zr[x] = z;
-        nxr[x] = p0 * a.n.x() + p1 * b.n.x() + p2 * c.n.x();
-        nyr[x] = p0 * a.n.y() + p1 * b.n.y() + p2 * c.n.y();
-        nzr[x] = p0 * a.n.z() + p1 * b.n.z() + p2 * c.n.z();
-        ur[x] = p0 * a.u + p1 * b.u + p2 * c.u;
-        vr[x] = p0 * a.v + p1 * b.v + p2 * c.v;
-        lr[x] = label;
+    detail::RasterTri tri{};
+    tri.x0 = x0;
+    tri.x1 = x1;
+    tri.y0 = y0;
+    tri.y1 = y1;
+    tri.A0 = A0;
+    tri.B0 = B0;
+    tri.C0 = C0;
+    tri.A1 = A1;
+    tri.B1 = B1;
+    tri.C1 = C1;
+    const Projected* corners[3] = {&a, &b, &c};
+    for (int i = 0; i < 3; ++i) {
+      const Projected& q = *corners[i];
+      tri.iz[i] = q.iz;
+      const float attrs[5] = {q.n.x(), q.n.y(), q.n.z(), q.u, q.v};
+      for (int m = 0; m < 5; ++m) {
+        tri.k[m][i] = attrs[m] * q.iz;
       }
     }
+    tri.label = label;
+    tri.fill_only = fill_only;
+    tri.z = g.z.ptr<float>(0);
+    tri.attr[0] = g.nx.ptr<float>(0);
+    tri.attr[1] = g.ny.ptr<float>(0);
+    tri.attr[2] = g.nz.ptr<float>(0);
+    tri.attr[3] = g.u.ptr<float>(0);
+    tri.attr[4] = g.v.ptr<float>(0);
+    tri.labels = g.label32.ptr<std::int32_t>(0);
+    tri.stride = W;
+    detail::raster_triangle(tri);
   }
 }
 
-void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image) const {
+void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image, cv::Mat* normals) const {
   const float f = rig_.camera.f_px, cx = rig_.camera.cx, cy = rig_.camera.cy;
   const float inv_f = 1.0f / f;
+  const int W = rig_.width_px;
+  std::vector<float> diffuse(static_cast<std::size_t>(W)), highlight(static_cast<std::size_t>(W));
+  detail::LightRow r{};
+  r.width = W;
+  r.x0 = -cx * inv_f;
+  r.dx = inv_f;
   // The light sits on the endoscope tip between the two lenses.
-  const Eigen::Vector3f light(static_cast<float>(0.5 * static_cast<double>(rig_.camera.baseline_m) - view_x), 0.0f,
-                              0.0f);
+  r.light[0] = static_cast<float>(0.5 * static_cast<double>(rig_.camera.baseline_m) - view_x);
+  r.light[1] = r.light[2] = 0.0f;
+  r.ambient = static_cast<float>(options_.ambient);
+  r.shininess = std::max(1, static_cast<int>(std::lround(options_.shininess)));
+  r.ref_d2 = 0.068f * 0.068f;
+  r.diffuse = diffuse.data();
+  r.highlight = highlight.data();
   const cv::Mat& tex = phantom_.texture();
   const auto tw = static_cast<float>(tex.cols - 1), th = static_cast<float>(tex.rows - 1);
   const KeyDot& kd = probe_.marker;
-  const auto ambient = static_cast<float>(options_.ambient);
-  const int shininess = std::max(1, static_cast<int>(std::lround(options_.shininess)));
-  const auto exposure = static_cast<float>(options_.exposure);
-  constexpr float kRef2 = 0.068f * 0.068f;
+  const auto tissue_ks = static_cast<float>(options_.specular);
   for (int y = 0; y < rig_.height_px; ++y) {
     const float* zr = g.z.ptr<float>(y);
-    const float* nxr = g.nx.ptr<float>(y);
-    const float* nyr = g.ny.ptr<float>(y);
-    const float* nzr = g.nz.ptr<float>(y);
     const float* ur = g.u.ptr<float>(y);
     const float* vr = g.v.ptr<float>(y);
     const std::uint8_t* lr = g.label.ptr<std::uint8_t>(y);
-    const float* vg = vignette_.ptr<float>(y);
-    const float* vd = view_dirs_.ptr<float>(y);
+    r.z = zr;
+    r.nx = g.nx.ptr<float>(y);
+    r.ny = g.ny.ptr<float>(y);
+    r.nz = g.nz.ptr<float>(y);
+    r.view_dirs = view_dirs_.ptr<float>(y);
+    r.gain = gain_.ptr<float>(y);
+    r.ray_y = (static_cast<float>(y) - cy) * inv_f;
+    r.normal_out = normals != nullptr ? normals->ptr<float>(y) : nullptr;
+    detail::light_row(r);
     std::uint8_t* out = image.ptr<std::uint8_t>(y);
-    for (int x = 0; x < rig_.width_px; ++x) {
+    for (int x = 0; x < W; ++x) {
       const auto lab = static_cast<Label>(lr[x]);
-      if (lab == Label::background) {
-        out[3 * x] = out[3 * x + 1] = out[3 * x + 2] = 6;
-        continue;
-      }
-      const float z = zr[x];
-      const Eigen::Vector3f P((static_cast<float>(x) - cx) * inv_f * z, (static_cast<float>(y) - cy) * inv_f * z, z);
-      Eigen::Vector3f n(nxr[x], nyr[x], nzr[x]);
-      n *= 1.0f / std::sqrt(n.squaredNorm());
-      const Eigen::Vector3f V(vd[3 * x], vd[3 * x + 1], vd[3 * x + 2]);
-      if (n.dot(V) < 0.0f) {
-        n = -n;
-      }
-      Eigen::Vector3f L = light - P;
-      const float d2 = L.squaredNorm();
-      L *= 1.0f / std::sqrt(d2);
-      Eigen::Vector3f Hh = L + V;
-      Hh *= 1.0f / std::sqrt(Hh.squaredNorm());
-      const float diffuse = std::max(0.0f, n.dot(L));
-      const float spec = ipow(std::max(0.0f, n.dot(Hh)), shininess);
-      const float falloff = std::min(1.6f, kRef2 / d2);
       float albedo[3];
       float ks = 0.0f;
       switch (lab) {
+        case Label::background:
+          out[3 * x] = out[3 * x + 1] = out[3 * x + 2] = 6;
+          continue;
         case Label::tissue:
           sample_bgr(tex, ur[x] * tw, vr[x] * th, albedo);
-          ks = static_cast<float>(options_.specular);
+          ks = tissue_ks;
           break;
         case Label::marker: {
           // Distance to the nearest circle centre, anti-aliased over one pixel footprint.
           const float u = ur[x], v = vr[x];
-          const auto s = static_cast<float>(kd.spacing_m);
+          const auto sp = static_cast<float>(kd.spacing_m);
           float best = 1e9f;
-          const int i0 = std::clamp(static_cast<int>(std::lround(v / s)), 0, KeyDot::kRows - 1);
+          const int i0 = std::clamp(static_cast<int>(std::lround(v / sp)), 0, KeyDot::kRows - 1);
           for (int i = std::max(0, i0 - 1); i <= std::min(KeyDot::kRows - 1, i0 + 1); ++i) {
-            const float off = static_cast<float>(i % 2);
-            const int j = std::clamp(static_cast<int>(std::lround((u / s - off) * 0.5f)), 0, KeyDot::kCols - 1);
-            const float dx = u - (2.0f * static_cast<float>(j) + off) * s, dy = v - static_cast<float>(i) * s;
-            best = std::min(best, dx * dx + dy * dy);
+            const auto off = static_cast<float>(i % 2);
+            const int j = std::clamp(static_cast<int>(std::lround((u / sp - off) * 0.5f)), 0, KeyDot::kCols - 1);
+            const float ddx = u - (2.0f * static_cast<float>(j) + off) * sp, ddy = v - static_cast<float>(i) * sp;
+            best = std::min(best, ddx * ddx + ddy * ddy);
           }
-          const float footprint = z * inv_f;
+          const float footprint = zr[x] * inv_f;
           const float cover =
               std::clamp((static_cast<float>(kd.radius_m) - std::sqrt(best)) / footprint + 0.5f, 0.0f, 1.0f);
-          const float grey = 235.0f - cover * (235.0f - 22.0f);
-          albedo[0] = albedo[1] = albedo[2] = grey;
+          albedo[0] = albedo[1] = albedo[2] = 235.0f - cover * (235.0f - 22.0f);
           ks = 0.12f;
           break;
         }
@@ -402,12 +378,10 @@ void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image) cons
           break;
         }
       }
-      const float shade_d = ambient + (1.0f - ambient) * diffuse * falloff;
-      const float highlight = 255.0f * ks * spec * falloff;
-      const float gain = vg[x] * exposure;
+      const float dif = diffuse[static_cast<std::size_t>(x)];
+      const float hl = ks * highlight[static_cast<std::size_t>(x)];
       for (int c = 0; c < 3; ++c) {
-        const float value = (albedo[c] * shade_d + highlight) * gain;
-        out[3 * x + c] = static_cast<std::uint8_t>(std::clamp(value + 0.5f, 0.0f, 255.0f));
+        out[3 * x + c] = static_cast<std::uint8_t>(std::clamp(albedo[c] * dif + hl + 0.5f, 0.0f, 255.0f));
       }
     }
   }
@@ -438,7 +412,7 @@ void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, Render
   for (int v = 0; v < 2; ++v) {
     GBuffer& g = *gs[static_cast<std::size_t>(v)];
     g.z.setTo(kInf);
-    g.label.setTo(0);
+    g.label32.setTo(0);
     rasterise(tissue_, scene.C_T_T, view_x[static_cast<std::size_t>(v)], g);
     rasterise(platform_, scene.C_T_T, view_x[static_cast<std::size_t>(v)], g);
     if (scene.probe_visible) {
@@ -446,11 +420,13 @@ void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, Render
       rasterise(plate_, scene.C_T_M, view_x[static_cast<std::size_t>(v)], g);
       rasterise(shaft_, scene.C_T_M, view_x[static_cast<std::size_t>(v)], g);
     }
+    g.label32.convertTo(g.label, CV_8U);
   }
   const auto t1 = Clock::now();
   times_.raster_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
-  shade(g_left_, view_x[0], out.left);
-  shade(g_right_, view_x[1], out.right);
+  out.normals_left.create(H, W, CV_32FC3);
+  shade(g_left_, view_x[0], out.left, &out.normals_left);
+  shade(g_right_, view_x[1], out.right, nullptr);
   const auto t2 = Clock::now();
   times_.shade_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
 
@@ -467,11 +443,10 @@ void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, Render
     add_noise(out.right, seed_ * 0x9E3779B97F4A7C15ULL + 2 * frame + 1);
   }
 
-  // Ground truth.
+  // Ground truth (the normals came out of the left view's lighting).
   out.depth_left_m.create(H, W, CV_32F);
   out.depth_right_m.create(H, W, CV_32F);
   out.disparity_left_px.create(H, W, CV_32F);
-  out.normals_left.create(H, W, CV_32FC3);
   g_left_.label.copyTo(out.labels_left);
   g_right_.label.copyTo(out.labels_right);
   const float fb = rig_.camera.f_px * rig_.camera.baseline_m;
@@ -479,32 +454,19 @@ void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, Render
   for (int y = 0; y < H; ++y) {
     const float* zl = g_left_.z.ptr<float>(y);
     const float* zr = g_right_.z.ptr<float>(y);
+    const std::uint8_t* ll = g_left_.label.ptr<std::uint8_t>(y);
     float* dl = out.depth_left_m.ptr<float>(y);
     float* dr = out.depth_right_m.ptr<float>(y);
     float* disp = out.disparity_left_px.ptr<float>(y);
     float* nrm = out.normals_left.ptr<float>(y);
-    const float* nx = g_left_.nx.ptr<float>(y);
-    const float* ny = g_left_.ny.ptr<float>(y);
-    const float* nz = g_left_.nz.ptr<float>(y);
     for (int x = 0; x < W; ++x) {
-      const bool hit = std::isfinite(zl[x]);
+      const bool hit = ll[x] != 0;
       dl[x] = hit ? zl[x] : nan;
       dr[x] = std::isfinite(zr[x]) ? zr[x] : nan;
       disp[x] = hit ? fb / zl[x] : nan;
-      Eigen::Vector3f n(nx[x], ny[x], nz[x]);
-      if (hit) {
-        n.normalize();
-        const Eigen::Vector3f P((static_cast<float>(x) - rig_.camera.cx) / rig_.camera.f_px,
-                                (static_cast<float>(y) - rig_.camera.cy) / rig_.camera.f_px, 1.0f);
-        if (n.dot(P) > 0.0f) {
-          n = -n;  // towards the camera
-        }
-      } else {
-        n.setConstant(nan);
+      if (!hit) {
+        nrm[3 * x] = nrm[3 * x + 1] = nrm[3 * x + 2] = nan;
       }
-      nrm[3 * x] = n.x();
-      nrm[3 * x + 1] = n.y();
-      nrm[3 * x + 2] = n.z();
     }
   }
   times_.post_ms = ms_since(t2);

@@ -69,9 +69,11 @@ class StereoRenderer {
   struct GBuffer {
     cv::Mat z, nx, ny, nz, u, v;  ///< CV_32F
     cv::Mat label;                ///< CV_8U
+    cv::Mat label32;              ///< CV_32S while rasterising
   };
   void rasterise(const Mesh& mesh, const Pose& C_T_mesh, double view_x, GBuffer& g) const;
-  void shade(const GBuffer& g, double view_x, cv::Mat& image) const;
+  /// Lights and colours one view; `normals` (optional) receives the unit normals facing the camera.
+  void shade(const GBuffer& g, double view_x, cv::Mat& image, cv::Mat* normals) const;
   void add_noise(cv::Mat& image, std::uint64_t key) const;
 
   EndoscopeRig rig_;
@@ -82,6 +84,7 @@ class StereoRenderer {
   Mesh tissue_, platform_, body_, plate_, shaft_;
   cv::Mat platform_texture_;  ///< CV_8UC3
   cv::Mat vignette_;          ///< CV_32F gain per pixel
+  cv::Mat gain_;              ///< vignette x exposure
   cv::Mat view_dirs_;         ///< CV_32FC3: unit vector from each pixel's surface point to the camera
   std::vector<std::int8_t> noise_table_;
   GBuffer g_left_, g_right_;

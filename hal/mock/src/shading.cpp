@@ -1,0 +1,228 @@
+#include "shading.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "ts/kernels/dispatch.hpp"
+
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "shading.cpp"
+#include <hwy/foreach_target.h>  // IWYU pragma: keep
+#include <hwy/highway.h>
+
+HWY_BEFORE_NAMESPACE();
+namespace ts::hal::mock::detail::HWY_NAMESPACE {
+namespace hn = hwy::HWY_NAMESPACE;
+
+static void LightRowSimd(const LightRow& r) {
+  const hn::ScalableTag<float> d;
+  const int n = static_cast<int>(hn::Lanes(d));
+  const auto zero = hn::Zero(d);
+  const auto one = hn::Set(d, 1.0f);
+  const auto lx = hn::Set(d, r.light[0]), ly = hn::Set(d, r.light[1]), lz = hn::Set(d, r.light[2]);
+  const auto ray_y = hn::Set(d, r.ray_y);
+  const auto amb = hn::Set(d, r.ambient), diff_scale = hn::Set(d, 1.0f - r.ambient);
+  const auto ref = hn::Set(d, r.ref_d2), cap = hn::Set(d, 1.6f), k255 = hn::Set(d, 255.0f);
+  const auto step = hn::Set(d, r.dx * static_cast<float>(n));
+  auto ray_x = hn::MulAdd(hn::Iota(d, 0.0f), hn::Set(d, r.dx), hn::Set(d, r.x0));
+  int x = 0;
+  for (; x + n <= r.width; x += n, ray_x = hn::Add(ray_x, step)) {
+    const auto z = hn::LoadU(d, r.z + x);
+    hn::Vec<decltype(d)> vx, vy, vz;
+    hn::LoadInterleaved3(d, r.view_dirs + 3 * x, vx, vy, vz);
+    auto nx = hn::LoadU(d, r.nx + x), ny = hn::LoadU(d, r.ny + x), nz = hn::LoadU(d, r.nz + x);
+    const auto inv_n = hn::Div(one, hn::Sqrt(hn::MulAdd(nx, nx, hn::MulAdd(ny, ny, hn::Mul(nz, nz)))));
+    const auto facing = hn::MulAdd(nx, vx, hn::MulAdd(ny, vy, hn::Mul(nz, vz)));
+    const auto s = hn::IfThenElse(hn::Lt(facing, zero), hn::Neg(inv_n), inv_n);
+    nx = hn::Mul(nx, s);
+    ny = hn::Mul(ny, s);
+    nz = hn::Mul(nz, s);
+    auto Lx = hn::Sub(lx, hn::Mul(z, ray_x)), Ly = hn::Sub(ly, hn::Mul(z, ray_y)), Lz = hn::Sub(lz, z);
+    const auto d2 = hn::MulAdd(Lx, Lx, hn::MulAdd(Ly, Ly, hn::Mul(Lz, Lz)));
+    const auto inv_d = hn::Div(one, hn::Sqrt(d2));
+    Lx = hn::Mul(Lx, inv_d);
+    Ly = hn::Mul(Ly, inv_d);
+    Lz = hn::Mul(Lz, inv_d);
+    auto Hx = hn::Add(Lx, vx), Hy = hn::Add(Ly, vy), Hz = hn::Add(Lz, vz);
+    const auto inv_h = hn::Div(one, hn::Sqrt(hn::MulAdd(Hx, Hx, hn::MulAdd(Hy, Hy, hn::Mul(Hz, Hz)))));
+    const auto diffuse = hn::Max(zero, hn::MulAdd(nx, Lx, hn::MulAdd(ny, Ly, hn::Mul(nz, Lz))));
+    auto c = hn::Mul(hn::Max(zero, hn::MulAdd(nx, Hx, hn::MulAdd(ny, Hy, hn::Mul(nz, Hz)))), inv_h);
+    auto spec = one;
+    for (int k = r.shininess; k > 0; k >>= 1) {
+      if ((k & 1) != 0) {
+        spec = hn::Mul(spec, c);
+      }
+      c = hn::Mul(c, c);
+    }
+    const auto falloff = hn::Min(cap, hn::Div(ref, d2));
+    const auto gain = hn::LoadU(d, r.gain + x);
+    hn::StoreU(hn::Mul(gain, hn::MulAdd(hn::Mul(diffuse, falloff), diff_scale, amb)), d, r.diffuse + x);
+    hn::StoreU(hn::Mul(gain, hn::Mul(k255, hn::Mul(spec, falloff))), d, r.highlight + x);
+    if (r.normal_out != nullptr) {
+      hn::StoreInterleaved3(nx, ny, nz, d, r.normal_out + 3 * x);
+    }
+  }
+  if (x < r.width) {  // tail: the reference on the remaining pixels
+    LightRow t = r;
+    t.z += x;
+    t.nx += x;
+    t.ny += x;
+    t.nz += x;
+    t.view_dirs += 3 * x;
+    t.gain += x;
+    t.width = r.width - x;
+    t.x0 = r.x0 + static_cast<float>(x) * r.dx;
+    t.diffuse += x;
+    t.highlight += x;
+    if (t.normal_out != nullptr) {
+      t.normal_out += 3 * x;
+    }
+    light_row_ref(t);
+  }
+}
+
+static void RasterTriangleSimd(const RasterTri& t) {
+  const hn::ScalableTag<float> d;
+  const hn::RebindToSigned<decltype(d)> di;
+  const int n = static_cast<int>(hn::Lanes(d));
+  const auto zero = hn::Zero(d), one = hn::Set(d, 1.0f);
+  const auto A0 = hn::Set(d, t.A0), A1 = hn::Set(d, t.A1);
+  const auto iz0 = hn::Set(d, t.iz[0]), iz1 = hn::Set(d, t.iz[1]), iz2 = hn::Set(d, t.iz[2]);
+  const auto label = hn::Set(di, t.label);
+  const auto izero = hn::Zero(di);
+  const auto iota = hn::Iota(d, 0.0f);
+  for (int y = t.y0; y <= t.y1; ++y) {
+    int xs = 0, xe = 0;
+    if (!row_span(t, y, xs, xe)) {
+      continue;
+    }
+    const auto fy = static_cast<float>(y);
+    const auto R0 = hn::Set(d, t.B0 * fy + t.C0), R1 = hn::Set(d, t.B1 * fy + t.C1);
+    const auto last = hn::Set(d, static_cast<float>(xe));
+    const std::ptrdiff_t row = y * t.stride;
+    for (int x = xs; x <= xe; x += n) {
+      const auto fx = hn::Add(iota, hn::Set(d, static_cast<float>(x)));
+      const auto w0 = hn::MulAdd(A0, fx, R0);
+      const auto w1 = hn::MulAdd(A1, fx, R1);
+      const auto w2 = hn::Sub(hn::Sub(one, w0), w1);
+      auto m = hn::And(hn::And(hn::Ge(w0, zero), hn::Le(fx, last)), hn::And(hn::Ge(w1, zero), hn::Ge(w2, zero)));
+      if (hn::AllFalse(d, m)) {
+        continue;
+      }
+      if (t.fill_only) {
+        m = hn::And(m, hn::RebindMask(d, hn::Eq(hn::LoadU(di, t.labels + row + x), izero)));
+      }
+      const auto z = hn::Div(one, hn::MulAdd(w0, iz0, hn::MulAdd(w1, iz1, hn::Mul(w2, iz2))));
+      m = hn::And(m, hn::Lt(z, hn::LoadU(d, t.z + row + x)));
+      if (hn::AllFalse(d, m)) {
+        continue;
+      }
+      hn::BlendedStore(z, m, d, t.z + row + x);
+      for (int a = 0; a < 5; ++a) {
+        const auto v =
+            hn::Mul(z, hn::MulAdd(w0, hn::Set(d, t.k[a][0]),
+                                  hn::MulAdd(w1, hn::Set(d, t.k[a][1]), hn::Mul(w2, hn::Set(d, t.k[a][2])))));
+        hn::BlendedStore(v, m, d, t.attr[a] + row + x);
+      }
+      hn::BlendedStore(label, hn::RebindMask(di, m), di, t.labels + row + x);
+    }
+  }
+}
+
+}  // namespace ts::hal::mock::detail::HWY_NAMESPACE
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+namespace ts::hal::mock::detail {
+HWY_EXPORT(LightRowSimd);
+HWY_EXPORT(RasterTriangleSimd);
+
+void light_row_ref(const LightRow& r) {
+  for (int x = 0; x < r.width; ++x) {
+    const float rx = r.x0 + static_cast<float>(x) * r.dx;
+    const float z = r.z[x];
+    const float* v = r.view_dirs + 3 * x;
+    float nx = r.nx[x], ny = r.ny[x], nz = r.nz[x];
+    float inv_n = 1.0f / std::sqrt(nx * nx + ny * ny + nz * nz);
+    if (nx * v[0] + ny * v[1] + nz * v[2] < 0.0f) {
+      inv_n = -inv_n;
+    }
+    nx *= inv_n;
+    ny *= inv_n;
+    nz *= inv_n;
+    float Lx = r.light[0] - z * rx, Ly = r.light[1] - z * r.ray_y, Lz = r.light[2] - z;
+    const float d2 = Lx * Lx + Ly * Ly + Lz * Lz;
+    const float inv_d = 1.0f / std::sqrt(d2);
+    Lx *= inv_d;
+    Ly *= inv_d;
+    Lz *= inv_d;
+    const float Hx = Lx + v[0], Hy = Ly + v[1], Hz = Lz + v[2];
+    const float inv_h = 1.0f / std::sqrt(Hx * Hx + Hy * Hy + Hz * Hz);
+    const float diffuse = std::max(0.0f, nx * Lx + ny * Ly + nz * Lz);
+    float c = std::max(0.0f, nx * Hx + ny * Hy + nz * Hz) * inv_h;
+    float spec = 1.0f;
+    for (int k = r.shininess; k > 0; k >>= 1) {
+      if ((k & 1) != 0) {
+        spec *= c;
+      }
+      c *= c;
+    }
+    const float falloff = std::min(1.6f, r.ref_d2 / d2);
+    r.diffuse[x] = r.gain[x] * (diffuse * falloff * (1.0f - r.ambient) + r.ambient);
+    r.highlight[x] = r.gain[x] * (255.0f * (spec * falloff));
+    if (r.normal_out != nullptr) {
+      r.normal_out[3 * x] = nx;
+      r.normal_out[3 * x + 1] = ny;
+      r.normal_out[3 * x + 2] = nz;
+    }
+  }
+}
+
+void light_row(const LightRow& r) {
+  if (kernels::reference_forced()) {
+    light_row_ref(r);
+    return;
+  }
+  HWY_DYNAMIC_DISPATCH(LightRowSimd)(r);
+}
+
+void raster_triangle_ref(const RasterTri& t) {
+  for (int y = t.y0; y <= t.y1; ++y) {
+    int xs = 0, xe = 0;
+    if (!row_span(t, y, xs, xe)) {
+      continue;
+    }
+    const auto fy = static_cast<float>(y);
+    const float R0 = t.B0 * fy + t.C0, R1 = t.B1 * fy + t.C1;
+    const std::ptrdiff_t row = y * t.stride;
+    for (int x = xs; x <= xe; ++x) {
+      const auto fx = static_cast<float>(x);
+      const float w0 = t.A0 * fx + R0;
+      const float w1 = t.A1 * fx + R1;
+      const float w2 = 1.0f - w0 - w1;
+      if (!(w0 >= 0.0f && w1 >= 0.0f && w2 >= 0.0f) || (t.fill_only && t.labels[row + x] != 0)) {
+        continue;
+      }
+      const float z = 1.0f / (w0 * t.iz[0] + (w1 * t.iz[1] + w2 * t.iz[2]));
+      if (!(z < t.z[row + x])) {
+        continue;
+      }
+      t.z[row + x] = z;
+      for (int a = 0; a < 5; ++a) {
+        t.attr[a][row + x] = z * (w0 * t.k[a][0] + (w1 * t.k[a][1] + w2 * t.k[a][2]));
+      }
+      t.labels[row + x] = t.label;
+    }
+  }
+}
+
+void raster_triangle(const RasterTri& t) {
+  if (kernels::reference_forced()) {
+    raster_triangle_ref(t);
+    return;
+  }
+  HWY_DYNAMIC_DISPATCH(RasterTriangleSimd)(t);
+}
+
+}  // namespace ts::hal::mock::detail
+#endif

@@ -1,0 +1,82 @@
+// The renderer's per-pixel lighting (Lambert + Blinn-Phong with a point light, inverse-square
+// fall-off, vignetting), one row at a time: a scalar reference and a Highway SIMD path that a test
+// holds to the reference. Internal to hal/mock.
+#pragma once
+
+#include <cstdint>
+
+namespace ts::hal::mock::detail {
+
+struct LightRow {
+  // G-buffer row: depth (z in the view's camera frame; +inf where nothing was hit) and the
+  // interpolated (not yet unit) normal.
+  const float* z;
+  const float* nx;
+  const float* ny;
+  const float* nz;
+  const float* view_dirs;  ///< interleaved xyz: unit vector from the surface point to the camera
+  const float* gain;       ///< vignetting x exposure
+  int width;
+  float ray_y;     ///< (y - cy) / f of this row
+  float x0, dx;    ///< ray_x of pixel x is x0 + x dx
+  float light[3];  ///< light position in the view's camera frame
+  float ambient;
+  int shininess;      ///< Blinn-Phong exponent
+  float ref_d2;       ///< squared distance at which the fall-off is 1
+  float* diffuse;     ///< out: gain (ambient + (1 - ambient) n.l falloff)
+  float* highlight;   ///< out: gain 255 (n.h)^k falloff (times the material's ks later)
+  float* normal_out;  ///< out (optional, may be null): interleaved unit normal facing the camera
+};
+
+void light_row(const LightRow& r);
+void light_row_ref(const LightRow& r);
+
+/// One triangle over rows [y0, y1] and columns [x0, x1]: barycentric weights
+/// w_i = A_i x + B_i y + C_i (i = 0, 1; w2 = 1 - w0 - w1); a pixel is covered when all three are
+/// >= 0 and its depth 1 / (w . iz) is nearer than z (and, when fill_only, its label is 0). Covered
+/// pixels receive z, the perspective-correct attributes z (w . k_a) with k_a = iz * a at the
+/// vertices, and the label. Planes are row-major with `stride` elements per row and one spare row
+/// after the last (vector loads may run past a row's end).
+struct RasterTri {
+  int x0, x1, y0, y1;
+  float A0, B0, C0, A1, B1, C1;
+  float iz[3];
+  float k[5][3];  ///< nx, ny, nz, u, v times 1/z at the three vertices
+  std::int32_t label;
+  bool fill_only;
+  float* z;
+  float* attr[5];
+  std::int32_t* labels;
+  std::ptrdiff_t stride;
+};
+
+/// The columns of row y where all three weights can be >= 0 (one pixel of margin each side, the
+/// per-pixel test decides); false when the row misses the triangle.
+inline bool row_span(const RasterTri& t, int y, int& xs, int& xe) {
+  const auto fy = static_cast<float>(y);
+  float lo = static_cast<float>(t.x0), hi = static_cast<float>(t.x1);
+  const float A[3] = {t.A0, t.A1, -t.A0 - t.A1};
+  const float R[3] = {t.B0 * fy + t.C0, t.B1 * fy + t.C1, 1.0f - (t.B0 + t.B1) * fy - (t.C0 + t.C1)};
+  for (int i = 0; i < 3; ++i) {
+    if (A[i] > 0.0f) {
+      lo = lo > -R[i] / A[i] ? lo : -R[i] / A[i];
+    } else if (A[i] < 0.0f) {
+      hi = hi < -R[i] / A[i] ? hi : -R[i] / A[i];
+    } else if (R[i] < 0.0f) {
+      return false;
+    }
+  }
+  if (lo > hi) {
+    return false;
+  }
+  xs = static_cast<int>(lo) - 1;  // truncation then margin covers ceil(lo) - 1
+  xs = xs < t.x0 ? t.x0 : xs;
+  xe = static_cast<int>(hi) + 1;
+  xe = xe > t.x1 ? t.x1 : xe;
+  return xs <= xe;
+}
+
+void raster_triangle(const RasterTri& t);
+void raster_triangle_ref(const RasterTri& t);
+
+}  // namespace ts::hal::mock::detail
