@@ -129,6 +129,61 @@ static void RasterTriangleSimd(const RasterTri& t) {
   }
 }
 
+static void ColourTissueRowSimd(const TissueRow& r) {
+  const hn::ScalableTag<float> d;
+  const hn::RebindToSigned<decltype(d)> di;
+  const hn::Rebind<std::uint8_t, decltype(d)> d8;
+  const int n = static_cast<int>(hn::Lanes(d));
+  const auto zero = hn::Zero(d);
+  const auto tw = hn::Set(d, r.tw), th = hn::Set(d, r.th);
+  const auto tw_max = hn::Set(d, r.tw - 1e-3f), th_max = hn::Set(d, r.th - 1e-3f);
+  const auto ks = hn::Set(d, r.ks), half = hn::Set(d, 0.5f), k255 = hn::Set(d, 255.0f);
+  const auto step = hn::Set(di, static_cast<std::int32_t>(r.texture_step));
+  const auto three = hn::Set(di, 3);
+  const auto mask8 = hn::Set(di, 0xFF);
+  const auto* base = reinterpret_cast<const std::int32_t*>(r.texture);
+  int x = 0;
+  for (; x + n <= r.width; x += n) {
+    auto u = hn::Mul(hn::LoadU(d, r.u + x), tw);
+    auto v = hn::Mul(hn::LoadU(d, r.v + x), th);
+    u = hn::IfThenElseZero(hn::Eq(u, u), hn::Min(hn::Max(u, zero), tw_max));  // NaN -> 0
+    v = hn::IfThenElseZero(hn::Eq(v, v), hn::Min(hn::Max(v, zero), th_max));
+    const auto xi = hn::ConvertTo(di, u), yi = hn::ConvertTo(di, v);  // truncation = floor here
+    const auto fx = hn::Sub(u, hn::ConvertTo(d, xi)), fy = hn::Sub(v, hn::ConvertTo(d, yi));
+    const auto off = hn::Add(hn::Mul(yi, step), hn::Mul(xi, three));
+    const auto p00 = hn::GatherOffset(di, base, off);
+    const auto p01 = hn::GatherOffset(di, base, hn::Add(off, three));
+    const auto p10 = hn::GatherOffset(di, base, hn::Add(off, step));
+    const auto p11 = hn::GatherOffset(di, base, hn::Add(hn::Add(off, step), three));
+    const auto dif = hn::LoadU(d, r.diffuse + x);
+    const auto hl = hn::Mul(ks, hn::LoadU(d, r.highlight + x));
+    hn::Vec<decltype(d8)> ch[3];
+    for (int c = 0; c < 3; ++c) {
+      const int shift = 8 * c;
+      auto channel = [&](hn::Vec<decltype(di)> p) {
+        return hn::ConvertTo(d, hn::And(hn::ShiftRightSame(p, shift), mask8));
+      };
+      const auto c00 = channel(p00), c01 = channel(p01), c10 = channel(p10), c11 = channel(p11);
+      const auto top = hn::MulAdd(fx, hn::Sub(c01, c00), c00);
+      const auto bottom = hn::MulAdd(fx, hn::Sub(c11, c10), c10);
+      const auto texel = hn::MulAdd(fy, hn::Sub(bottom, top), top);
+      const auto value = hn::Min(hn::Max(hn::Add(hn::MulAdd(texel, dif, hl), half), zero), k255);
+      ch[c] = hn::DemoteTo(d8, hn::ConvertTo(di, value));
+    }
+    hn::StoreInterleaved3(ch[0], ch[1], ch[2], d8, r.out + 3 * x);
+  }
+  if (x < r.width) {
+    TissueRow t = r;
+    t.u += x;
+    t.v += x;
+    t.diffuse += x;
+    t.highlight += x;
+    t.width = r.width - x;
+    t.out += 3 * x;
+    colour_tissue_row_ref(t);
+  }
+}
+
 }  // namespace ts::hal::mock::detail::HWY_NAMESPACE
 HWY_AFTER_NAMESPACE();
 
@@ -136,6 +191,36 @@ HWY_AFTER_NAMESPACE();
 namespace ts::hal::mock::detail {
 HWY_EXPORT(LightRowSimd);
 HWY_EXPORT(RasterTriangleSimd);
+HWY_EXPORT(ColourTissueRowSimd);
+
+void colour_tissue_row_ref(const TissueRow& r) {
+  for (int x = 0; x < r.width; ++x) {
+    float u = r.u[x] * r.tw, v = r.v[x] * r.th;
+    u = u == u ? std::min(std::max(u, 0.0f), r.tw - 1e-3f) : 0.0f;
+    v = v == v ? std::min(std::max(v, 0.0f), r.th - 1e-3f) : 0.0f;
+    const int xi = static_cast<int>(u), yi = static_cast<int>(v);
+    const float fx = u - static_cast<float>(xi), fy = v - static_cast<float>(yi);
+    const std::uint8_t* p0 = r.texture + yi * r.texture_step + 3 * xi;
+    const std::uint8_t* p1 = p0 + r.texture_step;
+    const float dif = r.diffuse[x], hl = r.ks * r.highlight[x];
+    for (int c = 0; c < 3; ++c) {
+      const float c00 = p0[c], c01 = p0[3 + c], c10 = p1[c], c11 = p1[3 + c];
+      const float top = fx * (c01 - c00) + c00;
+      const float bottom = fx * (c11 - c10) + c10;
+      const float texel = fy * (bottom - top) + top;
+      const float value = std::min(std::max(texel * dif + hl + 0.5f, 0.0f), 255.0f);
+      r.out[3 * x + c] = static_cast<std::uint8_t>(static_cast<int>(value));
+    }
+  }
+}
+
+void colour_tissue_row(const TissueRow& r) {
+  if (kernels::reference_forced()) {
+    colour_tissue_row_ref(r);
+    return;
+  }
+  HWY_DYNAMIC_DISPATCH(ColourTissueRowSimd)(r);
+}
 
 void light_row_ref(const LightRow& r) {
   for (int x = 0; x < r.width; ++x) {

@@ -76,6 +76,25 @@ inline bool row_span(const RasterTri& t, int y, int& xs, int& xe) {
   return xs <= xe;
 }
 
+/// Colours a row as tissue: the texture (8-bit BGR, padded by at least 2 pixels right and
+/// below) sampled bilinearly at (u tw, v th), clamped to [0, tw) x [0, th), lit:
+/// out = texel diffuse + ks highlight, rounded and saturated. Pixels of other materials are coloured
+/// by the caller afterwards. Writes pixels [0, width).
+struct TissueRow {
+  const float* u;
+  const float* v;
+  const float* diffuse;
+  const float* highlight;
+  const std::uint8_t* texture;
+  std::ptrdiff_t texture_step;  ///< bytes per texture row
+  float tw, th;                 ///< texture width and height minus one
+  float ks;
+  int width;
+  std::uint8_t* out;
+};
+void colour_tissue_row(const TissueRow& r);
+void colour_tissue_row_ref(const TissueRow& r);
+
 void raster_triangle(const RasterTri& t);
 void raster_triangle_ref(const RasterTri& t);
 

@@ -166,6 +166,10 @@ StereoRenderer::StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, 
   std::vector<cv::Mat> ch = {cloth * 0.25 + 20, cloth * 0.35 + 28, cloth * 0.30 + 24};
   cv::merge(ch, platform_texture_);
 
+  // The texture with two replicated pixels right and below: the vector gathers read 4 bytes at
+  // the right-hand and lower taps.
+  cv::copyMakeBorder(phantom_.texture(), texture_padded_, 0, 2, 0, 2, cv::BORDER_REPLICATE);
+
   // Vignetting: smooth radial gain, 1 at the centre, 1 - vignetting at the corners.
   vignette_.create(rig_.height_px, rig_.width_px, CV_32F);
   const double rmax2 = 0.25 * (static_cast<double>(rig_.width_px) * rig_.width_px +
@@ -307,9 +311,16 @@ void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image, cv::
   r.diffuse = diffuse.data();
   r.highlight = highlight.data();
   const cv::Mat& tex = phantom_.texture();
-  const auto tw = static_cast<float>(tex.cols - 1), th = static_cast<float>(tex.rows - 1);
+  detail::TissueRow tissue{};
+  tissue.diffuse = diffuse.data();
+  tissue.highlight = highlight.data();
+  tissue.texture = texture_padded_.ptr<std::uint8_t>(0);
+  tissue.texture_step = static_cast<std::ptrdiff_t>(texture_padded_.step);
+  tissue.tw = static_cast<float>(tex.cols - 1);
+  tissue.th = static_cast<float>(tex.rows - 1);
+  tissue.ks = static_cast<float>(options_.specular);
+  tissue.width = W;
   const KeyDot& kd = probe_.marker;
-  const auto tissue_ks = static_cast<float>(options_.specular);
   for (int y = 0; y < rig_.height_px; ++y) {
     const float* zr = g.z.ptr<float>(y);
     const float* ur = g.u.ptr<float>(y);
@@ -325,6 +336,10 @@ void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image, cv::
     r.normal_out = normals != nullptr ? normals->ptr<float>(y) : nullptr;
     detail::light_row(r);
     std::uint8_t* out = image.ptr<std::uint8_t>(y);
+    tissue.u = ur;
+    tissue.v = vr;
+    tissue.out = out;
+    detail::colour_tissue_row(tissue);  // every pixel as tissue; the other materials below
     for (int x = 0; x < W; ++x) {
       const auto lab = static_cast<Label>(lr[x]);
       float albedo[3];
@@ -334,9 +349,7 @@ void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image, cv::
           out[3 * x] = out[3 * x + 1] = out[3 * x + 2] = 6;
           continue;
         case Label::tissue:
-          sample_bgr(tex, ur[x] * tw, vr[x] * th, albedo);
-          ks = tissue_ks;
-          break;
+          continue;
         case Label::marker: {
           // Distance to the nearest circle centre, anti-aliased over one pixel footprint.
           const float u = ur[x], v = vr[x];
@@ -370,8 +383,9 @@ void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image, cv::
           break;
         case Label::platform:
         default: {
-          const float tu = std::fmod(std::fmod(ur[x], 0.05f) + 0.05f, 0.05f) / 0.05f;
-          const float tv = std::fmod(std::fmod(vr[x], 0.05f) + 0.05f, 0.05f) / 0.05f;
+          // The cloth repeats every 50 mm.
+          const float su = ur[x] * 20.0f, sv = vr[x] * 20.0f;
+          const float tu = su - std::floor(su), tv = sv - std::floor(sv);
           sample_bgr(platform_texture_, tu * static_cast<float>(platform_texture_.cols - 1),
                      tv * static_cast<float>(platform_texture_.rows - 1), albedo);
           ks = 0.05f;
