@@ -306,21 +306,25 @@ TEST_CASE("The simulated endoscope delivers 25 Hz pairs 40 ms late, stamped at e
 TEST_CASE("The SIMD rasteriser and lighting match their scalar references", "[hal][mock][bench]") {
   hal::mock::BenchWorld world(config(hal::MotionKind::free_form, hal::Axis::x, 3));
   hal::mock::RenderedPair simd, ref;
-  world.render(1.0, 7, simd);
   kernels::force_reference(true);
   world.render(1.0, 7, ref);
   kernels::force_reference(false);
-  const int total = simd.left.rows * simd.left.cols;
-  CHECK(cv::countNonZero(simd.labels_left != ref.labels_left) < total / 1000);
-  cv::Mat both = (simd.labels_left == ref.labels_left) & (simd.labels_left != 0);
-  cv::Mat dz;
-  cv::absdiff(simd.depth_left_m, ref.depth_left_m, dz);
-  double worst = 0.0;
-  cv::minMaxLoc(dz, nullptr, &worst, nullptr, nullptr, both);
-  CHECK(worst < 1e-6);  // metres
-  for (const auto& [a, b] : {std::pair{&simd.left, &ref.left}, std::pair{&simd.right, &ref.right}}) {
-    cv::Mat diff;
-    cv::absdiff(*a, *b, diff);
-    CHECK(cv::countNonZero(diff.reshape(1) > 2) < total * 3 / 100);
+  const int total = ref.left.rows * ref.left.cols;
+  for (const auto& target : kernels::simd_targets()) {
+    const kernels::ScopedTarget only(target.id);
+    INFO("target " << target.name);
+    world.render(1.0, 7, simd);
+    CHECK(cv::countNonZero(simd.labels_left != ref.labels_left) < total / 1000);
+    cv::Mat both = (simd.labels_left == ref.labels_left) & (simd.labels_left != 0);
+    cv::Mat dz;
+    cv::absdiff(simd.depth_left_m, ref.depth_left_m, dz);
+    double worst = 0.0;
+    cv::minMaxLoc(dz, nullptr, &worst, nullptr, nullptr, both);
+    CHECK(worst < 1e-6);  // metres
+    for (const auto& [a, b] : {std::pair{&simd.left, &ref.left}, std::pair{&simd.right, &ref.right}}) {
+      cv::Mat diff;
+      cv::absdiff(*a, *b, diff);
+      CHECK(cv::countNonZero(diff.reshape(1) > 2) < total * 3 / 100);
+    }
   }
 }
