@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "ts/io/errors.hpp"
 
@@ -39,6 +40,10 @@ CLI::Validator parses_as(const char* description, Parse parse) {
       },
       description);
 }
+
+/// A comma-separated list of distinct CANopen node ids (1..127), e.g. "1,2,3"; throws
+/// io::InputError naming `option` and the bad item.
+[[nodiscard]] std::vector<int> parse_node_ids(const std::string& text, const std::string& option);
 
 /// One-line description of this build (version, git, build type, compiler, SIMD targets).
 [[nodiscard]] std::string version_line();

@@ -1,19 +1,28 @@
 // `tissue-scan sim render`: render the bench world as the controller's endoscope sees it, with its
 // ground truth, so a person can look at it: stereo PNGs, ground-truth disparity (PFM), labels and
-// the tissue and marker poses (CSV).
+// the tissue and marker poses (CSV). `tissue-scan sim drives`: the simulated CiA 402 drives on a
+// SocketCAN interface.
 #include <unistd.h>
 
+#include <atomic>
+#include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "cli.hpp"
 #include "ts/hal/mock/bench_world.hpp"
+#include "ts/hal/mock/simulated_drives.hpp"
 #include "ts/hal/motion.hpp"
+#include "ts/io/can.hpp"
+#include "ts/io/canopen.hpp"
 #include "ts/io/errors.hpp"
 #include "ts/io/image_files.hpp"
 #include "ts/io/json_output.hpp"
@@ -120,11 +129,47 @@ int run_render(const RenderOptions& o) {
   return kExitOk;
 }
 
+struct DrivesOptions {
+  std::string can;
+  std::string nodes = "1,2,3";
+  std::uint64_t seed = 1;
+  double seconds = 0.0;
+};
+
+std::atomic<bool> g_drives_stop{false};
+extern "C" void on_drives_signal(int /*sig*/) { g_drives_stop.store(true); }
+
+/// The simulated CiA 402 drives on a real SocketCAN interface (vcan0, can0), so the master
+/// (`tissue-scan stage --can vcan0`) can be tried against them with candump watching.
+int run_drives(const DrivesOptions& o) {
+  const std::vector<int> nodes = parse_node_ids(o.nodes, "--nodes");
+  io::CanSocket bus = io::CanSocket::open(o.can);
+  hal::mock::SimulatedDrives drives(std::move(bus), nodes, o.seed);
+  std::fprintf(stderr, "sim drives: simulated CiA 402 drives at nodes %s on %s (seed %llu); Ctrl-C to stop\n",
+               o.nodes.c_str(), o.can.c_str(), static_cast<unsigned long long>(o.seed));
+  g_drives_stop.store(false);
+  std::signal(SIGINT, on_drives_signal);
+  std::signal(SIGTERM, on_drives_signal);
+  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(o.seconds);
+  while (!g_drives_stop.load() && (o.seconds <= 0.0 || std::chrono::steady_clock::now() < until)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  for (const int n : nodes) {
+    const auto s = drives.snapshot(n);
+    std::fprintf(stderr, "sim drives: node %d: NMT %s, %s, position %d counts, %llu SYNCs\n", n,
+                 io::canopen::to_string(static_cast<io::canopen::NmtState>(s.nmt_state)).c_str(),
+                 io::canopen::to_string(io::canopen::drive_state(s.statusword)).c_str(), s.position,
+                 static_cast<unsigned long long>(s.syncs));
+  }
+  return kExitOk;
+}
+
 }  // namespace
 
 Subcommand sim_subcommand() {
   return {
-      "sim", "The bench world: render what the simulated endoscope sees (sim render)", [](CLI::App& sub) -> Action {
+      "sim", "The bench world: what the simulated endoscope sees (sim render), simulated drives on a bus (sim drives)",
+      [](CLI::App& sub) -> Action {
         sub.require_subcommand(1);
         CLI::App* render = sub.add_subcommand("render", "Render stereo frames, ground-truth disparity and poses");
         auto o = std::make_shared<RenderOptions>();
@@ -141,7 +186,18 @@ Subcommand sim_subcommand() {
         render->add_option("--texture", o->texture, "Phantom texture image (default: the in-vivo frame)");
         render->add_option("-o,--output", o->out, "Output directory (created if missing)")->required();
         render->add_flag("--json", o->json, "Print a summary as one JSON object on stdout");
-        return [o] { return run_render(*o); };
+
+        CLI::App* drives =
+            sub.add_subcommand("drives", "Run the simulated CiA 402 drives on a SocketCAN interface (until Ctrl-C)");
+        auto d = std::make_shared<DrivesOptions>();
+        drives->add_option("--can", d->can, "SocketCAN interface (vcan0, can0)")->required();
+        drives->add_option("--nodes", d->nodes, "Node ids of the drives")
+            ->check(parses_as("IDS", [](const std::string& t) { return parse_node_ids(t, "--nodes"); }))
+            ->capture_default_str();
+        drives->add_option("--seed", d->seed, "Seed of the drives' start positions")->capture_default_str();
+        drives->add_option("--seconds", d->seconds, "Stop after this many seconds (0 = until interrupted)")
+            ->check(CLI::NonNegativeNumber);
+        return [o, d, drives] { return drives->parsed() ? run_drives(*d) : run_render(*o); };
       }};
 }
 

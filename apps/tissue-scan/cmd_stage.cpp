@@ -47,26 +47,38 @@ int parse_int(const std::string& text, const std::string& what) {
 }
 
 std::array<int, 3> parse_nodes(const std::string& text) {
-  std::vector<int> ids;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    const int v = parse_int(item, "--nodes");
-    if (v < 1 || v > 127) {
-      throw io::InputError("--nodes: node id " + item + " is outside 1..127");
-    }
-    for (const int seen : ids) {
-      if (seen == v) {
-        throw io::InputError("--nodes: node id " + item + " is given twice");
-      }
-    }
-    ids.push_back(v);
-  }
+  const std::vector<int> ids = parse_node_ids(text, "--nodes");
   if (ids.size() != 3) {
     throw io::InputError("--nodes: '" + text + "' must be three node ids for the x, y and z drives, e.g. 1,2,3");
   }
   return {ids[0], ids[1], ids[2]};
 }
+
+}  // namespace
+
+std::vector<int> parse_node_ids(const std::string& text, const std::string& option) {
+  std::vector<int> ids;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    const int v = parse_int(item, option);
+    if (v < 1 || v > 127) {
+      throw io::InputError(option + ": node id " + item + " is outside 1..127");
+    }
+    for (const int seen : ids) {
+      if (seen == v) {
+        throw io::InputError(option + ": node id " + item + " is given twice");
+      }
+    }
+    ids.push_back(v);
+  }
+  if (ids.empty()) {
+    throw io::InputError(option + ": no node ids (example: 1,2,3)");
+  }
+  return ids;
+}
+
+namespace {
 
 hal::MotionKind parse_stage_motion(const std::string& text) {
   const hal::MotionKind k = hal::parse_motion_kind(text);

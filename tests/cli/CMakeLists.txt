@@ -69,3 +69,5 @@ ts_cli_test(sim_render_bad_texture 1 ARGS sim render --motion static --texture /
             STDERR "cannot open image '/nonexistent.png'")
 ts_cli_test(sim_render_no_output 2 ARGS sim render --motion static STDERR "--output is required")
 ts_cli_test(sim_no_subcommand 2 ARGS sim STDERR "subcommand")
+ts_cli_test(sim_drives_unknown_interface 1 ARGS sim drives --can nosuchcan0 STDERR "nosuchcan0")
+ts_cli_test(sim_drives_bad_nodes 2 ARGS sim drives --can vcan0 --nodes 1,200 STDERR "node id 200 is outside 1..127")

@@ -91,9 +91,10 @@ static void RasterTriangleSimd(const RasterTri& t) {
   const auto label = hn::Set(di, t.label);
   const auto izero = hn::Zero(di);
   const auto iota = hn::Iota(d, 0.0f);
+  const bool narrow = t.x1 - t.x0 < n;  // one vector spans the whole bounding box: no row spans
   for (int y = t.y0; y <= t.y1; ++y) {
-    int xs = 0, xe = 0;
-    if (!row_span(t, y, xs, xe)) {
+    int xs = t.x0, xe = t.x1;
+    if (!narrow && !row_span(t, y, xs, xe)) {
       continue;
     }
     const auto fy = static_cast<float>(y);
@@ -129,58 +130,119 @@ static void RasterTriangleSimd(const RasterTri& t) {
   }
 }
 
-static void ColourTissueRowSimd(const TissueRow& r) {
+template <class D, class DI>
+static void Bilinear(D d, DI di, const std::int32_t* base, std::int32_t step, hn::Vec<D> x, hn::Vec<D> y,
+                     hn::Vec<D> out[3]) {
+  const auto xi = hn::ConvertTo(di, x), yi = hn::ConvertTo(di, y);  // x, y >= 0: truncation = floor
+  const auto fx = hn::Sub(x, hn::ConvertTo(d, xi)), fy = hn::Sub(y, hn::ConvertTo(d, yi));
+  const auto three = hn::Set(di, 3), vstep = hn::Set(di, step);
+  const auto off = hn::Add(hn::Mul(yi, vstep), hn::Mul(xi, three));
+  const auto p00 = hn::GatherOffset(di, base, off);
+  const auto p01 = hn::GatherOffset(di, base, hn::Add(off, three));
+  const auto p10 = hn::GatherOffset(di, base, hn::Add(off, vstep));
+  const auto p11 = hn::GatherOffset(di, base, hn::Add(hn::Add(off, vstep), three));
+  const auto mask8 = hn::Set(di, 0xFF);
+  for (int c = 0; c < 3; ++c) {
+    const int shift = 8 * c;
+    auto channel = [&](hn::Vec<DI> p) { return hn::ConvertTo(d, hn::And(hn::ShiftRightSame(p, shift), mask8)); };
+    const auto c00 = channel(p00), c01 = channel(p01), c10 = channel(p10), c11 = channel(p11);
+    const auto top = hn::MulAdd(fx, hn::Sub(c01, c00), c00);
+    const auto bottom = hn::MulAdd(fx, hn::Sub(c11, c10), c10);
+    out[c] = hn::MulAdd(fy, hn::Sub(bottom, top), top);
+  }
+}
+
+static void ColourRowSimd(const ColourRow& r) {
   const hn::ScalableTag<float> d;
   const hn::RebindToSigned<decltype(d)> di;
   const hn::Rebind<std::uint8_t, decltype(d)> d8;
   const int n = static_cast<int>(hn::Lanes(d));
-  const auto zero = hn::Zero(d);
-  const auto tw = hn::Set(d, r.tw), th = hn::Set(d, r.th);
+  const auto zero = hn::Zero(d), half = hn::Set(d, 0.5f), k255 = hn::Set(d, 255.0f);
   const auto tw_max = hn::Set(d, r.tw - 1e-3f), th_max = hn::Set(d, r.th - 1e-3f);
-  const auto ks = hn::Set(d, r.ks), half = hn::Set(d, 0.5f), k255 = hn::Set(d, 255.0f);
-  const auto step = hn::Set(di, static_cast<std::int32_t>(r.texture_step));
-  const auto three = hn::Set(di, 3);
-  const auto mask8 = hn::Set(di, 0xFF);
-  const auto* base = reinterpret_cast<const std::int32_t*>(r.texture);
+  const auto tw = hn::Set(d, r.tw), th = hn::Set(d, r.th);
+  const auto pw = hn::Set(d, r.pw), ph = hn::Set(d, r.ph), rep = hn::Set(d, r.platform_repeat);
+  const auto* tissue = reinterpret_cast<const std::int32_t*>(r.tissue_texture);
+  const auto* platform = reinterpret_cast<const std::int32_t*>(r.platform_texture);
+  const auto tissue_step = static_cast<std::int32_t>(r.tissue_step);
+  const auto platform_step = static_cast<std::int32_t>(r.platform_step);
+  const auto l_tissue = hn::Set(di, 1), l_probe = hn::Set(di, 2), l_shaft = hn::Set(di, 4), l_platform = hn::Set(di, 5);
+  const auto l_background = hn::Zero(di);
+  const auto background = hn::Set(d, static_cast<float>(r.background));
   int x = 0;
   for (; x + n <= r.width; x += n) {
-    auto u = hn::Mul(hn::LoadU(d, r.u + x), tw);
-    auto v = hn::Mul(hn::LoadU(d, r.v + x), th);
-    u = hn::IfThenElseZero(hn::Eq(u, u), hn::Min(hn::Max(u, zero), tw_max));  // NaN -> 0
-    v = hn::IfThenElseZero(hn::Eq(v, v), hn::Min(hn::Max(v, zero), th_max));
-    const auto xi = hn::ConvertTo(di, u), yi = hn::ConvertTo(di, v);  // truncation = floor here
-    const auto fx = hn::Sub(u, hn::ConvertTo(d, xi)), fy = hn::Sub(v, hn::ConvertTo(d, yi));
-    const auto off = hn::Add(hn::Mul(yi, step), hn::Mul(xi, three));
-    const auto p00 = hn::GatherOffset(di, base, off);
-    const auto p01 = hn::GatherOffset(di, base, hn::Add(off, three));
-    const auto p10 = hn::GatherOffset(di, base, hn::Add(off, step));
-    const auto p11 = hn::GatherOffset(di, base, hn::Add(hn::Add(off, step), three));
+    const auto lab = hn::PromoteTo(di, hn::LoadU(d8, r.labels + x));
+    const auto is_tissue = hn::RebindMask(d, hn::Eq(lab, l_tissue));
+    const auto is_platform = hn::RebindMask(d, hn::Eq(lab, l_platform));
+    const auto is_probe = hn::RebindMask(d, hn::Eq(lab, l_probe));
+    const auto is_shaft = hn::RebindMask(d, hn::Eq(lab, l_shaft));
+    const auto is_background = hn::RebindMask(d, hn::Eq(lab, l_background));
+    hn::Vec<decltype(d)> albedo[3];
+    for (int c = 0; c < 3; ++c) {
+      albedo[c] = hn::IfThenElse(is_probe, hn::Set(d, r.probe_albedo[c]),
+                                 hn::IfThenElseZero(is_shaft, hn::Set(d, r.shaft_albedo[c])));
+    }
+    auto ks = hn::IfThenElse(is_probe, hn::Set(d, r.probe_ks), hn::IfThenElseZero(is_shaft, hn::Set(d, r.shaft_ks)));
+    const auto u = hn::LoadU(d, r.u + x), v = hn::LoadU(d, r.v + x);
+    if (!hn::AllFalse(d, is_tissue)) {
+      auto tx = hn::Mul(u, tw), ty = hn::Mul(v, th);
+      tx = hn::IfThenElseZero(hn::Eq(tx, tx), hn::Min(hn::Max(tx, zero), tw_max));  // NaN -> 0
+      ty = hn::IfThenElseZero(hn::Eq(ty, ty), hn::Min(hn::Max(ty, zero), th_max));
+      hn::Vec<decltype(d)> texel[3];
+      Bilinear(d, di, tissue, tissue_step, tx, ty, texel);
+      for (int c = 0; c < 3; ++c) {
+        albedo[c] = hn::IfThenElse(is_tissue, texel[c], albedo[c]);
+      }
+      ks = hn::IfThenElse(is_tissue, hn::Set(d, r.tissue_ks), ks);
+    }
+    if (!hn::AllFalse(d, is_platform)) {
+      auto su = hn::Mul(u, rep), sv = hn::Mul(v, rep);
+      su = hn::IfThenElseZero(hn::Eq(su, su), hn::Sub(su, hn::Floor(su)));
+      sv = hn::IfThenElseZero(hn::Eq(sv, sv), hn::Sub(sv, hn::Floor(sv)));
+      const auto tx = hn::Min(hn::Mul(su, pw), hn::Set(d, r.pw - 1e-3f));
+      const auto ty = hn::Min(hn::Mul(sv, ph), hn::Set(d, r.ph - 1e-3f));
+      hn::Vec<decltype(d)> texel[3];
+      Bilinear(d, di, platform, platform_step, hn::Max(tx, zero), hn::Max(ty, zero), texel);
+      for (int c = 0; c < 3; ++c) {
+        albedo[c] = hn::IfThenElse(is_platform, texel[c], albedo[c]);
+      }
+      ks = hn::IfThenElse(is_platform, hn::Set(d, r.platform_ks), ks);
+    }
     const auto dif = hn::LoadU(d, r.diffuse + x);
     const auto hl = hn::Mul(ks, hn::LoadU(d, r.highlight + x));
     hn::Vec<decltype(d8)> ch[3];
     for (int c = 0; c < 3; ++c) {
-      const int shift = 8 * c;
-      auto channel = [&](hn::Vec<decltype(di)> p) {
-        return hn::ConvertTo(d, hn::And(hn::ShiftRightSame(p, shift), mask8));
-      };
-      const auto c00 = channel(p00), c01 = channel(p01), c10 = channel(p10), c11 = channel(p11);
-      const auto top = hn::MulAdd(fx, hn::Sub(c01, c00), c00);
-      const auto bottom = hn::MulAdd(fx, hn::Sub(c11, c10), c10);
-      const auto texel = hn::MulAdd(fy, hn::Sub(bottom, top), top);
-      const auto value = hn::Min(hn::Max(hn::Add(hn::MulAdd(texel, dif, hl), half), zero), k255);
+      auto value = hn::Min(hn::Max(hn::Add(hn::MulAdd(albedo[c], dif, hl), half), zero), k255);
+      value = hn::IfThenElse(is_background, background, hn::IfThenElseZero(hn::Eq(value, value), value));
       ch[c] = hn::DemoteTo(d8, hn::ConvertTo(di, value));
     }
     hn::StoreInterleaved3(ch[0], ch[1], ch[2], d8, r.out + 3 * x);
   }
   if (x < r.width) {
-    TissueRow t = r;
+    ColourRow t = r;
+    t.labels += x;
     t.u += x;
     t.v += x;
     t.diffuse += x;
     t.highlight += x;
     t.width = r.width - x;
     t.out += 3 * x;
-    colour_tissue_row_ref(t);
+    colour_row_ref(t);
+  }
+}
+
+static void AddNoiseSimd(std::uint8_t* p, const std::int8_t* noise, std::size_t n) {
+  const hn::ScalableTag<std::int16_t> d16;
+  const hn::Rebind<std::uint8_t, decltype(d16)> d8;
+  const hn::Rebind<std::int8_t, decltype(d16)> ds8;
+  const std::size_t lanes = hn::Lanes(d16);
+  std::size_t i = 0;
+  for (; i + lanes <= n; i += lanes) {
+    const auto v = hn::Add(hn::PromoteTo(d16, hn::LoadU(d8, p + i)), hn::PromoteTo(d16, hn::LoadU(ds8, noise + i)));
+    hn::StoreU(hn::DemoteTo(d8, v), d8, p + i);  // saturating
+  }
+  for (; i < n; ++i) {
+    const int v = p[i] + noise[i];
+    p[i] = static_cast<std::uint8_t>(v < 0 ? 0 : (v > 255 ? 255 : v));
   }
 }
 
@@ -191,35 +253,86 @@ HWY_AFTER_NAMESPACE();
 namespace ts::hal::mock::detail {
 HWY_EXPORT(LightRowSimd);
 HWY_EXPORT(RasterTriangleSimd);
-HWY_EXPORT(ColourTissueRowSimd);
+HWY_EXPORT(ColourRowSimd);
+HWY_EXPORT(AddNoiseSimd);
 
-void colour_tissue_row_ref(const TissueRow& r) {
+namespace {
+void bilinear_ref(const std::uint8_t* tex, std::ptrdiff_t step, float x, float y, float out[3]) {
+  const int xi = static_cast<int>(x), yi = static_cast<int>(y);
+  const float fx = x - static_cast<float>(xi), fy = y - static_cast<float>(yi);
+  const std::uint8_t* p0 = tex + yi * step + 3 * xi;
+  const std::uint8_t* p1 = p0 + step;
+  for (int c = 0; c < 3; ++c) {
+    const float c00 = p0[c], c01 = p0[3 + c], c10 = p1[c], c11 = p1[3 + c];
+    const float top = fx * (c01 - c00) + c00;
+    const float bottom = fx * (c11 - c10) + c10;
+    out[c] = fy * (bottom - top) + top;
+  }
+}
+}  // namespace
+
+void colour_row_ref(const ColourRow& r) {
   for (int x = 0; x < r.width; ++x) {
-    float u = r.u[x] * r.tw, v = r.v[x] * r.th;
-    u = u == u ? std::min(std::max(u, 0.0f), r.tw - 1e-3f) : 0.0f;
-    v = v == v ? std::min(std::max(v, 0.0f), r.th - 1e-3f) : 0.0f;
-    const int xi = static_cast<int>(u), yi = static_cast<int>(v);
-    const float fx = u - static_cast<float>(xi), fy = v - static_cast<float>(yi);
-    const std::uint8_t* p0 = r.texture + yi * r.texture_step + 3 * xi;
-    const std::uint8_t* p1 = p0 + r.texture_step;
-    const float dif = r.diffuse[x], hl = r.ks * r.highlight[x];
+    float albedo[3] = {0.0f, 0.0f, 0.0f};
+    float ks = 0.0f;
+    switch (r.labels[x]) {
+      case 0:
+        r.out[3 * x] = r.out[3 * x + 1] = r.out[3 * x + 2] = r.background;
+        continue;
+      case 1: {
+        float u = r.u[x] * r.tw, v = r.v[x] * r.th;
+        u = u == u ? std::min(std::max(u, 0.0f), r.tw - 1e-3f) : 0.0f;
+        v = v == v ? std::min(std::max(v, 0.0f), r.th - 1e-3f) : 0.0f;
+        bilinear_ref(r.tissue_texture, r.tissue_step, u, v, albedo);
+        ks = r.tissue_ks;
+        break;
+      }
+      case 2:
+        std::copy(r.probe_albedo, r.probe_albedo + 3, albedo);
+        ks = r.probe_ks;
+        break;
+      case 4:
+        std::copy(r.shaft_albedo, r.shaft_albedo + 3, albedo);
+        ks = r.shaft_ks;
+        break;
+      case 5: {
+        float su = r.u[x] * r.platform_repeat, sv = r.v[x] * r.platform_repeat;
+        su = su == su ? su - std::floor(su) : 0.0f;
+        sv = sv == sv ? sv - std::floor(sv) : 0.0f;
+        bilinear_ref(r.platform_texture, r.platform_step, std::max(0.0f, std::min(su * r.pw, r.pw - 1e-3f)),
+                     std::max(0.0f, std::min(sv * r.ph, r.ph - 1e-3f)), albedo);
+        ks = r.platform_ks;
+        break;
+      }
+      default:
+        continue;  // the marker: the caller's
+    }
+    const float dif = r.diffuse[x], hl = ks * r.highlight[x];
     for (int c = 0; c < 3; ++c) {
-      const float c00 = p0[c], c01 = p0[3 + c], c10 = p1[c], c11 = p1[3 + c];
-      const float top = fx * (c01 - c00) + c00;
-      const float bottom = fx * (c11 - c10) + c10;
-      const float texel = fy * (bottom - top) + top;
-      const float value = std::min(std::max(texel * dif + hl + 0.5f, 0.0f), 255.0f);
+      float value = std::min(std::max(albedo[c] * dif + hl + 0.5f, 0.0f), 255.0f);
+      value = value == value ? value : 0.0f;
       r.out[3 * x + c] = static_cast<std::uint8_t>(static_cast<int>(value));
     }
   }
 }
 
-void colour_tissue_row(const TissueRow& r) {
+void colour_row(const ColourRow& r) {
   if (kernels::reference_forced()) {
-    colour_tissue_row_ref(r);
+    colour_row_ref(r);
     return;
   }
-  HWY_DYNAMIC_DISPATCH(ColourTissueRowSimd)(r);
+  HWY_DYNAMIC_DISPATCH(ColourRowSimd)(r);
+}
+
+void add_noise_bytes(std::uint8_t* p, const std::int8_t* noise, std::size_t n) {
+  if (kernels::reference_forced()) {
+    for (std::size_t i = 0; i < n; ++i) {
+      const int v = p[i] + noise[i];
+      p[i] = static_cast<std::uint8_t>(std::clamp(v, 0, 255));
+    }
+    return;
+  }
+  HWY_DYNAMIC_DISPATCH(AddNoiseSimd)(p, noise, n);
 }
 
 void light_row_ref(const LightRow& r) {

@@ -76,24 +76,38 @@ inline bool row_span(const RasterTri& t, int y, int& xs, int& xe) {
   return xs <= xe;
 }
 
-/// Colours a row as tissue: the texture (8-bit BGR, padded by at least 2 pixels right and
-/// below) sampled bilinearly at (u tw, v th), clamped to [0, tw) x [0, th), lit:
-/// out = texel diffuse + ks highlight, rounded and saturated. Pixels of other materials are coloured
-/// by the caller afterwards. Writes pixels [0, width).
-struct TissueRow {
+/// Colours a row by material (labels as hal::mock::Label): tissue and platform from their textures
+/// (8-bit BGR, padded by at least 2 pixels right and below) sampled bilinearly, tissue at
+/// (u tw, v th) clamped to the texture, the platform's cloth repeating every 1 / repeat metres;
+/// probe and shaft with constant albedo; out = albedo diffuse + ks highlight, rounded and
+/// saturated; background pixels get `background`. Marker pixels are left to the caller (their
+/// colour is a function of the plate coordinates). Writes pixels [0, width) except markers.
+struct ColourRow {
+  const std::uint8_t* labels;
   const float* u;
   const float* v;
   const float* diffuse;
   const float* highlight;
-  const std::uint8_t* texture;
-  std::ptrdiff_t texture_step;  ///< bytes per texture row
-  float tw, th;                 ///< texture width and height minus one
-  float ks;
+  const std::uint8_t* tissue_texture;
+  std::ptrdiff_t tissue_step;  ///< bytes per texture row
+  float tw, th;                ///< texture width and height minus one
+  float tissue_ks;
+  const std::uint8_t* platform_texture;
+  std::ptrdiff_t platform_step;
+  float pw, ph;
+  float platform_repeat;  ///< repetitions per metre
+  float platform_ks;
+  float probe_albedo[3], probe_ks;
+  float shaft_albedo[3], shaft_ks;
+  std::uint8_t background;
   int width;
   std::uint8_t* out;
 };
-void colour_tissue_row(const TissueRow& r);
-void colour_tissue_row_ref(const TissueRow& r);
+void colour_row(const ColourRow& r);
+void colour_row_ref(const ColourRow& r);
+
+/// Adds signed noise to n bytes with saturation.
+void add_noise_bytes(std::uint8_t* p, const std::int8_t* noise, std::size_t n);
 
 void raster_triangle(const RasterTri& t);
 void raster_triangle_ref(const RasterTri& t);

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <functional>
 #include <limits>
 #include <random>
@@ -169,6 +170,7 @@ StereoRenderer::StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, 
   // The texture with two replicated pixels right and below: the vector gathers read 4 bytes at
   // the right-hand and lower taps.
   cv::copyMakeBorder(phantom_.texture(), texture_padded_, 0, 2, 0, 2, cv::BORDER_REPLICATE);
+  cv::copyMakeBorder(platform_texture_, platform_padded_, 0, 2, 0, 2, cv::BORDER_REPLICATE);
 
   // Vignetting: smooth radial gain, 1 at the centre, 1 - vignetting at the corners.
   vignette_.create(rig_.height_px, rig_.width_px, CV_32F);
@@ -311,16 +313,33 @@ void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image, cv::
   r.diffuse = diffuse.data();
   r.highlight = highlight.data();
   const cv::Mat& tex = phantom_.texture();
-  detail::TissueRow tissue{};
-  tissue.diffuse = diffuse.data();
-  tissue.highlight = highlight.data();
-  tissue.texture = texture_padded_.ptr<std::uint8_t>(0);
-  tissue.texture_step = static_cast<std::ptrdiff_t>(texture_padded_.step);
-  tissue.tw = static_cast<float>(tex.cols - 1);
-  tissue.th = static_cast<float>(tex.rows - 1);
-  tissue.ks = static_cast<float>(options_.specular);
-  tissue.width = W;
+  detail::ColourRow colour{};
+  colour.diffuse = diffuse.data();
+  colour.highlight = highlight.data();
+  colour.tissue_texture = texture_padded_.ptr<std::uint8_t>(0);
+  colour.tissue_step = static_cast<std::ptrdiff_t>(texture_padded_.step);
+  colour.tw = static_cast<float>(tex.cols - 1);
+  colour.th = static_cast<float>(tex.rows - 1);
+  colour.tissue_ks = static_cast<float>(options_.specular);
+  colour.platform_texture = platform_padded_.ptr<std::uint8_t>(0);
+  colour.platform_step = static_cast<std::ptrdiff_t>(platform_padded_.step);
+  colour.pw = static_cast<float>(platform_texture_.cols - 1);
+  colour.ph = static_cast<float>(platform_texture_.rows - 1);
+  colour.platform_repeat = 20.0f;  // the cloth repeats every 50 mm
+  colour.platform_ks = 0.05f;
+  colour.probe_albedo[0] = 175.0f;
+  colour.probe_albedo[1] = 170.0f;
+  colour.probe_albedo[2] = 160.0f;
+  colour.probe_ks = 0.3f;
+  colour.shaft_albedo[0] = 62.0f;
+  colour.shaft_albedo[1] = 60.0f;
+  colour.shaft_albedo[2] = 58.0f;
+  colour.shaft_ks = 0.9f;
+  colour.background = 6;
+  colour.width = W;
   const KeyDot& kd = probe_.marker;
+  const auto sp = static_cast<float>(kd.spacing_m);
+  const auto radius = static_cast<float>(kd.radius_m);
   for (int y = 0; y < rig_.height_px; ++y) {
     const float* zr = g.z.ptr<float>(y);
     const float* ur = g.u.ptr<float>(y);
@@ -336,82 +355,52 @@ void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image, cv::
     r.normal_out = normals != nullptr ? normals->ptr<float>(y) : nullptr;
     detail::light_row(r);
     std::uint8_t* out = image.ptr<std::uint8_t>(y);
-    tissue.u = ur;
-    tissue.v = vr;
-    tissue.out = out;
-    detail::colour_tissue_row(tissue);  // every pixel as tissue; the other materials below
-    for (int x = 0; x < W; ++x) {
-      const auto lab = static_cast<Label>(lr[x]);
-      float albedo[3];
-      float ks = 0.0f;
-      switch (lab) {
-        case Label::background:
-          out[3 * x] = out[3 * x + 1] = out[3 * x + 2] = 6;
-          continue;
-        case Label::tissue:
-          continue;
-        case Label::marker: {
-          // Distance to the nearest circle centre, anti-aliased over one pixel footprint.
-          const float u = ur[x], v = vr[x];
-          const auto sp = static_cast<float>(kd.spacing_m);
-          float best = 1e9f;
-          const int i0 = std::clamp(static_cast<int>(std::lround(v / sp)), 0, KeyDot::kRows - 1);
-          for (int i = std::max(0, i0 - 1); i <= std::min(KeyDot::kRows - 1, i0 + 1); ++i) {
-            const auto off = static_cast<float>(i % 2);
-            const int j = std::clamp(static_cast<int>(std::lround((u / sp - off) * 0.5f)), 0, KeyDot::kCols - 1);
-            const float ddx = u - (2.0f * static_cast<float>(j) + off) * sp, ddy = v - static_cast<float>(i) * sp;
-            best = std::min(best, ddx * ddx + ddy * ddy);
-          }
-          const float footprint = zr[x] * inv_f;
-          const float cover =
-              std::clamp((static_cast<float>(kd.radius_m) - std::sqrt(best)) / footprint + 0.5f, 0.0f, 1.0f);
-          albedo[0] = albedo[1] = albedo[2] = 235.0f - cover * (235.0f - 22.0f);
-          ks = 0.12f;
-          break;
-        }
-        case Label::probe:
-          albedo[0] = 175.0f;
-          albedo[1] = 170.0f;
-          albedo[2] = 160.0f;
-          ks = 0.3f;
-          break;
-        case Label::shaft:
-          albedo[0] = 62.0f;
-          albedo[1] = 60.0f;
-          albedo[2] = 58.0f;
-          ks = 0.9f;
-          break;
-        case Label::platform:
-        default: {
-          // The cloth repeats every 50 mm.
-          const float su = ur[x] * 20.0f, sv = vr[x] * 20.0f;
-          const float tu = su - std::floor(su), tv = sv - std::floor(sv);
-          sample_bgr(platform_texture_, tu * static_cast<float>(platform_texture_.cols - 1),
-                     tv * static_cast<float>(platform_texture_.rows - 1), albedo);
-          ks = 0.05f;
-          break;
-        }
+    colour.labels = lr;
+    colour.u = ur;
+    colour.v = vr;
+    colour.out = out;
+    detail::colour_row(colour);
+    // The KeyDot plate: white with black circles, from the distance to the nearest circle centre,
+    // anti-aliased over one pixel's footprint.
+    // Nearest integer of x > -8 without a libm call.
+    auto nearest = [](float x) { return static_cast<int>(x + 8.5f) - 8; };
+    const auto* marker = static_cast<const std::uint8_t*>(std::memchr(lr, static_cast<int>(Label::marker), W));
+    for (int x = marker == nullptr ? W : static_cast<int>(marker - lr); x < W; ++x) {
+      if (lr[x] != static_cast<std::uint8_t>(Label::marker)) {
+        continue;
       }
-      const float dif = diffuse[static_cast<std::size_t>(x)];
-      const float hl = ks * highlight[static_cast<std::size_t>(x)];
-      for (int c = 0; c < 3; ++c) {
-        out[3 * x + c] = static_cast<std::uint8_t>(std::clamp(albedo[c] * dif + hl + 0.5f, 0.0f, 255.0f));
+      const float u = ur[x], v = vr[x];
+      float best = 1e9f;
+      const int i0 = std::clamp(nearest(v / sp), 0, KeyDot::kRows - 1);
+      for (int i = std::max(0, i0 - 1); i <= std::min(KeyDot::kRows - 1, i0 + 1); ++i) {
+        const auto off = static_cast<float>(i % 2);
+        const int j = std::clamp(nearest((u / sp - off) * 0.5f), 0, KeyDot::kCols - 1);
+        const float ddx = u - (2.0f * static_cast<float>(j) + off) * sp, ddy = v - static_cast<float>(i) * sp;
+        best = std::min(best, ddx * ddx + ddy * ddy);
       }
+      const float footprint = zr[x] * inv_f;
+      const float cover = std::clamp((radius - std::sqrt(best)) / footprint + 0.5f, 0.0f, 1.0f);
+      const float albedo = 235.0f - cover * (235.0f - 22.0f);
+      const float value = std::clamp(
+          albedo * diffuse[static_cast<std::size_t>(x)] + 0.12f * highlight[static_cast<std::size_t>(x)] + 0.5f, 0.0f,
+          255.0f);
+      out[3 * x] = out[3 * x + 1] = out[3 * x + 2] = static_cast<std::uint8_t>(value);
     }
   }
 }
 
 void StereoRenderer::add_noise(cv::Mat& image, std::uint64_t key) const {
-  const std::size_t mask = noise_table_.size() - 1;
-  std::size_t k = mix(key) & mask;
-  for (int y = 0; y < image.rows; ++y) {
-    std::uint8_t* p = image.ptr<std::uint8_t>(y);
-    const int n = image.cols * 3;
-    for (int i = 0; i < n; ++i) {
-      const int v = p[i] + noise_table_[k];
-      p[i] = static_cast<std::uint8_t>(std::clamp(v, 0, 255));
-      k = (k + 1) & mask;
-    }
+  // The image is continuous (created here); the noise is a run of the table from a seeded offset,
+  // wrapping around its end.
+  const std::size_t n = image.total() * image.elemSize();
+  const std::size_t size = noise_table_.size();
+  std::size_t k = mix(key) & (size - 1);
+  std::uint8_t* p = image.ptr<std::uint8_t>(0);
+  for (std::size_t done = 0; done < n;) {
+    const std::size_t run = std::min(n - done, size - k);
+    detail::add_noise_bytes(p + done, noise_table_.data() + k, run);
+    done += run;
+    k = 0;
   }
 }
 
@@ -447,7 +436,7 @@ void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, Render
   // Optics blur, then sensor noise (independent per view and frame).
   if (options_.blur_sigma_px > 0.0) {
     for (cv::Mat* m : {&out.left, &out.right}) {
-      cv::GaussianBlur(*m, blur_tmp_, cv::Size(5, 5), options_.blur_sigma_px, options_.blur_sigma_px,
+      cv::GaussianBlur(*m, blur_tmp_, cv::Size(3, 3), options_.blur_sigma_px, options_.blur_sigma_px,
                        cv::BORDER_REPLICATE);
       blur_tmp_.copyTo(*m);
     }

@@ -84,6 +84,7 @@ class StereoRenderer {
   Mesh tissue_, platform_, body_, plate_, shaft_;
   cv::Mat platform_texture_;  ///< CV_8UC3
   cv::Mat texture_padded_;    ///< the phantom's texture, 2 pixels of border right and below
+  cv::Mat platform_padded_;   ///< the cloth, likewise
   cv::Mat vignette_;          ///< CV_32F gain per pixel
   cv::Mat gain_;              ///< vignette x exposure
   cv::Mat view_dirs_;         ///< CV_32FC3: unit vector from each pixel's surface point to the camera
