@@ -36,6 +36,9 @@ ts_add_test_suite(test_hal
   SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp hal/test_motion.cpp hal/mock/test_actuator_plant.cpp hal/mock/test_bench_world.cpp
           hal/canopen/test_sdo_client.cpp hal/canopen/test_stage.cpp
   LIBS ts_hal ts_hal_mock ts_hal_canopen)
+ts_add_test_suite(test_control
+  SOURCES control/test_executive.cpp control/test_joint_pid.cpp
+  LIBS ts_control ts_hal_mock)
 
 add_subdirectory(cli)
 

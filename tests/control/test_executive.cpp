@@ -1,0 +1,126 @@
+// The control executive: deterministic virtual stepping, absolute deadlines, skipped (never
+// caught up) overruns in real time, the histogram's percentiles and the lock-free mailbox.
+#include <catch2/catch.hpp>
+
+#include <atomic>
+#include <cstring>
+#include <thread>
+#include <vector>
+
+#include "ts/control/executive.hpp"
+
+using namespace ts;
+
+TEST_CASE("Virtual time releases every group at its absolute deadlines, in order", "[control][executive]") {
+  control::Executive ex;
+  std::vector<std::pair<char, std::int64_t>> calls;
+  hal::VirtualClock clock(1'000);
+  ex.add(rates::kServo, [&](std::int64_t t) { calls.emplace_back('s', t); });
+  ex.add(rates::kProbe, [&](std::int64_t t) {
+    calls.emplace_back('p', t);
+    CHECK(clock.now_ns() == t);  // the clock stands at the deadline while a step runs
+  });
+  ex.add(rates::kTissue, [&](std::int64_t t) { calls.emplace_back('t', t); });
+  ex.run_virtual(clock, 1'000'000'000);
+  CHECK(ex.stats(0).cycles == 1'000'000'000 / rates::kServo.period_ns);  // 1499: the period is 666667 ns
+  CHECK(ex.stats(1).cycles == 25);
+  CHECK(ex.stats(2).cycles == 10);
+  CHECK(clock.now_ns() == 1'000'001'000);
+  for (std::size_t i = 1; i < calls.size(); ++i) {
+    REQUIRE(calls[i].second >= calls[i - 1].second);
+  }
+  // Deadlines are start + k period exactly (no drift): the probe's 25th release is at 1 s.
+  std::int64_t last_probe = 0;
+  int servo = 0;
+  for (const auto& [who, t] : calls) {
+    if (who == 'p') {
+      last_probe = t;
+    }
+    if (who == 's') {
+      ++servo;
+      CHECK(t == 1'000 + servo * rates::kServo.period_ns);
+    }
+  }
+  CHECK(last_probe == 1'000 + 25 * rates::kProbe.period_ns);
+  // The same run again gives the same sequence.
+  control::Executive ex2;
+  std::vector<std::pair<char, std::int64_t>> calls2;
+  hal::VirtualClock clock2(1'000);
+  ex2.add(rates::kServo, [&](std::int64_t t) { calls2.emplace_back('s', t); });
+  ex2.add(rates::kProbe, [&](std::int64_t t) { calls2.emplace_back('p', t); });
+  ex2.add(rates::kTissue, [&](std::int64_t t) { calls2.emplace_back('t', t); });
+  ex2.run_virtual(clock2, 1'000'000'000);
+  CHECK(calls2 == calls);
+}
+
+TEST_CASE("A real-time overrun is counted and skipped, never caught up with a burst", "[control][executive]") {
+  control::Executive ex;
+  const rates::RateGroup g{"test", 500.0, rates::period_from_hz(500.0), 0, rates::period_from_hz(500.0), 0};
+  int n = 0;
+  ex.add(g, [&](std::int64_t) {
+    if (++n == 20) {  // one cycle takes 7.5 periods
+      std::this_thread::sleep_for(std::chrono::microseconds(15'000));
+    }
+  });
+  const auto report = ex.run_realtime(300'000'000);
+  const auto& s = ex.stats(0);
+  INFO("cycles " << s.cycles << " missed " << s.missed << " burst " << s.max_burst);
+  CHECK(s.missed >= 7);
+  CHECK(s.max_burst <= 1);
+  CHECK(s.cycles + s.missed <= 151);
+  CHECK(s.cycles + s.missed >= 140);
+  CHECK(s.exec.max() >= 15'000'000);
+  CHECK_FALSE(report.notes.empty());
+}
+
+TEST_CASE("Duration histogram percentiles in constant memory", "[control][executive]") {
+  control::DurationHistogram h;
+  for (int i = 1; i <= 1000; ++i) {
+    h.add(i * 1000);  // 1 .. 1000 us
+  }
+  CHECK(h.count() == 1000);
+  CHECK(h.percentile(0.5) == Approx(501'000).margin(1000));
+  CHECK(h.percentile(0.99) == Approx(991'000).margin(1000));
+  CHECK(h.percentile(1.0) == 1'000'000);
+  h.add(50'000'000);  // beyond the last bin: kept exactly as the maximum
+  CHECK(h.percentile(1.0) == 50'000'000);
+  h.reset();
+  CHECK(h.count() == 0);
+  CHECK(h.percentile(0.5) == 0);
+}
+
+TEST_CASE("The mailbox hands the latest value across threads, whole", "[control][executive]") {
+  struct Sample {
+    std::int64_t k;
+    double a[6];
+  };
+  control::Mailbox<Sample> box;
+  std::atomic<bool> done{false};
+  std::thread writer([&] {
+    for (std::int64_t k = 1; k <= 200'000; ++k) {
+      Sample s{k, {}};
+      for (double& v : s.a) {
+        v = static_cast<double>(k);
+      }
+      box.publish(s);
+    }
+    done = true;
+  });
+  std::int64_t last = 0;
+  int torn = 0, reads = 0;
+  Sample s{};
+  while (!done.load() || box.read(s)) {
+    if (box.read(s)) {
+      ++reads;
+      for (const double v : s.a) {
+        torn += v != static_cast<double>(s.k);
+      }
+      CHECK(s.k > last);  // never an older value, never the same one twice
+      last = s.k;
+    }
+  }
+  writer.join();
+  CHECK(torn == 0);
+  CHECK(reads > 0);
+  CHECK_FALSE(box.read(s));
+}
