@@ -54,5 +54,6 @@ Subcommand disparity_subcommand();
 Subcommand cloud_subcommand();
 Subcommand stage_subcommand();
 Subcommand sim_subcommand();
+Subcommand servo_bench_subcommand();
 
 }  // namespace ts::app

@@ -109,19 +109,19 @@ void Executive::run_group(Group& g, std::int64_t start_ns, std::int64_t end_ns, 
   const std::int64_t period = g.group.period_ns;
   std::int64_t next = start_ns + period;
   std::int64_t last_wake = 0;
+  std::int64_t previous_done = 0;
   int burst = 0;
   while (!stop_.load(std::memory_order_relaxed) && next <= end_ns) {
+    // A catch-up cycle is one whose deadline had passed when the previous cycle finished.
+    burst = previous_done > next ? burst + 1 : 0;
+    g.stats.max_burst = std::max(g.stats.max_burst, burst);
     std::int64_t now = monotonic_ns();
     if (now < next) {
-      burst = 0;
       if (next - now > spin_ns) {
         sleep_until_abs(next - spin_ns);
       }
       while ((now = monotonic_ns()) < next) {
       }
-    } else {
-      ++burst;  // released late: started without waiting
-      g.stats.max_burst = std::max(g.stats.max_burst, burst);
     }
     const std::int64_t wake = now;
     g.stats.jitter.add(wake - next);
@@ -131,6 +131,7 @@ void Executive::run_group(Group& g, std::int64_t start_ns, std::int64_t end_ns, 
     last_wake = wake;
     g.step(next);
     const std::int64_t done = monotonic_ns();
+    previous_done = done;
     g.stats.exec.add(done - wake);
     ++g.stats.cycles;
     next += period;

@@ -11,7 +11,7 @@ endfunction()
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
@@ -71,3 +71,9 @@ ts_cli_test(sim_render_no_output 2 ARGS sim render --motion static STDERR "--out
 ts_cli_test(sim_no_subcommand 2 ARGS sim STDERR "subcommand")
 ts_cli_test(sim_drives_unknown_interface 1 ARGS sim drives --can nosuchcan0 STDERR "nosuchcan0")
 ts_cli_test(sim_drives_bad_nodes 2 ARGS sim drives --can vcan0 --nodes 1,200 STDERR "node id 200 is outside 1..127")
+
+# The servo loop in real time on the mock plant (the contract's JSON fields).
+ts_cli_test(servo_bench_json 0 ARGS servo-bench --seconds 0.5 --json
+            STDOUT "^{\"cycles\":[0-9]+,\"exec_us\":{\"p50\":[0-9.]+,\"p99\":[0-9.]+},.*\"jitter_us\":{\"max\":[0-9.]+,\"p50\":[0-9.]+,\"p99\":[0-9.]+,\"p999\":[0-9.]+},\"max_burst\":0,.*\"missed\":[0-9]+,.*\"rate_hz\":1500\\.0.*}\n$"
+            STDERR "cycles at 1500 Hz")
+ts_cli_test(servo_bench_bad_hal 2 ARGS servo-bench --hal qla STDERR "--hal")

@@ -28,37 +28,18 @@ TEST_CASE("The PID law: proportional, derivative, clamp, tracking error, non-fin
 
 TEST_CASE("The PSM gains hold the actuator plant and settle a step on the insertion joint", "[control][pid]") {
   hal::mock::ActuatorPlant plant(6, 7, 1);
-  const auto& specs = hal::mock::classic_psm_actuators();
   plant.set_position(2, 0.08);
   control::JointPid<7> pid(control::classic_psm_gains());
-  auto measure = [&](std::array<double, 7>& q, std::array<double, 7>& qd) {
-    for (int i = 0; i < 7; ++i) {
-      const auto& sp = specs[static_cast<std::size_t>(i)];
-      const auto board = static_cast<std::uint8_t>(i < 4 ? 6 : 7);
-      const fw::MotorSense m = plant.sense(board, i < 4 ? i : i - 4);
-      const double scale = sp.drive_direction * 2.0 * M_PI / (sp.counts_per_turn * sp.gear_ratio);
-      q[static_cast<std::size_t>(i)] = static_cast<double>(m.encoder_counts) * scale;
-      qd[static_cast<std::size_t>(i)] = m.encoder_velocity_cps * scale;
-    }
-  };
-  auto drive = [&](const std::array<double, 7>& effort) {
-    for (int i = 0; i < 7; ++i) {
-      const auto& sp = specs[static_cast<std::size_t>(i)];
-      const double amps =
-          sp.drive_direction * effort[static_cast<std::size_t>(i)] / (sp.gear_ratio * sp.torque_constant);
-      plant.drive(static_cast<std::uint8_t>(i < 4 ? 6 : 7), i < 4 ? i : i - 4, {true, amps});
-    }
-  };
   std::array<double, 7> q{}, qd{}, effort{};
-  measure(q, qd);
+  hal::mock::read_joints(plant, q, qd);
   std::array<double, 7> goal = q;
   goal[2] += 0.005;  // a 5 mm insertion step
   const std::int64_t dt = rates::kServo.period_ns;
   double peak = 0.0, settled_at = -1.0;
   for (int k = 0; k < 1500; ++k) {  // 1 s at 1.5 kHz
-    measure(q, qd);
+    hal::mock::read_joints(plant, q, qd);
     REQUIRE(pid.step(goal, nullptr, q, qd, effort).is_ok());
-    drive(effort);
+    hal::mock::drive_efforts(plant, effort);
     plant.advance(dt);
     const double x = q[2] - (goal[2] - 0.005);
     peak = std::max(peak, x);

@@ -116,4 +116,24 @@ fw::MotorSense ActuatorPlant::sense(std::uint8_t board_id, int axis) const noexc
   return m;
 }
 
+void read_joints(const ActuatorPlant& plant, std::array<double, 7>& q, std::array<double, 7>& qd) noexcept {
+  const auto& specs = classic_psm_actuators();
+  for (int i = 0; i < 7; ++i) {
+    const auto& sp = specs[static_cast<std::size_t>(i)];
+    const fw::MotorSense m = plant.sense(plant.board_of(i), i < 4 ? i : i - 4);
+    const double scale = sp.drive_direction * 2.0 * std::numbers::pi / (sp.counts_per_turn * sp.gear_ratio);
+    q[static_cast<std::size_t>(i)] = static_cast<double>(m.encoder_counts) * scale;
+    qd[static_cast<std::size_t>(i)] = m.encoder_velocity_cps * scale;
+  }
+}
+
+void drive_efforts(ActuatorPlant& plant, const std::array<double, 7>& effort) noexcept {
+  const auto& specs = classic_psm_actuators();
+  for (int i = 0; i < 7; ++i) {
+    const auto& sp = specs[static_cast<std::size_t>(i)];
+    const double amps = sp.drive_direction * effort[static_cast<std::size_t>(i)] / (sp.gear_ratio * sp.torque_constant);
+    plant.drive(plant.board_of(i), i < 4 ? i : i - 4, {true, amps});
+  }
+}
+
 }  // namespace ts::hal::mock

@@ -46,7 +46,9 @@ class DurationHistogram {
 struct LoopStats {
   std::uint64_t cycles = 0;
   std::uint64_t missed = 0;  ///< periods skipped because a cycle started too late
-  int max_burst = 0;         ///< most consecutive cycles started without waiting (late): 0 or 1
+  /// Most consecutive catch-up cycles (released for a deadline that had passed when the previous
+  /// cycle finished). Skipping keeps it 0; 1 would mean one cycle ran to catch up.
+  int max_burst = 0;
   DurationHistogram jitter;  ///< wake-up time minus the absolute deadline
   DurationHistogram exec;    ///< one cycle's work
   DurationHistogram period;  ///< between consecutive wake-ups

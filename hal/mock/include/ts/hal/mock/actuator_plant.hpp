@@ -53,6 +53,8 @@ class ActuatorPlant final : public fw::Plant {
   [[nodiscard]] double position(int actuator) const noexcept { return state_[static_cast<std::size_t>(actuator)].q; }
   [[nodiscard]] double velocity(int actuator) const noexcept { return state_[static_cast<std::size_t>(actuator)].qd; }
   void set_position(int actuator, double q) noexcept;
+  /// The board id carrying actuator i (0-3 on board A, 4-6 on board B).
+  [[nodiscard]] std::uint8_t board_of(int actuator) const noexcept { return actuator < 4 ? board_a_ : board_b_; }
   /// Actuator index of (board, axis), or -1 when not connected.
   [[nodiscard]] int actuator_of(std::uint8_t board_id, int axis) const noexcept;
 
@@ -70,5 +72,12 @@ class ActuatorPlant final : public fw::Plant {
   std::array<State, 7> state_{};
   std::mt19937_64 rng_;
 };
+
+/// Joint-space access to the plant for bench loops that run without the board model, converting
+/// as the dVRK IO layer does: position = encoder counts x bits_to_position (drive direction
+/// 2 pi / (counts per turn x gear ratio)), velocity likewise from the encoder's counts per second;
+/// motor current = drive direction x effort / (gear ratio x Kt), amplifiers on.
+void read_joints(const ActuatorPlant& plant, std::array<double, 7>& q, std::array<double, 7>& qd) noexcept;
+void drive_efforts(ActuatorPlant& plant, const std::array<double, 7>& effort) noexcept;
 
 }  // namespace ts::hal::mock

@@ -1,0 +1,125 @@
+// `tissue-scan servo-bench`: the servo loop in real time against the mock PSM actuator plant,
+// holding a pose with the dVRK joint PID, and the loop's period, jitter and compute statistics.
+#include <atomic>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "cli.hpp"
+#include "ts/control/executive.hpp"
+#include "ts/control/joint_pid.hpp"
+#include "ts/hal/mock/actuator_plant.hpp"
+#include "ts/io/json_output.hpp"
+
+namespace ts::app {
+namespace {
+
+std::atomic<control::Executive*> g_executive{nullptr};
+extern "C" void on_servo_signal(int /*sig*/) {
+  if (control::Executive* ex = g_executive.load()) {
+    ex->stop();
+  }
+}
+
+struct Options {
+  std::string hal = "mock";
+  double rate = rates::kServo.rate_hz;
+  double seconds = 10.0;
+  bool json = false;
+};
+
+int run(const Options& o) {
+  hal::mock::ActuatorPlant plant(6, 7, 1);
+  plant.set_position(2, 0.08);  // insertion past the cannula
+  control::JointPid<7> pid(control::classic_psm_gains());
+  std::array<double, 7> q{}, qd{}, effort{}, goal{}, worst{};
+  hal::mock::read_joints(plant, goal, qd);
+  const rates::RateGroup group{
+      "servo", o.rate, rates::period_from_hz(o.rate), rates::kServo.priority, rates::period_from_hz(o.rate), 0};
+  char fault[Status::kReasonCapacity] = {};
+  control::Executive ex;
+  ex.add(group, [&](std::int64_t /*deadline*/) {
+    hal::mock::read_joints(plant, q, qd);
+    const Status s = pid.step(goal, nullptr, q, qd, effort);
+    if (!s.is_ok() && fault[0] == '\0') {
+      const auto r = s.reason();
+      std::snprintf(fault, sizeof fault, "%.*s", static_cast<int>(r.size()), r.data());
+    }
+    if (fault[0] != '\0') {
+      effort.fill(0.0);  // fail safe: no effort once faulted
+    }
+    hal::mock::drive_efforts(plant, effort);
+    plant.advance(group.period_ns);
+    for (std::size_t i = 0; i < 7; ++i) {
+      worst[i] = std::max(worst[i], std::abs(pid.error()[i]));
+    }
+  });
+  std::fprintf(stderr, "servo-bench: holding the mock PSM's pose at %.0f Hz for %.1f s (Ctrl-C stops)\n", o.rate,
+               o.seconds);
+  g_executive.store(&ex);
+  std::signal(SIGINT, on_servo_signal);
+  std::signal(SIGTERM, on_servo_signal);
+  const auto report = ex.run_realtime(static_cast<std::int64_t>(o.seconds * 1e9));
+  g_executive.store(nullptr);
+  for (const auto& n : report.notes) {
+    std::fprintf(stderr, "servo-bench: %s\n", n.c_str());
+  }
+  const auto& s = ex.stats(0);
+  auto us = [](std::int64_t ns) { return static_cast<double>(ns) * 1e-3; };
+  const double missed_pct =
+      s.cycles + s.missed > 0 ? 100.0 * static_cast<double>(s.missed) / static_cast<double>(s.cycles + s.missed) : 0.0;
+  std::fprintf(stderr,
+               "\nservo-bench: %llu cycles at %.0f Hz, %llu periods missed (%.2f %%), max burst %d\n"
+               "  jitter (wake-up - deadline)  p50 %7.1f us  p99 %7.1f us  p99.9 %7.1f us  max %8.1f us\n"
+               "  cycle work (PID + plant)     p50 %7.1f us  p99 %7.1f us                   max %8.1f us\n"
+               "  period                       p50 %7.1f us  p99 %7.1f us\n"
+               "  hold error max: yaw %.3f mrad, pitch %.3f mrad, insertion %.4f mm, discs %.3f %.3f %.3f %.3f mrad\n",
+               static_cast<unsigned long long>(s.cycles), o.rate, static_cast<unsigned long long>(s.missed), missed_pct,
+               s.max_burst, us(s.jitter.percentile(0.5)), us(s.jitter.percentile(0.99)), us(s.jitter.percentile(0.999)),
+               us(s.jitter.max()), us(s.exec.percentile(0.5)), us(s.exec.percentile(0.99)), us(s.exec.max()),
+               us(s.period.percentile(0.5)), us(s.period.percentile(0.99)), worst[0] * 1e3, worst[1] * 1e3,
+               worst[2] * 1e3, worst[3] * 1e3, worst[4] * 1e3, worst[5] * 1e3, worst[6] * 1e3);
+  if (fault[0] != '\0') {
+    std::fprintf(stderr, "servo-bench: FAULT: %s (efforts zeroed)\n", fault);
+  }
+  if (o.json) {
+    io::emit_json_object({{"rate_hz", o.rate},
+                          {"cycles", s.cycles},
+                          {"missed", s.missed},
+                          {"max_burst", s.max_burst},
+                          {"jitter_us",
+                           {{"p50", us(s.jitter.percentile(0.5))},
+                            {"p99", us(s.jitter.percentile(0.99))},
+                            {"p999", us(s.jitter.percentile(0.999))},
+                            {"max", us(s.jitter.max())}}},
+                          {"exec_us", {{"p50", us(s.exec.percentile(0.5))}, {"p99", us(s.exec.percentile(0.99))}}},
+                          {"sched_fifo", report.fifo},
+                          {"memory_locked", report.memory_locked},
+                          {"pinned", report.pinned},
+                          {"hold_error_max", worst},
+                          {"fault", fault[0] != '\0' ? nlohmann::json(fault) : nlohmann::json(nullptr)}});
+  }
+  return fault[0] != '\0' ? kExitFailure : kExitOk;
+}
+
+}  // namespace
+
+Subcommand servo_bench_subcommand() {
+  return {
+      "servo-bench", "Run the servo loop in real time against the mock PSM plant and report its timing",
+      [](CLI::App& sub) -> Action {
+        auto o = std::make_shared<Options>();
+        sub.add_option("--hal", o->hal, "Arm backend (the qla backend comes with the board-port issue)")
+            ->check(CLI::IsMember({"mock"}))
+            ->capture_default_str();
+        sub.add_option("--rate", o->rate, "Servo rate in Hz")->check(CLI::Range(10.0, 10000.0))->capture_default_str();
+        sub.add_option("--seconds", o->seconds, "Duration")->check(CLI::Range(0.01, 3600.0))->capture_default_str();
+        sub.add_flag("--json", o->json, "Print the statistics as one JSON object on stdout");
+        return [o] { return run(*o); };
+      }};
+}
+
+}  // namespace ts::app
