@@ -1,0 +1,80 @@
+// Classic PSM kinematics: modified DH forward kinematics, the geometric Jacobian and inverse
+// kinematics under the remote-centre-of-motion rules (../shared/research/dvrk_protocol.md section 7).
+//
+// Frames: B = the PSM base frame, origin at the remote centre of motion (RCM); the tool tip frame
+// after the tool's tooltip rotation. Units: radians and metres. Joints q = (outer yaw, outer pitch,
+// insertion, roll, wrist pitch, wrist yaw); the jaw is separate (held closed by effort).
+// Each DH row: T_i = Rx(alpha) Tx(A) Rz(theta) Tz(D), theta += offset + q (revolute) or
+// D += offset + q (prismatic) (cisst robModifiedDH).
+//
+// The tool is configurable; the default is the paper's tool, the Cadiere forceps 400049, whose
+// three wrist rows, tooltip offset and coupling equal those of the large needle driver 400006 (its
+// jaw limits differ).
+#pragma once
+
+#include <Eigen/Dense>
+
+#include <array>
+#include <string>
+
+#include "ts/core/pose.hpp"
+#include "ts/core/status.hpp"
+
+namespace ts::control {
+
+struct DhRow {
+  double alpha = 0.0, a = 0.0, d = 0.0, offset = 0.0;
+  bool prismatic = false;
+  double q_min = 0.0, q_max = 0.0;
+};
+
+struct ToolModel {
+  std::string name;
+  std::array<DhRow, 3> rows;  ///< roll, wrist pitch, wrist yaw
+  Mat3 tooltip_rotation = Mat3::Identity();
+  /// Actuator (discs 1-4) to joint (roll, wrist pitch, wrist yaw, jaw) positions.
+  Eigen::Matrix4d actuator_to_joint = Eigen::Matrix4d::Identity();
+  double jaw_min = 0.0, jaw_max = 0.0;
+};
+
+[[nodiscard]] ToolModel cadiere_forceps_400049();
+[[nodiscard]] ToolModel large_needle_driver_400006();
+
+using JointVector = std::array<double, 6>;
+
+class PsmKinematics {
+ public:
+  /// RCM rules of the dVRK: no Cartesian goal within 1 mm of the RCM, and the shaft's end (the
+  /// roll joint's frame) kept at least 45 + 2 mm inside it.
+  static constexpr double kMinGoalDistance_m = 0.001;
+  static constexpr double kMinShaftInside_m = 0.047;
+
+  explicit PsmKinematics(ToolModel tool = cadiere_forceps_400049());
+
+  /// B_T_tip for joint positions q.
+  [[nodiscard]] Pose forward(const JointVector& q) const;
+  /// The geometric Jacobian in B: rows 0-2 tip linear velocity, rows 3-5 angular velocity.
+  [[nodiscard]] Eigen::Matrix<double, 6, 6> jacobian(const JointVector& q) const;
+  /// Joint positions reaching `goal` (B_T_tip), starting from `seed` (the current joints);
+  /// error when the goal breaks the RCM rules, is out of reach or needs a joint beyond its limits
+  /// (the reason names the joint and the value).
+  [[nodiscard]] Status inverse(const Pose& goal, const JointVector& seed, JointVector& q) const;
+  /// error naming the first joint outside its limits.
+  [[nodiscard]] Status check_limits(const JointVector& q) const;
+  /// Distance of the shaft's end inside the RCM along the shaft (m) for insertion q3.
+  [[nodiscard]] double shaft_inside(double insertion) const noexcept;
+
+  [[nodiscard]] const std::array<DhRow, 6>& rows() const noexcept { return rows_; }
+  [[nodiscard]] const ToolModel& tool() const noexcept { return tool_; }
+
+  /// Actuator (7) <-> joint (6 + jaw) positions through the tool's coupling (identity for the
+  /// first three).
+  [[nodiscard]] std::array<double, 7> actuator_to_joint(const std::array<double, 7>& actuator) const;
+  [[nodiscard]] std::array<double, 7> joint_to_actuator(const std::array<double, 7>& joint) const;
+
+ private:
+  ToolModel tool_;
+  std::array<DhRow, 6> rows_;
+};
+
+}  // namespace ts::control
