@@ -1,0 +1,59 @@
+// The PSM servo cycle (CRTK servo_jp / servo_cp): setpoints rate-limited to the dVRK joint velocity
+// limits, inverse kinematics from the last setpoint, the tool coupling, and the dVRK PID in
+// actuator space (as the dVRK does at HEAD) with the setpoint's velocity as feed-forward.
+//
+// One call sequence per servo cycle: measure() with the actuators' positions and velocities,
+// then servo_jp() or servo_cp() (or neither: hold), then compute() for the actuator efforts.
+// Nothing allocates; every call returns a Status (error: the command was refused and the previous
+// setpoint holds; deactivate: a fault, efforts are zero and stay zero until reset()).
+#pragma once
+
+#include <array>
+
+#include "ts/control/joint_pid.hpp"
+#include "ts/control/psm_kinematics.hpp"
+
+namespace ts::control {
+
+/// dVRK joint velocity limits (yaw and pitch 90 deg/s, insertion 0.2 m/s, wrist 1080 deg/s) and the
+/// jaw's; rad/s or m/s.
+[[nodiscard]] std::array<double, 7> classic_psm_velocity_limits() noexcept;
+
+class PsmServo {
+ public:
+  PsmServo(PsmKinematics kinematics, const std::array<PidGains, 7>& actuator_gains, double period_s);
+
+  /// Actuator positions and velocities of this cycle (actuator space: yaw, pitch, insertion,
+  /// discs 1-4). The first call also sets the setpoint to the measured joints (hold).
+  void measure(const std::array<double, 7>& actuator_q, const std::array<double, 7>& actuator_qd) noexcept;
+  [[nodiscard]] const JointVector& measured_jp() const noexcept { return joints_; }
+  [[nodiscard]] double measured_jaw() const noexcept { return jaw_; }
+  [[nodiscard]] const Pose& measured_cp() const noexcept { return tip_; }
+  [[nodiscard]] const JointVector& setpoint_jp() const noexcept { return setpoint_; }
+
+  /// Joint goal (6) and jaw; error when a value is non-finite or beyond its limit.
+  [[nodiscard]] Status servo_jp(const JointVector& goal, double jaw) noexcept;
+  /// Tip goal B_T_tip; error when inverse kinematics refuses it (the reason says why).
+  [[nodiscard]] Status servo_cp(const Pose& goal, double jaw) noexcept;
+  /// Efforts for the actuators (Nm / N). deactivate on a tracking error or a non-finite value.
+  [[nodiscard]] Status compute(std::array<double, 7>& actuator_effort) noexcept;
+  /// Leaves the fault state; the setpoint becomes the measured position.
+  void reset() noexcept;
+
+ private:
+  PsmKinematics kin_;
+  JointPid<7> pid_;
+  double period_s_;
+  std::array<double, 7> vmax_;
+  std::array<double, 7> actuator_q_{}, actuator_qd_{};
+  JointVector joints_{};
+  double jaw_ = 0.0;
+  Pose tip_ = Pose::Identity();
+  JointVector setpoint_{}, goal_{};
+  double setpoint_jaw_ = 0.0, goal_jaw_ = 0.0;
+  std::array<double, 7> previous_actuator_setpoint_{};
+  bool have_setpoint_ = false;
+  bool faulted_ = false;
+};
+
+}  // namespace ts::control

@@ -1,0 +1,90 @@
+#include "ts/control/psm_servo.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace ts::control {
+
+std::array<double, 7> classic_psm_velocity_limits() noexcept {
+  const double deg = kPi / 180.0;
+  return {90 * deg, 90 * deg, 0.2, 1080 * deg, 1080 * deg, 1080 * deg, 1080 * deg};
+}
+
+PsmServo::PsmServo(PsmKinematics kinematics, const std::array<PidGains, 7>& actuator_gains, double period_s)
+    : kin_(std::move(kinematics)), pid_(actuator_gains), period_s_(period_s), vmax_(classic_psm_velocity_limits()) {}
+
+void PsmServo::measure(const std::array<double, 7>& actuator_q, const std::array<double, 7>& actuator_qd) noexcept {
+  actuator_q_ = actuator_q;
+  actuator_qd_ = actuator_qd;
+  const auto j = kin_.actuator_to_joint(actuator_q);
+  for (std::size_t i = 0; i < 6; ++i) {
+    joints_[i] = j[i];
+  }
+  jaw_ = j[6];
+  tip_ = kin_.forward(joints_);
+  if (!have_setpoint_) {
+    reset();
+  }
+}
+
+void PsmServo::reset() noexcept {
+  setpoint_ = goal_ = joints_;
+  setpoint_jaw_ = goal_jaw_ = jaw_;
+  std::array<double, 7> j{};
+  std::copy(joints_.begin(), joints_.end(), j.begin());
+  j[6] = jaw_;
+  previous_actuator_setpoint_ = kin_.joint_to_actuator(j);
+  pid_.reset();
+  have_setpoint_ = true;
+  faulted_ = false;
+}
+
+Status PsmServo::servo_jp(const JointVector& goal, double jaw) noexcept {
+  if (const Status s = kin_.check_limits(goal); !s) {
+    return s;
+  }
+  if (!std::isfinite(jaw) || jaw < kin_.tool().jaw_min || jaw > kin_.tool().jaw_max) {
+    return Status::error("jaw %.3f rad is outside %.3f..%.3f", jaw, kin_.tool().jaw_min, kin_.tool().jaw_max);
+  }
+  goal_ = goal;
+  goal_jaw_ = jaw;
+  return Status::ok();
+}
+
+Status PsmServo::servo_cp(const Pose& goal, double jaw) noexcept {
+  JointVector q{};
+  if (const Status s = kin_.inverse(goal, setpoint_, q); !s) {
+    return s;
+  }
+  return servo_jp(q, jaw);
+}
+
+Status PsmServo::compute(std::array<double, 7>& actuator_effort) noexcept {
+  if (faulted_) {
+    actuator_effort.fill(0.0);
+    return Status::deactivate("PSM servo: faulted; reset() after the cause is cleared");
+  }
+  // Move the setpoint towards the goal within the joint velocity limits.
+  for (std::size_t i = 0; i < 6; ++i) {
+    const double step = vmax_[i] * period_s_;
+    setpoint_[i] += std::clamp(goal_[i] - setpoint_[i], -step, step);
+  }
+  setpoint_jaw_ += std::clamp(goal_jaw_ - setpoint_jaw_, -vmax_[6] * period_s_, vmax_[6] * period_s_);
+  std::array<double, 7> j{};
+  std::copy(setpoint_.begin(), setpoint_.end(), j.begin());
+  j[6] = setpoint_jaw_;
+  const std::array<double, 7> a = kin_.joint_to_actuator(j);
+  std::array<double, 7> v{};
+  for (std::size_t i = 0; i < 7; ++i) {
+    v[i] = (a[i] - previous_actuator_setpoint_[i]) / period_s_;
+  }
+  previous_actuator_setpoint_ = a;
+  const Status s = pid_.step(a, &v, actuator_q_, actuator_qd_, actuator_effort);
+  if (!s.is_ok()) {
+    faulted_ = true;
+    actuator_effort.fill(0.0);
+  }
+  return s;
+}
+
+}  // namespace ts::control

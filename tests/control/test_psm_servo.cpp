@@ -1,0 +1,107 @@
+// The PSM servo cycle on the mock actuator plant at 1.5 kHz: a servo_jp step settles, a Cartesian
+// sinusoid is followed with a small lag, refusals hold the setpoint, a tracking error faults.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "ts/control/psm_servo.hpp"
+#include "ts/core/rates.hpp"
+#include "ts/hal/mock/actuator_plant.hpp"
+
+using namespace ts;
+
+namespace {
+
+struct Rig {
+  hal::mock::ActuatorPlant plant{6, 7, 1};
+  control::PsmServo servo{control::PsmKinematics(), control::classic_psm_gains(), 1.0 / 1500.0};
+  std::array<double, 7> aq{}, aqd{}, effort{};
+
+  explicit Rig(const control::JointVector& q0) {
+    const control::PsmKinematics k;
+    std::array<double, 7> j{};
+    std::copy(q0.begin(), q0.end(), j.begin());
+    const auto a = k.joint_to_actuator(j);
+    for (int i = 0; i < 7; ++i) {
+      plant.set_position(i, a[static_cast<std::size_t>(i)]);
+    }
+    sense();
+  }
+  void sense() {
+    hal::mock::read_joints(plant, aq, aqd);
+    servo.measure(aq, aqd);
+  }
+  Status cycle() {
+    const Status s = servo.compute(effort);
+    hal::mock::drive_efforts(plant, effort);
+    plant.advance(rates::kServo.period_ns);
+    sense();
+    return s;
+  }
+};
+
+}  // namespace
+
+TEST_CASE("servo_jp: a 5 mm insertion step settles within 0.2 s without overshoot beyond 10 %", "[control][servo]") {
+  Rig rig({0.1, -0.1, 0.10, 0.2, 0.1, -0.1});
+  control::JointVector goal = rig.servo.measured_jp();
+  const double start = goal[2];
+  goal[2] += 0.005;
+  REQUIRE(rig.servo.servo_jp(goal, 0.0).is_ok());
+  double peak = 0.0, settled = -1.0;
+  for (int k = 1; k <= 900; ++k) {
+    REQUIRE(rig.cycle().is_ok());
+    const double x = rig.servo.measured_jp()[2] - start;
+    peak = std::max(peak, x);
+    const bool in = std::abs(x - 0.005) < 0.00025;
+    settled = in ? (settled < 0.0 ? k / 1500.0 : settled) : -1.0;
+  }
+  INFO("settled at " << settled << " s, peak " << peak * 1e3 << " mm");
+  CHECK(settled >= 0.0);
+  CHECK(settled < 0.2);
+  CHECK(peak < 0.0055);
+}
+
+TEST_CASE("servo_cp follows a 1.5 sin(2 pi t / 3) mm target with under 0.3 mm lag", "[control][servo]") {
+  Rig rig({0.0, 0.0, 0.12, 0.0, 0.0, 0.0});
+  const Pose start = rig.servo.measured_cp();
+  double worst = 0.0;
+  for (int k = 1; k <= 4500; ++k) {  // 3 s
+    const double t = k / 1500.0;
+    Pose goal = start;
+    goal.translation().x() += 0.0015 * std::sin(2.0 * kPi * t / 3.0);
+    REQUIRE(rig.servo.servo_cp(goal, 0.0).is_ok());
+    REQUIRE(rig.cycle().is_ok());
+    if (t > 0.2) {
+      worst = std::max(worst, (rig.servo.measured_cp().translation() - goal.translation()).norm());
+    }
+  }
+  INFO("worst lag " << worst * 1e3 << " mm");
+  CHECK(worst < 0.0003);
+}
+
+TEST_CASE("Refused commands hold the setpoint; a tracking error faults with zero effort", "[control][servo]") {
+  Rig rig({0.0, 0.0, 0.12, 0.0, 0.0, 0.0});
+  const control::JointVector held = rig.servo.setpoint_jp();
+  Pose at_rcm = Pose::Identity();
+  CHECK(rig.servo.servo_cp(at_rcm, 0.0).code() == StatusCode::error);
+  CHECK(rig.servo.servo_jp({0, 2.0, 0.12, 0, 0, 0}, 0.0).code() == StatusCode::error);  // pitch beyond its limit
+  CHECK(rig.servo.servo_jp(held, 3.0).code() == StatusCode::error);                     // jaw beyond its limit
+  for (int k = 0; k < 30; ++k) {
+    REQUIRE(rig.cycle().is_ok());
+  }
+  CHECK(rig.servo.setpoint_jp() == held);
+  // The arm is pushed away (a collision): the tracking error trips the PID.
+  rig.plant.set_position(0, 0.8);
+  rig.sense();
+  const Status s = rig.cycle();
+  CHECK(s.code() == StatusCode::deactivate);
+  CHECK_THAT(std::string(s.reason()), Catch::Contains("tracking error"));
+  std::array<double, 7> e{};
+  CHECK(rig.servo.compute(e).code() == StatusCode::deactivate);
+  for (const double v : e) {
+    CHECK(v == 0.0);
+  }
+  rig.servo.reset();
+  CHECK(rig.servo.compute(e).is_ok());
+}
