@@ -1,5 +1,6 @@
 // `tissue-scan servo-bench`: the servo loop in real time against the mock PSM actuator plant,
-// holding a pose with the dVRK joint PID, and the loop's period, jitter and compute statistics.
+// holding a tip pose through servo_cp (inverse kinematics, coupling, the dVRK PID in actuator
+// space), and the loop's period, jitter and compute statistics.
 #include <atomic>
 #include <cmath>
 #include <csignal>
@@ -11,6 +12,7 @@
 #include "cli.hpp"
 #include "ts/control/executive.hpp"
 #include "ts/control/joint_pid.hpp"
+#include "ts/control/psm_servo.hpp"
 #include "ts/hal/mock/actuator_plant.hpp"
 #include "ts/io/json_output.hpp"
 
@@ -33,17 +35,28 @@ struct Options {
 
 int run(const Options& o) {
   hal::mock::ActuatorPlant plant(6, 7, 1);
-  plant.set_position(2, 0.08);  // insertion past the cannula
-  control::JointPid<7> pid(control::classic_psm_gains());
-  std::array<double, 7> q{}, qd{}, effort{}, goal{}, worst{};
-  hal::mock::read_joints(plant, goal, qd);
+  // Start inside the body (insertion 120 mm), tool straight: hold that tip pose through servo_cp,
+  // so each cycle runs inverse kinematics, the coupling and the actuator-space PID.
+  const control::PsmKinematics kin;
+  const auto start = kin.joint_to_actuator({0.0, 0.0, 0.12, 0.0, 0.0, 0.0, 0.0});
+  for (int i = 0; i < 7; ++i) {
+    plant.set_position(i, start[static_cast<std::size_t>(i)]);
+  }
   const rates::RateGroup group{
       "servo", o.rate, rates::period_from_hz(o.rate), rates::kServo.priority, rates::period_from_hz(o.rate), 0};
+  control::PsmServo servo(kin, control::classic_psm_gains(), 1.0 / o.rate);
+  std::array<double, 7> aq{}, aqd{}, effort{};
+  hal::mock::read_joints(plant, aq, aqd);
+  servo.measure(aq, aqd);
+  const Pose hold = servo.measured_cp();
+  double worst_mm = 0.0;
   char fault[Status::kReasonCapacity] = {};
   control::Executive ex;
   ex.add(group, [&](std::int64_t /*deadline*/) {
-    hal::mock::read_joints(plant, q, qd);
-    const Status s = pid.step(goal, nullptr, q, qd, effort);
+    hal::mock::read_joints(plant, aq, aqd);
+    servo.measure(aq, aqd);
+    Status s = servo.servo_cp(hold, 0.0);
+    s.merge(servo.compute(effort));
     if (!s.is_ok() && fault[0] == '\0') {
       const auto r = s.reason();
       std::snprintf(fault, sizeof fault, "%.*s", static_cast<int>(r.size()), r.data());
@@ -53,9 +66,7 @@ int run(const Options& o) {
     }
     hal::mock::drive_efforts(plant, effort);
     plant.advance(group.period_ns);
-    for (std::size_t i = 0; i < 7; ++i) {
-      worst[i] = std::max(worst[i], std::abs(pid.error()[i]));
-    }
+    worst_mm = std::max(worst_mm, (servo.measured_cp().translation() - hold.translation()).norm() * 1e3);
   });
   std::fprintf(stderr, "servo-bench: holding the mock PSM's pose at %.0f Hz for %.1f s (Ctrl-C stops)\n", o.rate,
                o.seconds);
@@ -74,14 +85,13 @@ int run(const Options& o) {
   std::fprintf(stderr,
                "\nservo-bench: %llu cycles at %.0f Hz, %llu periods missed (%.2f %%), max burst %d\n"
                "  jitter (wake-up - deadline)  p50 %7.1f us  p99 %7.1f us  p99.9 %7.1f us  max %8.1f us\n"
-               "  cycle work (PID + plant)     p50 %7.1f us  p99 %7.1f us                   max %8.1f us\n"
+               "  cycle work (IK, PID, plant)  p50 %7.1f us  p99 %7.1f us                   max %8.1f us\n"
                "  period                       p50 %7.1f us  p99 %7.1f us\n"
-               "  hold error max: yaw %.3f mrad, pitch %.3f mrad, insertion %.4f mm, discs %.3f %.3f %.3f %.3f mrad\n",
+               "  tip hold error max %.4f mm\n",
                static_cast<unsigned long long>(s.cycles), o.rate, static_cast<unsigned long long>(s.missed), missed_pct,
                s.max_burst, us(s.jitter.percentile(0.5)), us(s.jitter.percentile(0.99)), us(s.jitter.percentile(0.999)),
                us(s.jitter.max()), us(s.exec.percentile(0.5)), us(s.exec.percentile(0.99)), us(s.exec.max()),
-               us(s.period.percentile(0.5)), us(s.period.percentile(0.99)), worst[0] * 1e3, worst[1] * 1e3,
-               worst[2] * 1e3, worst[3] * 1e3, worst[4] * 1e3, worst[5] * 1e3, worst[6] * 1e3);
+               us(s.period.percentile(0.5)), us(s.period.percentile(0.99)), worst_mm);
   if (fault[0] != '\0') {
     std::fprintf(stderr, "servo-bench: FAULT: %s (efforts zeroed)\n", fault);
   }
@@ -99,7 +109,7 @@ int run(const Options& o) {
                           {"sched_fifo", report.fifo},
                           {"memory_locked", report.memory_locked},
                           {"pinned", report.pinned},
-                          {"hold_error_max", worst},
+                          {"tip_hold_error_max_mm", worst_mm},
                           {"fault", fault[0] != '\0' ? nlohmann::json(fault) : nlohmann::json(nullptr)}});
   }
   return fault[0] != '\0' ? kExitFailure : kExitOk;
