@@ -10,8 +10,13 @@ std::array<double, 7> classic_psm_velocity_limits() noexcept {
   return {90 * deg, 90 * deg, 0.2, 1080 * deg, 1080 * deg, 1080 * deg, 1080 * deg};
 }
 
-PsmServo::PsmServo(PsmKinematics kinematics, const std::array<PidGains, 7>& actuator_gains, double period_s)
-    : kin_(std::move(kinematics)), pid_(actuator_gains), period_s_(period_s), vmax_(classic_psm_velocity_limits()) {}
+PsmServo::PsmServo(PsmKinematics kinematics, const std::array<PidGains, 7>& actuator_gains, double period_s,
+                   CartesianLimits limits)
+    : kin_(std::move(kinematics)),
+      pid_(actuator_gains),
+      period_s_(period_s),
+      vmax_(classic_psm_velocity_limits()),
+      limits_(limits) {}
 
 void PsmServo::measure(const std::array<double, 7>& actuator_q, const std::array<double, 7>& actuator_qd) noexcept {
   actuator_q_ = actuator_q;
@@ -34,6 +39,7 @@ void PsmServo::reset() noexcept {
   std::copy(joints_.begin(), joints_.end(), j.begin());
   j[6] = jaw_;
   previous_actuator_setpoint_ = kin_.joint_to_actuator(j);
+  cartesian_setpoint_ = tip_;
   pid_.reset();
   have_setpoint_ = true;
   faulted_ = false;
@@ -52,11 +58,37 @@ Status PsmServo::servo_jp(const JointVector& goal, double jaw) noexcept {
 }
 
 Status PsmServo::servo_cp(const Pose& goal, double jaw) noexcept {
-  JointVector q{};
-  if (const Status s = kin_.inverse(goal, setpoint_, q); !s) {
+  if (!goal.translation().allFinite() || !goal.linear().allFinite()) {
+    return Status::error("servo_cp: the goal is not finite");
+  }
+  if (goal.translation().norm() > limits_.max_radius_m) {
+    return Status::error("servo_cp: goal %.1f mm from the remote centre of motion is outside the %.0f mm workspace",
+                         goal.translation().norm() * 1e3, limits_.max_radius_m * 1e3);
+  }
+  // The goal itself must be legal (RCM rules, reach, joint limits) before the setpoint moves to it.
+  JointVector q_goal{};
+  if (const Status s = kin_.inverse(goal, setpoint_, q_goal); !s) {
     return s;
   }
-  return servo_jp(q, jaw);
+  // Move the Cartesian setpoint towards the goal within the speed limits.
+  Pose next = cartesian_setpoint_;
+  const Vec3 d = goal.translation() - cartesian_setpoint_.translation();
+  const double step = limits_.max_speed_mps * period_s_;
+  next.translation() += d.norm() > step ? (d * (step / d.norm())).eval() : d;
+  const Eigen::Quaterniond q0(cartesian_setpoint_.linear()), q1(goal.linear());
+  const double angle = q0.angularDistance(q1), max_angle = limits_.max_angular_rps * period_s_;
+  next.linear() = (angle > max_angle ? q0.slerp(max_angle / angle, q1) : q1).toRotationMatrix();
+  JointVector q = q_goal;
+  if (next.translation() != goal.translation() || !next.linear().isApprox(goal.linear(), 1e-15)) {
+    if (const Status s = kin_.inverse(next, setpoint_, q); !s) {
+      return s;
+    }
+  }
+  if (const Status s = servo_jp(q, jaw); !s) {
+    return s;
+  }
+  cartesian_setpoint_ = next;
+  return Status::ok();
 }
 
 Status PsmServo::compute(std::array<double, 7>& actuator_effort) noexcept {

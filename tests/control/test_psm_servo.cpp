@@ -105,3 +105,26 @@ TEST_CASE("Refused commands hold the setpoint; a tracking error faults with zero
   rig.servo.reset();
   CHECK(rig.servo.compute(e).is_ok());
 }
+
+TEST_CASE("servo_cp approaches a far goal at the Cartesian speed limit and refuses the outside", "[control][servo]") {
+  Rig rig({0.0, 0.0, 0.12, 0.0, 0.0, 0.0});
+  const Pose start = rig.servo.measured_cp();
+  Pose goal = start;
+  goal.translation().x() += 0.010;  // a 10 mm jump, as a slow loop might ask
+  double max_speed = 0.0;
+  Vec3 last = start.translation();
+  for (int k = 1; k <= 600; ++k) {  // 0.4 s
+    REQUIRE(rig.servo.servo_cp(goal, 0.0).is_ok());
+    REQUIRE(rig.cycle().is_ok());
+    const Vec3 now = rig.servo.measured_cp().translation();
+    max_speed = std::max(max_speed, (now - last).norm() * 1500.0);
+    last = now;
+  }
+  CHECK(max_speed < 0.055);  // 50 mm/s plus the PID's transient
+  CHECK((rig.servo.measured_cp().translation() - goal.translation()).norm() < 0.0003);
+  Pose far = start;
+  far.translation() = Vec3(0.0, 0.0, -0.30);
+  const Status s = rig.servo.servo_cp(far, 0.0);
+  CHECK(s.code() == StatusCode::error);
+  CHECK_THAT(std::string(s.reason()), Catch::Contains("workspace"));
+}

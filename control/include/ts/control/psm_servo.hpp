@@ -19,9 +19,20 @@ namespace ts::control {
 /// jaw's; rad/s or m/s.
 [[nodiscard]] std::array<double, 7> classic_psm_velocity_limits() noexcept;
 
+/// Cartesian limits of the probe: servo_cp goals farther than `max_radius_m` from the RCM are
+/// refused; the Cartesian setpoint moves towards the goal at most `max_speed_mps` and
+/// `max_angular_rps` (this is also the interpolation of slow goals, e.g. 25 Hz visual servoing, to
+/// the servo rate).
+struct CartesianLimits {
+  double max_speed_mps = 0.05;
+  double max_angular_rps = 1.0;
+  double max_radius_m = 0.25;
+};
+
 class PsmServo {
  public:
-  PsmServo(PsmKinematics kinematics, const std::array<PidGains, 7>& actuator_gains, double period_s);
+  PsmServo(PsmKinematics kinematics, const std::array<PidGains, 7>& actuator_gains, double period_s,
+           CartesianLimits limits = {});
 
   /// Actuator positions and velocities of this cycle (actuator space: yaw, pitch, insertion,
   /// discs 1-4). The first call also sets the setpoint to the measured joints (hold).
@@ -33,7 +44,8 @@ class PsmServo {
 
   /// Joint goal (6) and jaw; error when a value is non-finite or beyond its limit.
   [[nodiscard]] Status servo_jp(const JointVector& goal, double jaw) noexcept;
-  /// Tip goal B_T_tip; error when inverse kinematics refuses it (the reason says why).
+  /// Tip goal B_T_tip, approached within the Cartesian limits; error when it is outside the
+  /// workspace or inverse kinematics refuses the next setpoint (the reason says why).
   [[nodiscard]] Status servo_cp(const Pose& goal, double jaw) noexcept;
   /// Efforts for the actuators (Nm / N). deactivate on a tracking error or a non-finite value.
   [[nodiscard]] Status compute(std::array<double, 7>& actuator_effort) noexcept;
@@ -52,6 +64,8 @@ class PsmServo {
   JointVector setpoint_{}, goal_{};
   double setpoint_jaw_ = 0.0, goal_jaw_ = 0.0;
   std::array<double, 7> previous_actuator_setpoint_{};
+  CartesianLimits limits_;
+  Pose cartesian_setpoint_ = Pose::Identity();
   bool have_setpoint_ = false;
   bool faulted_ = false;
 };
