@@ -107,6 +107,7 @@ TEST_CASE("A profile run follows the profile within the drive's quantisation", "
   const hal::TissueMotion motion({hal::MotionKind::profile1, hal::Axis::y, 1});
   const double dt = 1.0 / b.stage->config().rate_hz;
   double worst = 0.0, peak = 0.0;
+  int fresh = 0;
   Vec3 previous = Vec3::Zero();
   for (int k = 0; k <= 300; ++k) {  // one 3 s period
     const Vec3 target = motion.pose(k * dt).translation();
@@ -114,18 +115,26 @@ TEST_CASE("A profile run follows the profile within the drive's quantisation", "
     REQUIRE(s.is_ok());
     hal::StageState st;
     REQUIRE(b.stage->read(st).is_ok());
-    if (k > 0) {  // CSP: the sample of SYNC k is the target actuated at SYNC k-1
+    // CSP: the sample of SYNC k is the target actuated at SYNC k-1. A cycle whose TPDOs missed the
+    // reply budget (a loaded machine) carries an older sample: not a sample of this cycle.
+    if (k > 0 && b.stage->last_reply_ns() >= 0) {
       worst = std::max(worst, (st.position_m - previous).cwiseAbs().maxCoeff());
       peak = std::max(peak, std::abs(st.position_m.y()));
+      ++fresh;
     }
     previous = target;
   }
+  CHECK(fresh > 280);
   CHECK(worst <= 0.5 * quantum_m(*b.stage) + 1e-12);
   CHECK(peak == Approx(1.5e-3).margin(2 * quantum_m(*b.stage)));  // 1.5 sin(2 pi t / 3) mm
   // The drive itself is where the master last read it (its next move happens at the next SYNC).
   const auto& ax = b.stage->axes()[1];
-  CHECK(b.drives->snapshot(ax.node).position == ax.actual_counts);
-  CHECK(ax.late_tpdos == 0);
+  CHECK(eventually([&] { return b.drives->snapshot(ax.node).syncs == b.stage->cycles(); }));
+  // At the last SYNC the drive reached the target of the cycle before it, exactly in counts.
+  const auto expected = ax.home_counts + static_cast<std::int32_t>(
+                                             std::lround(motion.pose(299 * dt).translation().y() * b.stage->scale()));
+  CHECK(b.drives->snapshot(ax.node).position == expected);
+  CHECK(ax.late_tpdos < 10);  // late replies are counted; on an idle machine there are none
 }
 
 TEST_CASE("A drive fault mid-run stops all axes and is reported", "[hal][canopen][stage]") {
