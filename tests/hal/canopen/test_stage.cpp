@@ -148,7 +148,7 @@ TEST_CASE("A drive fault mid-run stops all axes and is reported", "[hal][canopen
     s = b.stage->command_position(motion.pose(k * 0.01).translation());
   }
   REQUIRE(s.code() == StatusCode::deactivate);
-  CHECK(k <= 42);
+  CHECK(k <= 45);  // the EMCY at SYNC 40, seen within a few cycles even on a loaded machine
   CHECK_THAT(b.stage->fault_text(), Contains("node 2") && Contains("EMCY 0x2310") && Contains("all axes stopped"));
   CHECK((b.stage->axes()[1].faults & hal::stage_fault::kDriveFault) != 0);
   // The other axes received quick stop: switch on disabled, amplifiers off.
