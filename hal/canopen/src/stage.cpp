@@ -13,16 +13,13 @@
 #include <vector>
 
 #include "ts/hal/canopen/sdo_client.hpp"
+#include "ts/hal/clock.hpp"
 
 namespace ts::hal::canopen {
 namespace co = io::canopen;
 namespace {
 
-std::int64_t monotonic_ns() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
+std::int64_t monotonic_ns() { return hal::RealClock().now_ns(); }
 
 std::string hex(std::uint32_t v, int digits) {
   char b[16];

@@ -11,17 +11,14 @@
 #include <stdexcept>
 #include <thread>
 
+#include "ts/hal/clock.hpp"
 #include "ts/io/canopen.hpp"
 
 namespace ts::hal::mock {
 namespace co = io::canopen;
 namespace {
 
-std::int64_t monotonic_ns() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
+std::int64_t monotonic_ns() { return hal::RealClock().now_ns(); }
 
 struct Pdo {
   std::uint32_t cob = co::kPdoInvalid;

@@ -104,34 +104,6 @@ Mesh cylinder_mesh(const Vec3& origin, const Vec3& dir, double radius, double le
   return m;
 }
 
-/// Bilinear sample of an 8-bit BGR image at (x, y) pixels, clamped to the border.
-inline void sample_bgr(const cv::Mat& img, float x, float y, float out[3]) {
-  x = std::clamp(x, 0.0f, static_cast<float>(img.cols - 1) - 1e-3f);
-  y = std::clamp(y, 0.0f, static_cast<float>(img.rows - 1) - 1e-3f);
-  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
-  const float fx = x - static_cast<float>(x0), fy = y - static_cast<float>(y0);
-  const std::uint8_t* r0 = img.ptr<std::uint8_t>(y0) + 3 * x0;
-  const std::uint8_t* r1 = img.ptr<std::uint8_t>(y0 + 1) + 3 * x0;
-  for (int c = 0; c < 3; ++c) {
-    const float top = static_cast<float>(r0[c]) + fx * static_cast<float>(r0[3 + c] - r0[c]);
-    const float bottom = static_cast<float>(r1[c]) + fx * static_cast<float>(r1[3 + c] - r1[c]);
-    out[c] = top + fy * (bottom - top);
-  }
-}
-
-/// x^n for an integer n >= 0 by repeated squaring (std::pow costs more than the rest of a pixel).
-inline float ipow(float x, int n) {
-  float r = 1.0f;
-  while (n > 0) {
-    if ((n & 1) != 0) {
-      r *= x;
-    }
-    x *= x;
-    n >>= 1;
-  }
-  return r;
-}
-
 }  // namespace
 
 StereoRenderer::StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, const ProbeModel& probe,
