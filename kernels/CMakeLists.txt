@@ -8,7 +8,10 @@ add_library(ts_kernels STATIC
   src/geometry/delaunay.cpp
   src/geometry/cloud.cpp
   src/stereo/elas_kernels.cpp
-  src/stereo/elas.cpp)
+  src/stereo/elas.cpp
+  src/tracking/optical_flow.cpp
+  src/tracking/median_flow.cpp
+  src/tracking/appearance.cpp)
 target_include_directories(ts_kernels
   PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
