@@ -20,3 +20,8 @@ add_executable(bench_render bench_render.cpp)
 target_link_libraries(bench_render PRIVATE ts_perf_support ts_hal_mock ${OpenCV_LIBS})
 target_compile_definitions(bench_render PRIVATE TS_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
 ts_target_defaults(bench_render)
+
+add_executable(bench_tracking bench_tracking.cpp)
+target_link_libraries(bench_tracking PRIVATE ts_perf_support ts_kernels ${OpenCV_LIBS})
+target_compile_definitions(bench_tracking PRIVATE TS_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
+ts_target_defaults(bench_tracking)

@@ -17,6 +17,7 @@ namespace {
 class CollectingReporter : public benchmark::ConsoleReporter {
  public:
   std::map<std::string, double> ns_per_iter;
+  std::map<std::string, std::map<std::string, double>> counters;  // user counters (accuracy etc.)
   void ReportRuns(const std::vector<Run>& runs) override {
     for (const auto& r : runs) {
       if (r.run_type == Run::RT_Aggregate && r.aggregate_name != "median") {
@@ -24,6 +25,7 @@ class CollectingReporter : public benchmark::ConsoleReporter {
       }
       const std::string name = r.run_name.function_name;
       ns_per_iter[name] = r.GetAdjustedRealTime() * (1e9 / benchmark::GetTimeUnitMultiplier(r.time_unit));
+      for (const auto& [key, c] : r.counters) counters[name][key] = c.value;
     }
     ConsoleReporter::ReportRuns(runs);
   }
@@ -67,11 +69,17 @@ int run_peer_benchmarks(int argc, char** argv, const std::string& suite, const s
     const double speedup = q->second / o->second;
     std::printf("%-32s %12.3f %12.3f %-16s %7.2fx\n", p.label.c_str(), o->second * 1e-6, q->second * 1e-6,
                 p.peer_name.c_str(), speedup);
-    rows.push_back({{"case", p.label},
-                    {"ours_ns", o->second},
-                    {"peer_ns", q->second},
-                    {"peer", p.peer_name},
-                    {"speedup", speedup}});
+    nlohmann::json row{
+        {"case", p.label}, {"ours_ns", o->second}, {"peer_ns", q->second}, {"peer", p.peer_name}, {"speedup", speedup}};
+    for (const auto& [side, name] : {std::pair{"ours", p.ours}, std::pair{"peer", p.peer}}) {
+      const auto c = reporter.counters.find(name);
+      if (c == reporter.counters.end() || c->second.empty()) continue;
+      row[std::string(side) + "_counters"] = c->second;
+      std::printf("  %-6s", side);
+      for (const auto& [key, v] : c->second) std::printf(" %s=%.4g", key.c_str(), v);
+      std::printf("\n");
+    }
+    rows.push_back(std::move(row));
   }
   if (!json_path.empty()) {
     std::ofstream out(json_path);

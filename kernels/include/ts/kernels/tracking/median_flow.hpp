@@ -31,11 +31,13 @@ struct Box {
 };
 
 struct MedianFlowParams {
-  int grid = 10;  ///< points per side of the lattice (OpenCV: pointsInGrid 10)
-  /// Lucas-Kanade: a 7 x 7 window on 4 levels (0..3) reaches +-60 px and measured better
-  /// end-point errors than OpenCV's 3 x 3 x 6 levels on the in-vivo frames (docs/tracking.md).
-  LucasKanadeParams lk{};
-  int ncc_patch = 9;              ///< side of the NCC patches (OpenCV uses 30 x 30, integer-positioned)
+  /// Points per side of the lattice. OpenCV uses 10; on the in-vivo frames 8 x 8 measured a lower
+  /// median end-point error (0.078 against 0.098 px) at two thirds of the cost (docs/tracking.md).
+  int grid = 8;
+  /// Lucas-Kanade: a 5 x 5 window on levels 0..4 (reaches displacements of ~60 px, which 0..3 did
+  /// not: 81 of 1600 large-warp tracks failed), stopping at 0.05 px steps or 10 iterations.
+  LucasKanadeParams lk{5, 4, 10, 0.05f, 0.1f};
+  int ncc_patch = 9;              ///< side of the NCC patches, sub-pixel (OpenCV: 30 x 30 at integer positions)
   float max_residual_px = 10.0f;  ///< failure threshold of the median displacement deviation (OpenCV: 10)
   int min_points = 3;             ///< fewer kept points than this fails the box
 };

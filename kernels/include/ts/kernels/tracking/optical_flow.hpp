@@ -46,7 +46,7 @@ class Pyramid {
   /// max_levels: levels beyond level 0 (a level is made only while both its sides stay
   /// >= kMinLevelSide). border: readable pixels around every level, in
   /// [kMaxFlowWindow / 2 + 2, kMinLevelSide - 1]. Throws std::invalid_argument otherwise.
-  explicit Pyramid(int max_levels = 3, int border = kDefaultBorder);
+  explicit Pyramid(int max_levels = 4, int border = kDefaultBorder);
   static constexpr int kDefaultBorder = 12;
   static constexpr int kMinLevelSide = 16;
 
