@@ -55,5 +55,6 @@ Subcommand cloud_subcommand();
 Subcommand stage_subcommand();
 Subcommand sim_subcommand();
 Subcommand servo_bench_subcommand();
+Subcommand track_subcommand();
 
 }  // namespace ts::app

@@ -11,7 +11,7 @@ endfunction()
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench, track\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
@@ -77,3 +77,22 @@ ts_cli_test(servo_bench_json 0 ARGS servo-bench --seconds 0.5 --json
             STDOUT "^{\"cycles\":[0-9]+,\"exec_us\":{\"p50\":[0-9.]+,\"p99\":[0-9.]+},.*\"jitter_us\":{\"max\":[0-9.]+,\"p50\":[0-9.]+,\"p99\":[0-9.]+,\"p999\":[0-9.]+},\"max_burst\":0,.*\"missed\":[0-9]+,.*\"rate_hz\":1500\\.0.*}\n$"
             STDERR "cycles at 1500 Hz")
 ts_cli_test(servo_bench_bad_hal 2 ARGS servo-bench --hal qla STDERR "--hal")
+
+# track: batch MedianFlow. The same frame twice leaves a box where it was; left -> right of the
+# (unrectified) in-vivo pair moves the box at (300, 260) to about (320, 260): OpenCV's legacy
+# MedianFlow gives (319.95, 259.68) on the same box.
+set(TS_CLI_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
+ts_cli_test(track_json 0 ARGS track --pairs ${TS_CLI_DATA}/track_pairs.csv -o ${CMAKE_CURRENT_BINARY_DIR}/track_out.csv --json
+            STDOUT "^{.*\"failed\":0.*\"ok\":3.*\"pairs\":2.*\"rois\":3.*\"total_track_ms\":[0-9.e+-]+.*}\n$"
+            FILE ${CMAKE_CURRENT_BINARY_DIR}/track_out.csv
+            FILE_REGEX "^ref,cur,x,y,w,h,ok\n.*left_0000.png,.*left_0000.png,200.0000,150.0000,20.0000,25.0000,1\n.*right_0000.png,3(19.[5-9]|20.[0-4])[0-9]+,259.[0-9]+,[0-9.]+,[0-9.]+,1\n.*left_0000.png,400.5000,300.2500,20.0000,25.0000,1\n$")
+ts_cli_test(track_missing_column 1 ARGS track --pairs ${TS_CLI_DATA}/track_missing_column.csv -o x.csv
+            STDERR "track_missing_column.csv: no column 'h' in the header \\(it has: ref,cur,x,y,w\\)")
+ts_cli_test(track_bad_number 1 ARGS track --pairs ${TS_CLI_DATA}/track_bad_number.csv -o x.csv
+            STDERR "track_bad_number.csv:3: column 'x' is 'abc', not a finite number")
+ts_cli_test(track_missing_image 1 ARGS track --pairs ${TS_CLI_DATA}/track_missing_image.csv -o x.csv
+            STDERR "cannot open image '.*nope.png'")
+ts_cli_test(track_missing_csv 1 ARGS track --pairs /nonexistent/pairs.csv -o x.csv STDERR "/nonexistent/pairs.csv")
+ts_cli_test(track_even_window 2 ARGS track --pairs a.csv -o x.csv --window 6 STDERR "--window")
+ts_cli_test(track_unwritable 1 ARGS track --pairs ${TS_CLI_DATA}/track_pairs.csv -o /nonexistent/out.csv
+            STDERR "cannot write '/nonexistent/out.csv'")
