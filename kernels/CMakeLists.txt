@@ -7,6 +7,7 @@ add_library(ts_kernels STATIC
   src/color/gray.cpp
   src/geometry/delaunay.cpp
   src/geometry/cloud.cpp
+  src/geometry/rigid.cpp
   src/stereo/elas_kernels.cpp
   src/stereo/elas.cpp
   src/tracking/optical_flow.cpp

@@ -19,7 +19,8 @@ std::string write_temp(const std::string& name, const std::string& text) {
 }  // namespace
 
 TEST_CASE("read_csv: quoted fields, doubled quotes, CRLF and blank lines", "[io][csv]") {
-  const auto path = write_temp("ts_csv_ok.csv", "ref, cur ,x\r\n\"a,b.png\",\"say \"\"hi\"\"\",1.5\r\n\r\nc.png,d.png,-2\n");
+  const auto path =
+      write_temp("ts_csv_ok.csv", "ref, cur ,x\r\n\"a,b.png\",\"say \"\"hi\"\"\",1.5\r\n\r\nc.png,d.png,-2\n");
   const auto t = read_csv(path);
   REQUIRE(t.header == std::vector<std::string>{"ref", "cur", "x"});
   REQUIRE(t.rows.size() == 2);
