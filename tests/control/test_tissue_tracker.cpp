@@ -1,0 +1,203 @@
+// TissueTracker on the bench world: the textured phantom under free-form motion, rendered by the
+// stereo endoscope with exact depth, so the tissue's true motion M = C_T_T(t) C_T_T(0)^-1 is known.
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
+#include <opencv2/imgproc.hpp>
+#include <string>
+
+#include "ts/control/tissue_tracker.hpp"
+#include "ts/hal/mock/bench_world.hpp"
+#include "ts/kernels/geometry/cloud.hpp"
+
+using namespace ts;
+using namespace ts::control;
+
+namespace {
+
+constexpr double kFrame_s = 0.04;  // 25 Hz camera
+
+// The bench world's left view with its exact point cloud (from the rendered disparity).
+struct Bench {
+  hal::mock::BenchWorld world;
+  hal::mock::RenderedPair pair;
+  Image<float> cloud;
+
+  explicit Bench(hal::MotionKind motion, double noise = 0.0, std::uint64_t seed = 3)
+      : world([&] {
+          hal::mock::BenchConfig c;
+          c.motion = {motion, hal::Axis::x, seed};
+          c.seed = seed;
+          c.texture = std::string(TS_TEST_DATA_DIR) + "/tracking/surgt_labelling_invivo/left_0000.png";
+          c.render.noise_sigma = noise;
+          return c;
+        }()),
+        cloud(720, 576, 3) {}
+
+  void frame(int k) {
+    world.render(kFrame_s * k, static_cast<std::uint64_t>(k), pair);
+    const cv::Mat& d = pair.disparity_left_px;
+    kernels::reproject(ImageView<const float>(d.ptr<float>(), d.cols, d.rows, static_cast<std::ptrdiff_t>(d.step)),
+                       camera(), cloud.view());
+  }
+  [[nodiscard]] kernels::RectifiedCamera camera() const { return world.config().rig.camera; }
+  [[nodiscard]] Pose truth(int k) const { return world.tissue_pose(kFrame_s * k) * world.tissue_pose(0.0).inverse(); }
+  [[nodiscard]] ImageView<const std::uint8_t> bgr() const {
+    return {pair.left.data, pair.left.cols, pair.left.rows, static_cast<std::ptrdiff_t>(pair.left.step), 3};
+  }
+};
+
+// A grey disc (an instrument seen end-on) over the image and the cloud, `radius` px at (cx, cy).
+void occlude(Bench& b, int cx, int cy, int radius) {
+  cv::circle(b.pair.left, {cx, cy}, radius, cv::Scalar(120, 125, 128), cv::FILLED);
+  for (int y = std::max(cy - radius, 0); y < std::min(cy + radius, 576); ++y) {
+    for (int x = std::max(cx - radius, 0); x < std::min(cx + radius, 720); ++x) {
+      if ((x - cx) * (x - cx) + (y - cy) * (y - cy) > radius * radius) continue;
+      b.cloud.at(x, y, 2) = 0.04f;  // 40 mm from the camera, in front of the tissue
+    }
+  }
+}
+
+}  // namespace
+
+TEST_CASE("TissueTracker: noise-free free-form motion is tracked within 0.1 mm / 0.1 deg", "[control][tracking]") {
+  Bench b(hal::MotionKind::free_form);
+  b.frame(0);
+  TissueTracker tracker(b.camera());
+  const auto init = tracker.init(b.bgr(), b.cloud.cview());
+  INFO(init.reason);
+  REQUIRE(init.state == TrackState::tracking);
+  REQUIRE(init.active == 30);
+  double worst_t = 0, worst_r = 0, moved = 0;
+  for (int k = 1; k <= 50; ++k) {
+    b.frame(k);
+    const auto e = tracker.update(b.bgr(), b.cloud.cview());
+    INFO("frame " << k << ": " << to_string(e.state) << " " << e.reason);
+    REQUIRE(e.T_now_init);
+    CHECK(e.state == TrackState::tracking);
+    const auto err = pose_error(b.truth(k), *e.T_now_init);
+    if (std::getenv("TS_TRACE"))
+      std::fprintf(stderr, "k %d err %.4f mm %.4f deg inl %d rms %.4f mm act %d\n", k, m_to_mm(err.translation_m),
+                   rad_to_deg(err.rotation_rad), e.inliers, m_to_mm(e.rms_m), e.active);
+    worst_t = std::max(worst_t, err.translation_m);
+    worst_r = std::max(worst_r, err.rotation_rad);
+    moved = std::max(moved, b.truth(k).translation().norm());
+  }
+  INFO("worst " << m_to_mm(worst_t) << " mm, " << rad_to_deg(worst_r) << " deg; the tissue moved up to "
+                << m_to_mm(moved) << " mm");
+  CHECK(moved > 1e-3);  // the test means something
+  CHECK(worst_t < 1e-4);
+  CHECK(worst_r < deg_to_rad(0.1));
+}
+
+TEST_CASE("TissueTracker: with sensor noise the error grows gracefully", "[control][tracking]") {
+  Bench b(hal::MotionKind::profile1, 2.0);
+  b.frame(0);
+  TissueTracker tracker(b.camera());
+  REQUIRE(tracker.init(b.bgr(), b.cloud.cview()).state == TrackState::tracking);
+  double worst_t = 0;
+  for (int k = 1; k <= 40; ++k) {
+    b.frame(k);
+    const auto e = tracker.update(b.bgr(), b.cloud.cview());
+    REQUIRE(e.T_now_init);
+    worst_t = std::max(worst_t, pose_error(b.truth(k), *e.T_now_init).translation_m);
+  }
+  INFO("worst translation error " << m_to_mm(worst_t) << " mm");
+  CHECK(worst_t < 0.5e-3);
+}
+
+TEST_CASE("TissueTracker: a blob stops the ROIs it covers and they are re-initialised when it leaves",
+          "[control][tracking]") {
+  Bench b(hal::MotionKind::profile1);
+  b.frame(0);
+  TissueTracker tracker(b.camera());
+  REQUIRE(tracker.init(b.bgr(), b.cloud.cview()).state == TrackState::tracking);
+  // The blob covers the ROIs around the median ROI position.
+  std::vector<float> xs, ys;
+  for (const auto& r : tracker.rois()) {
+    xs.push_back(r.box.x + 10);
+    ys.push_back(r.box.y + 12.5f);
+  }
+  std::nth_element(xs.begin(), xs.begin() + 15, xs.end());
+  std::nth_element(ys.begin(), ys.begin() + 15, ys.end());
+  const int cx = static_cast<int>(xs[15]), cy = static_cast<int>(ys[15]), radius = 70;
+  int covered_seen = 0, reinit_seen = 0, max_stopped = 0;
+  for (int k = 1; k <= 40; ++k) {
+    b.frame(k);
+    const bool blob = k >= 10 && k < 20;
+    if (blob) occlude(b, cx, cy, radius);
+    const auto e = tracker.update(b.bgr(), b.cloud.cview());
+    INFO("frame " << k << ": " << to_string(e.state) << " " << e.reason);
+    REQUIRE(e.T_now_init);  // the uncovered ROIs keep the pose
+    CHECK(pose_error(b.truth(k), *e.T_now_init).translation_m < 0.2e-3);
+    max_stopped = std::max(max_stopped, e.stopped);
+    for (const auto& r : tracker.rois()) {
+      const float dx = r.box.x + 10 - static_cast<float>(cx), dy = r.box.y + 12.5f - static_cast<float>(cy);
+      const bool under = dx * dx + dy * dy < static_cast<float>((radius - 15) * (radius - 15));
+      if (blob && k >= 11 && under) {
+        CHECK(r.state == RoiState::stopped);
+        ++covered_seen;
+      }
+    }
+    reinit_seen += e.reinitialised;
+    if (k == 12) CHECK(e.stopped >= 3);
+  }
+  CHECK(covered_seen > 0);
+  CHECK(reinit_seen >= 3);
+  // After the blob left, (nearly) every ROI is back.
+  int active = 0;
+  for (const auto& r : tracker.rois()) active += r.state != RoiState::stopped ? 1 : 0;
+  CHECK(active >= 28);
+  CHECK(max_stopped >= 3);
+}
+
+TEST_CASE("TissueTracker: bad frames and total occlusion give lost, never a throw or a non-finite pose",
+          "[control][tracking]") {
+  Bench b(hal::MotionKind::still);
+  b.frame(0);
+  TissueTracker tracker(b.camera());
+  // Before init.
+  CHECK(tracker.update(b.bgr(), b.cloud.cview()).state == TrackState::uninitialised);
+  // A frame without tissue cannot be initialised.
+  cv::Mat grey(576, 720, CV_8UC3, cv::Scalar(128, 128, 128));
+  const ImageView<const std::uint8_t> gv(grey.data, 720, 576, static_cast<std::ptrdiff_t>(grey.step), 3);
+  const auto no_tissue = tracker.init(gv, b.cloud.cview());
+  CHECK(no_tissue.state == TrackState::lost);
+  CHECK_THAT(no_tissue.reason, Catch::Contains("distinctive tissue ROIs"));
+  REQUIRE(tracker.init(b.bgr(), b.cloud.cview()).state == TrackState::tracking);
+  // Mismatched and empty frames.
+  Image<float> small_cloud(100, 100, 3);
+  auto e = tracker.update(b.bgr(), small_cloud.cview());
+  CHECK(e.state == TrackState::lost);
+  CHECK_THAT(e.reason, Catch::Contains("does not match"));
+  CHECK_FALSE(e.T_now_init);
+  CHECK(tracker.update(ImageView<const std::uint8_t>(), b.cloud.cview()).state == TrackState::lost);
+  // A NaN cloud: no 3-D points, no pose.
+  Image<float> nan_cloud(720, 576, 3);
+  for (int y = 0; y < 576; ++y)
+    for (int x = 0; x < 720 * 3; ++x) nan_cloud.row(y)[x] = std::numeric_limits<float>::quiet_NaN();
+  b.frame(1);
+  e = tracker.update(b.bgr(), nan_cloud.cview());
+  CHECK(e.state == TrackState::lost);
+  CHECK_FALSE(e.T_now_init);
+  CHECK_THAT(e.reason, Catch::Contains("3-D point"));
+  // Everything covered: lost; uncovered again: the ROIs come back through re-initialisation.
+  b.frame(2);
+  cv::rectangle(b.pair.left, cv::Rect(0, 0, 720, 576), cv::Scalar(120, 125, 128), cv::FILLED);
+  e = tracker.update(b.bgr(), b.cloud.cview());
+  CHECK(e.state == TrackState::lost);
+  CHECK_FALSE(e.T_now_init);
+  CHECK(e.stopped == 30);
+  int back = 0;
+  for (int k = 3; k < 8; ++k) {
+    b.frame(k);
+    e = tracker.update(b.bgr(), b.cloud.cview());
+    back = std::max(back, e.active);
+    if (e.T_now_init) CHECK(e.T_now_init->matrix().allFinite());
+  }
+  CHECK(back >= 25);
+  CHECK(e.state == TrackState::tracking);
+  CHECK_THROWS_AS(TissueTracker(b.camera(), TissueTrackerParams{.rois = 2}), std::invalid_argument);
+}
