@@ -22,6 +22,6 @@ target_compile_definitions(bench_render PRIVATE TS_TEST_DATA_DIR="${CMAKE_SOURCE
 ts_target_defaults(bench_render)
 
 add_executable(bench_tracking bench_tracking.cpp)
-target_link_libraries(bench_tracking PRIVATE ts_perf_support ts_kernels ${OpenCV_LIBS})
+target_link_libraries(bench_tracking PRIVATE ts_perf_support ts_control ts_hal_mock ts_kernels ${OpenCV_LIBS})
 target_compile_definitions(bench_tracking PRIVATE TS_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
 ts_target_defaults(bench_tracking)

@@ -16,6 +16,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/tracking.hpp>
 #include <opencv2/tracking/tracking_legacy.hpp>
@@ -25,7 +26,10 @@
 #include <vector>
 
 #include "support/peer_report.hpp"
+#include "ts/control/tissue_tracker.hpp"
+#include "ts/hal/mock/bench_world.hpp"
 #include "ts/kernels/color.hpp"
+#include "ts/kernels/geometry/cloud.hpp"
 #include "ts/kernels/tracking/median_flow.hpp"
 
 namespace {
@@ -160,8 +164,125 @@ void opencv_median_flow(benchmark::State& state, bool large) {
   acc.report(state, static_cast<double>(sc.boxes.size()));
 }
 
+// ---- The whole tissue tracking step (paper Fig. 3) on bench-world frames ----------------------
+// 40 frames of the phantom under free-form motion (25 Hz) with exact clouds, played back and forth
+// so the motion stays continuous. Ours: TissueTracker::update (segmentation, 30 ROIs of MedianFlow,
+// occlusion + histogram + ORB checks, RANSAC-Kabsch, re-initialisation). Peer: the same step built
+// from OpenCV parts: cvtColor(HSV) + inRange, 30 cv::legacy::TrackerMedianFlow updates, per ROI
+// countNonZero + calcHist/compareHist + ORB compute at the centre, cv::estimateAffine3D (RANSAC).
+struct Sequence {
+  std::vector<cv::Mat> bgr;
+  std::vector<ts::Image<float>> cloud;
+  ts::kernels::RectifiedCamera camera;
+};
+
+const Sequence& sequence() {
+  static const Sequence seq = [] {
+    Sequence q;
+    ts::hal::mock::BenchConfig c;
+    c.motion = {ts::hal::MotionKind::free_form, ts::hal::Axis::x, 5};
+    c.texture = std::string(TS_TEST_DATA_DIR) + "/tracking/surgt_labelling_invivo/left_0000.png";
+    ts::hal::mock::BenchWorld world(c);
+    q.camera = c.rig.camera;
+    ts::hal::mock::RenderedPair pair;
+    for (int k = 0; k < 40; ++k) {
+      world.render(0.04 * k, static_cast<std::uint64_t>(k), pair);
+      q.bgr.push_back(pair.left.clone());
+      ts::Image<float> xyz(720, 576, 3);
+      const cv::Mat& d = pair.disparity_left_px;
+      ts::kernels::reproject(ts::ImageView<const float>(d.ptr<float>(), d.cols, d.rows, static_cast<std::ptrdiff_t>(d.step)),
+                             q.camera, xyz.view());
+      q.cloud.push_back(std::move(xyz));
+    }
+    return q;
+  }();
+  return seq;
+}
+
+// Frames 1, 2, ..., 39, 38, ..., 1, 0, 1, ... : continuous motion for any iteration count.
+std::size_t ping_pong(std::size_t k, std::size_t n) {
+  const std::size_t period = 2 * (n - 1);
+  const std::size_t m = (k + 1) % period;
+  return m < n ? m : period - m;
+}
+
+void ours_tissue_step(benchmark::State& state) {
+  const Sequence& q = sequence();
+  ts::control::TissueTracker tracker(q.camera);
+  tracker.init(view_of<const std::uint8_t>(q.bgr[0]), q.cloud[0].cview());
+  std::size_t k = 0;
+  double tracked = 0, n = 0;
+  for (auto _ : state) {
+    const std::size_t f = ping_pong(k++, q.bgr.size());
+    const auto e = tracker.update(view_of<const std::uint8_t>(q.bgr[f]), q.cloud[f].cview());
+    tracked += e.T_now_init ? 1.0 : 0.0;
+    n += 1.0;
+  }
+  state.counters["pose_fraction"] = tracked / n;
+}
+
+void opencv_tissue_step(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const Sequence& q = sequence();
+  // ROIs where ours puts them.
+  ts::control::TissueTracker placer(q.camera);
+  placer.init(view_of<const std::uint8_t>(q.bgr[0]), q.cloud[0].cview());
+  const auto orb = cv::ORB::create(1500, 1.2f, 1, 31, 0, 2, cv::ORB::HARRIS_SCORE, 31, 12);
+  std::vector<cv::Ptr<cv::legacy::TrackerMedianFlow>> mf;
+  std::vector<cv::Rect2d> boxes;
+  std::vector<cv::Point3f> initial;
+  for (const auto& r : placer.rois()) {
+    boxes.emplace_back(r.box.x, r.box.y, r.box.w, r.box.h);
+    mf.push_back(cv::legacy::TrackerMedianFlow::create());
+    mf.back()->init(q.bgr[0], boxes.back());
+    initial.emplace_back(static_cast<float>(r.initial_point_C.x()), static_cast<float>(r.initial_point_C.y()),
+                         static_cast<float>(r.initial_point_C.z()));
+  }
+  cv::Mat hsv, mask, gray, hist, out, inliers, desc;
+  const int channels = 0, bins = 32;
+  const float range[] = {0, 256};
+  const float* ranges[] = {range};
+  std::size_t k = 0;
+  double tracked = 0, n = 0;
+  for (auto _ : state) {
+    const std::size_t f = ping_pong(k++, q.bgr.size());
+    const cv::Mat& img = q.bgr[f];
+    cv::cvtColor(img, hsv, cv::COLOR_BGR2HSV);
+    cv::Mat lo, hi;
+    cv::inRange(hsv, cv::Scalar(135, 40, 40), cv::Scalar(179, 255, 255), lo);
+    cv::inRange(hsv, cv::Scalar(0, 40, 40), cv::Scalar(15, 255, 255), hi);
+    mask = lo | hi;
+    cv::cvtColor(img, gray, cv::COLOR_BGR2GRAY);
+    std::vector<cv::Point3f> src, dst;
+    for (std::size_t i = 0; i < mf.size(); ++i) {
+      if (!mf[i]->update(img, boxes[i])) continue;
+      const cv::Rect roi = cv::Rect(boxes[i]) & cv::Rect(0, 0, img.cols, img.rows);
+      if (roi.area() == 0) continue;
+      benchmark::DoNotOptimize(cv::countNonZero(mask(roi)));
+      const cv::Mat patch = gray(roi);
+      cv::calcHist(&patch, 1, &channels, cv::Mat(), hist, 1, &bins, ranges);
+      benchmark::DoNotOptimize(cv::compareHist(hist, hist, cv::HISTCMP_CORREL));
+      const cv::Point c(roi.x + roi.width / 2, roi.y + roi.height / 2);
+      const cv::Rect crop = cv::Rect(c.x - 36, c.y - 36, 73, 73) & cv::Rect(0, 0, img.cols, img.rows);
+      std::vector<cv::KeyPoint> kp{cv::KeyPoint(cv::Point2f(static_cast<float>(c.x - crop.x),
+                                                            static_cast<float>(c.y - crop.y)),
+                                                31.0f, 0.0f)};
+      orb->compute(gray(crop), kp, desc);
+      const float* p = q.cloud[f].cview().row(c.y) + 3 * c.x;
+      if (!std::isfinite(p[2])) continue;
+      src.push_back(initial[i]);
+      dst.emplace_back(p[0], p[1], p[2]);
+    }
+    if (src.size() >= 4 && cv::estimateAffine3D(src, dst, out, inliers, 1.5e-3, 0.99) != 0) tracked += 1.0;
+    n += 1.0;
+  }
+  state.counters["pose_fraction"] = tracked / n;
+}
+
 }  // namespace
 
+BENCHMARK(ours_tissue_step)->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true);
+BENCHMARK(opencv_tissue_step)->Unit(benchmark::kMillisecond)->MinTime(2.0)->Repetitions(3)->ReportAggregatesOnly(true);
 BENCHMARK_CAPTURE(ours_median_flow, small, false)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(1.0)
@@ -188,5 +309,7 @@ int main(int argc, char** argv) {
                                        {{"MedianFlow 40 ROIs, small warps", "ours_median_flow/small",
                                          "opencv_median_flow/small", "cv::legacy::MedianFlow"},
                                         {"MedianFlow 40 ROIs, large warps", "ours_median_flow/large",
-                                         "opencv_median_flow/large", "cv::legacy::MedianFlow"}});
+                                         "opencv_median_flow/large", "cv::legacy::MedianFlow"},
+                                        {"tissue step, 30 ROIs (Fig. 3)", "ours_tissue_step", "opencv_tissue_step",
+                                         "OpenCV parts"}});
 }
