@@ -13,10 +13,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
-#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/tracking.hpp>
 #include <opencv2/tracking/tracking_legacy.hpp>
@@ -190,8 +190,9 @@ const Sequence& sequence() {
       q.bgr.push_back(pair.left.clone());
       ts::Image<float> xyz(720, 576, 3);
       const cv::Mat& d = pair.disparity_left_px;
-      ts::kernels::reproject(ts::ImageView<const float>(d.ptr<float>(), d.cols, d.rows, static_cast<std::ptrdiff_t>(d.step)),
-                             q.camera, xyz.view());
+      ts::kernels::reproject(
+          ts::ImageView<const float>(d.ptr<float>(), d.cols, d.rows, static_cast<std::ptrdiff_t>(d.step)), q.camera,
+          xyz.view());
       q.cloud.push_back(std::move(xyz));
     }
     return q;
@@ -264,9 +265,8 @@ void opencv_tissue_step(benchmark::State& state) {
       benchmark::DoNotOptimize(cv::compareHist(hist, hist, cv::HISTCMP_CORREL));
       const cv::Point c(roi.x + roi.width / 2, roi.y + roi.height / 2);
       const cv::Rect crop = cv::Rect(c.x - 36, c.y - 36, 73, 73) & cv::Rect(0, 0, img.cols, img.rows);
-      std::vector<cv::KeyPoint> kp{cv::KeyPoint(cv::Point2f(static_cast<float>(c.x - crop.x),
-                                                            static_cast<float>(c.y - crop.y)),
-                                                31.0f, 0.0f)};
+      std::vector<cv::KeyPoint> kp{
+          cv::KeyPoint(cv::Point2f(static_cast<float>(c.x - crop.x), static_cast<float>(c.y - crop.y)), 31.0f, 0.0f)};
       orb->compute(gray(crop), kp, desc);
       const float* p = q.cloud[f].cview().row(c.y) + 3 * c.x;
       if (!std::isfinite(p[2])) continue;
@@ -305,11 +305,11 @@ BENCHMARK_CAPTURE(opencv_median_flow, large, true)
     ->ReportAggregatesOnly(true);
 
 int main(int argc, char** argv) {
-  return ts::perf::run_peer_benchmarks(argc, argv, "bench_tracking",
-                                       {{"MedianFlow 40 ROIs, small warps", "ours_median_flow/small",
-                                         "opencv_median_flow/small", "cv::legacy::MedianFlow"},
-                                        {"MedianFlow 40 ROIs, large warps", "ours_median_flow/large",
-                                         "opencv_median_flow/large", "cv::legacy::MedianFlow"},
-                                        {"tissue step, 30 ROIs (Fig. 3)", "ours_tissue_step", "opencv_tissue_step",
-                                         "OpenCV parts"}});
+  return ts::perf::run_peer_benchmarks(
+      argc, argv, "bench_tracking",
+      {{"MedianFlow 40 ROIs, small warps", "ours_median_flow/small", "opencv_median_flow/small",
+        "cv::legacy::MedianFlow"},
+       {"MedianFlow 40 ROIs, large warps", "ours_median_flow/large", "opencv_median_flow/large",
+        "cv::legacy::MedianFlow"},
+       {"tissue step, 30 ROIs (Fig. 3)", "ours_tissue_step", "opencv_tissue_step", "OpenCV parts"}});
 }

@@ -45,6 +45,9 @@ CLI::Validator parses_as(const char* description, Parse parse) {
 /// io::InputError naming `option` and the bad item.
 [[nodiscard]] std::vector<int> parse_node_ids(const std::string& text, const std::string& option);
 
+/// Creates the output directory of `-o DIR` if missing; throws io::InputError naming it when that fails.
+void ensure_output_dir(const std::string& dir);
+
 /// One-line description of this build (version, git, build type, compiler, SIMD targets).
 [[nodiscard]] std::string version_line();
 
@@ -56,5 +59,7 @@ Subcommand stage_subcommand();
 Subcommand sim_subcommand();
 Subcommand servo_bench_subcommand();
 Subcommand track_subcommand();
+/// Adds `sim track` to the sim subcommand; the action returns -1 when `track` was not chosen.
+Action add_sim_track(CLI::App& sim);
 
 }  // namespace ts::app

@@ -28,6 +28,16 @@
 #include "ts/io/json_output.hpp"
 
 namespace ts::app {
+
+void ensure_output_dir(const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec || !std::filesystem::is_directory(dir)) {
+    throw io::InputError("-o '" + dir + "': cannot create the output directory (" +
+                         (ec ? ec.message() : std::string("a file of that name exists")) + ")");
+  }
+}
+
 namespace {
 
 struct RenderOptions {
@@ -61,11 +71,7 @@ int run_render(const RenderOptions& o) {
   cfg.seed = o.seed;
   cfg.texture = o.texture;
   cfg.camera_rate_hz = o.fps;
-  std::error_code ec;
-  std::filesystem::create_directories(o.out, ec);
-  if (ec || !std::filesystem::is_directory(o.out)) {
-    throw io::InputError("-o '" + o.out + "': cannot create the output directory (" + ec.message() + ")");
-  }
+  ensure_output_dir(o.out);
   hal::mock::BenchWorld world(cfg);
   const std::string csv_path = (std::filesystem::path(o.out) / "poses.csv").string();
   std::ofstream csv(csv_path);
@@ -168,7 +174,9 @@ int run_drives(const DrivesOptions& o) {
 
 Subcommand sim_subcommand() {
   return {
-      "sim", "The bench world: what the simulated endoscope sees (sim render), simulated drives on a bus (sim drives)",
+      "sim",
+      "The bench world: what the simulated endoscope sees (sim render), the tissue tracker on it (sim track), "
+      "simulated drives on a bus (sim drives)",
       [](CLI::App& sub) -> Action {
         sub.require_subcommand(1);
         CLI::App* render = sub.add_subcommand("render", "Render stereo frames, ground-truth disparity and poses");
@@ -197,7 +205,12 @@ Subcommand sim_subcommand() {
         drives->add_option("--seed", d->seed, "Seed of the drives' start positions")->capture_default_str();
         drives->add_option("--seconds", d->seconds, "Stop after this many seconds (0 = until interrupted)")
             ->check(CLI::NonNegativeNumber);
-        return [o, d, drives] { return drives->parsed() ? run_drives(*d) : run_render(*o); };
+        const Action track = add_sim_track(sub);
+        return [o, d, drives, track] {
+          if (drives->parsed()) return run_drives(*d);
+          const int rc = track();
+          return rc >= 0 ? rc : run_render(*o);
+        };
       }};
 }
 

@@ -96,3 +96,9 @@ ts_cli_test(track_missing_csv 1 ARGS track --pairs /nonexistent/pairs.csv -o x.c
 ts_cli_test(track_even_window 2 ARGS track --pairs a.csv -o x.csv --window 6 STDERR "--window")
 ts_cli_test(track_unwritable 1 ARGS track --pairs ${TS_CLI_DATA}/track_pairs.csv -o /nonexistent/out.csv
             STDERR "cannot write '/nonexistent/out.csv'")
+# sim track: the tissue tracker on the bench world with exact depth stays within a tenth of a mm.
+ts_cli_test(sim_track_truth 0 ARGS sim track --seconds 1 --depth truth --every 5 -o ${CMAKE_CURRENT_BINARY_DIR}/sim_track --json
+            STDOUT "^{.*\"err_mm\":{\"max\":0\\.0[0-9]+,.*\"states\":{\"degraded\":0,\"lost\":0,\"tracking\":11}.*}\n$"
+            FILE ${CMAKE_CURRENT_BINARY_DIR}/sim_track/track.csv
+            FILE_REGEX "frame,t_s,state,active,stopped,reinitialised,inliers,rms_mm,err_mm,err_deg,step_ms,reason\n0,0.0000,tracking,30,")
+ts_cli_test(sim_track_bad_depth 2 ARGS sim track --depth lidar -o x STDERR "--depth")

@@ -69,7 +69,7 @@ struct TissueTrackerParams {
   int max_orb_distance = 80;
   /// 3-D point of an ROI: from the valid cloud depths in this window (odd, px) around the ROI
   /// centre, by medians (see the file comment), so a missing or noisy disparity does not move it.
-  int cloud_window = 7;
+  int cloud_window = 11;
   /// At least this many valid cloud points in the window, else the ROI has no 3-D point this frame.
   int min_cloud_points = 5;
   /// RANSAC over ROI correspondences. 1.5 mm inlier threshold: the stereo depth noise at 70 mm
