@@ -21,6 +21,7 @@
 #include <cstdint>
 #include <string>
 
+#include "ts/core/keydot.hpp"
 #include "ts/core/pose.hpp"
 #include "ts/kernels/geometry/cloud.hpp"
 
@@ -67,19 +68,8 @@ class Phantom {
   cv::Mat texture_;
 };
 
-/// The KeyDot plate: 3 rows of 7 black circles on a white plate.
-struct KeyDot {
-  static constexpr int kRows = 3, kCols = 7;
-  double spacing_m = 0.0025;  ///< s: half the same-row centre distance
-  double radius_m = 0.0010;
-  double margin_m = 0.0030;  ///< white border around the outer circles
-  /// Circle centre (row i, column j) in M.
-  [[nodiscard]] Vec3 circle(int i, int j) const { return {(2.0 * j + (i % 2)) * spacing_m, i * spacing_m, 0.0}; }
-  /// The plate rectangle in M: [x0, x1] x [y0, y1].
-  [[nodiscard]] std::array<double, 4> plate() const {
-    return {-margin_m, (2.0 * (kCols - 1) + 1.0) * spacing_m + margin_m, -margin_m, (kRows - 1) * spacing_m + margin_m};
-  }
-};
+/// The KeyDot plate (ts/core/keydot.hpp): 3 rows of 7 black circles on a white plate.
+using KeyDot = ts::KeyDot;
 
 /// The pick-up probe: a box under the plate (the plate is its top face) and the instrument shaft
 /// that holds it, leaving the probe's back end along `shaft_direction_M`.
