@@ -3,6 +3,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "file_storage.hpp"
 #include "ts/io/errors.hpp"
 
 namespace ts::io {
@@ -10,25 +11,7 @@ namespace {
 
 cv::Mat read_matrix(const cv::FileStorage& fs, const std::string& path, const char* name, int rows, int cols,
                     const char* expect) {
-  const cv::FileNode node = fs[name];
-  if (node.empty()) {
-    throw InputError("calibration '" + path + "': field '" + name + "' is missing (expected " + expect + ")");
-  }
-  cv::Mat m;
-  try {
-    node >> m;
-  } catch (const cv::Exception& e) {
-    throw InputError("calibration '" + path + "': field '" + name + "' is not a matrix (" + expect + ")");
-  }
-  if (m.empty() || (rows > 0 && m.rows != rows) || (cols > 0 && m.cols != cols) || m.channels() != 1) {
-    throw InputError("calibration '" + path + "': field '" + name + "' is " + std::to_string(m.rows) + "x" +
-                     std::to_string(m.cols) + ", expected " + expect);
-  }
-  m.convertTo(m, CV_64F);
-  if (!cv::checkRange(m)) {
-    throw InputError("calibration '" + path + "': field '" + name + "' holds a non-finite value");
-  }
-  return m;
+  return read_storage_matrix(fs, "calibration", path, name, rows, cols, expect);
 }
 
 }  // namespace

@@ -1,0 +1,33 @@
+#include <catch2/catch.hpp>
+#include <filesystem>
+#include <fstream>
+
+#include "ts/io/errors.hpp"
+#include "ts/io/hand_eye_file.hpp"
+
+using namespace ts;
+
+TEST_CASE("hand-eye file: written and read back exactly; bad fields are named", "[io][hand_eye]") {
+  const auto dir = std::filesystem::temp_directory_path();
+  const std::string path = (dir / "ts_hand_eye.yaml").string();
+  io::HandEyeFile f;
+  f.C_T_B = make_pose(Vec3(1, 2, 3), 0.7, Vec3(0.01, -0.02, 0.15));
+  f.E_T_M = make_pose(Vec3(0, 1, 0), -0.3, Vec3(0.004, 0.0, -0.01));
+  f.poses = 15;
+  f.rms_rotation_deg = 0.12;
+  f.source = "mock";
+  io::write_hand_eye_file(path, f);
+  const auto g = io::read_hand_eye_file(path);
+  CHECK((g.C_T_B.matrix() - f.C_T_B.matrix()).norm() < 1e-12);
+  CHECK((g.E_T_M.matrix() - f.E_T_M.matrix()).norm() < 1e-12);
+  CHECK(g.poses == 15);
+  CHECK(g.source == "mock");
+  CHECK_FALSE(g.created.empty());
+  CHECK_THROWS_WITH(io::read_hand_eye_file((dir / "ts_no_such.yaml").string()), Catch::Contains("cannot open"));
+  const std::string bad = (dir / "ts_hand_eye_bad.yaml").string();
+  std::ofstream(bad)
+      << "%YAML:1.0\n---\nC_T_B: !!opencv-matrix\n   rows: 4\n   cols: 4\n   dt: d\n   data: [ 2., 0., 0., 0., "
+         "0., 1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1. ]\n";
+  CHECK_THROWS_WITH(io::read_hand_eye_file(bad), Catch::Contains("'C_T_B' is not a rigid transform"));
+  CHECK_THROWS_AS(io::write_hand_eye_file("/nonexistent/dir/x.yaml", f), io::InputError);
+}
