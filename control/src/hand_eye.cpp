@@ -1,6 +1,7 @@
 #include "ts/control/hand_eye.hpp"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <stdexcept>
@@ -118,6 +119,51 @@ HandEyeResult solve_hand_eye_shah(std::span<const HandEyeSample> samples) {
   r.rms_rotation_deg = rad_to_deg(std::sqrt(se_r / static_cast<double>(n)));
   r.rms_translation_mm = m_to_mm(std::sqrt(se_t / static_cast<double>(n)));
   return r;
+}
+
+std::vector<JointVector> hand_eye_targets(const JointVector& centre, const PsmKinematics& kin,
+                                          const HandEyeCollectionParams& p) {
+  // SplitMix64 (the same generator on every platform) for reproducible targets.
+  std::uint64_t state = p.seed;
+  auto uniform = [&state]() {
+    std::uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    z ^= z >> 31;
+    return 2.0 * (static_cast<double>(z >> 11) * 0x1.0p-53) - 1.0;  // [-1, 1)
+  };
+  std::vector<JointVector> out;
+  for (int k = 0; k < p.max_targets; ++k) {
+    JointVector q = centre;
+    q[0] += deg_to_rad(p.outer_deg) * uniform();
+    q[1] += deg_to_rad(p.outer_deg) * uniform();
+    q[2] += mm_to_m(p.insertion_mm) * uniform();
+    q[3] += deg_to_rad(p.roll_deg) * uniform();
+    q[4] += deg_to_rad(p.wrist_deg) * uniform();
+    q[5] += deg_to_rad(p.wrist_deg) * uniform();
+    for (std::size_t i = 0; i < q.size(); ++i) q[i] = std::clamp(q[i], kin.rows()[i].q_min, kin.rows()[i].q_max);
+    out.push_back(q);
+  }
+  return out;
+}
+
+HandEyeCollection collect_hand_eye(std::span<const JointVector> targets, const PsmKinematics& kin, int wanted,
+                                   const std::function<bool(const JointVector&, JointVector&)>& move,
+                                   const std::function<std::optional<Pose>()>& observe) {
+  HandEyeCollection c;
+  for (const auto& q : targets) {
+    if (static_cast<int>(c.samples.size()) >= wanted) break;
+    JointVector measured{};
+    if (!move(q, measured)) continue;
+    ++c.visited;
+    const auto seen = observe();
+    if (!seen) {
+      ++c.unseen;
+      continue;
+    }
+    c.samples.push_back({kin.forward(measured), *seen});
+  }
+  return c;
 }
 
 }  // namespace ts::control

@@ -11,7 +11,7 @@ endfunction()
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench, track\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench, track, calibrate\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
@@ -102,3 +102,12 @@ ts_cli_test(sim_track_truth 0 ARGS sim track --seconds 1 --depth truth --every 5
             FILE ${CMAKE_CURRENT_BINARY_DIR}/sim_track/track.csv
             FILE_REGEX "frame,t_s,state,active,stopped,reinitialised,inliers,rms_mm,err_mm,err_deg,step_ms,reason\n0,0.0000,tracking,30,")
 ts_cli_test(sim_track_bad_depth 2 ARGS sim track --depth lidar -o x STDERR "--depth")
+# calibrate hand-eye on the mock: the rendered marker, the project's detector, Shah's solution.
+ts_cli_test(calibrate_hand_eye_json 0 ARGS calibrate hand-eye --poses 10 --seed 3 --model-errors false
+            -o ${CMAKE_CURRENT_BINARY_DIR}/hand_eye.yaml --json
+            STDOUT "^{.*\"marker\":{\"rotation_error_deg\":0\\.0[0-9]+,\"translation_error_mm\":0\\.[01][0-9]+}.*\"poses\":10,.*\"rotation_error_deg\":0\\.0[0-9]+,\"translation_error_mm\":0\\.[01][0-9]+,.*}\n$"
+            FILE ${CMAKE_CURRENT_BINARY_DIR}/hand_eye.yaml FILE_REGEX "C_T_B: !!opencv-matrix.*E_T_M: !!opencv-matrix.*poses: 10")
+ts_cli_test(calibrate_hand_eye_model_errors 0 ARGS calibrate hand-eye --poses 10 --seed 3 --json
+            STDOUT "\"rotation_error_deg\":[01]\\.[0-9]+,\"translation_error_mm\":[01]\\.[0-9]+")
+ts_cli_test(calibrate_hand_eye_qla 1 ARGS calibrate hand-eye --hal qla STDERR "qla backend, which is not built yet; use --hal mock")
+ts_cli_test(calibrate_hand_eye_two_poses 2 ARGS calibrate hand-eye --poses 2 STDERR "--poses")

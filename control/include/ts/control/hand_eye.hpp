@@ -11,9 +11,14 @@
 // tests compare the two.
 #pragma once
 
+#include <cstdint>
+#include <functional>
+#include <optional>
 #include <span>
 #include <string>
+#include <vector>
 
+#include "ts/control/psm_kinematics.hpp"
 #include "ts/core/pose.hpp"
 
 namespace ts::control {
@@ -51,5 +56,37 @@ struct HandEyeResult {
 /// Shah's solution. Throws std::invalid_argument naming what is wrong (fewer than 3 samples,
 /// non-finite poses, a degenerate pose set: the pose_diversity() reason).
 [[nodiscard]] HandEyeResult solve_hand_eye_shah(std::span<const HandEyeSample> samples);
+
+/// The spread of arm poses the collection visits: rotations about the shaft (roll) and across it
+/// (wrist pitch and yaw), small outer yaw / pitch and insertion changes around a centre
+/// configuration, so that the marker stays in view while the rotations span several axes
+/// (Cartucho/dvrk_calib_hand_eye: >= 15 poses, rotate the tool about the shaft between poses).
+struct HandEyeCollectionParams {
+  int poses = 15;             ///< samples wanted
+  int max_targets = 60;       ///< targets tried before giving up
+  double roll_deg = 40.0;     ///< +- about the shaft
+  double wrist_deg = 30.0;    ///< +- wrist pitch and yaw
+  double outer_deg = 4.0;     ///< +- outer yaw and pitch
+  double insertion_mm = 8.0;  ///< +- insertion
+  std::uint64_t seed = 1;
+};
+
+/// Seeded joint targets around `centre` (clamped to the joint limits of `kin`).
+[[nodiscard]] std::vector<JointVector> hand_eye_targets(const JointVector& centre, const PsmKinematics& kin,
+                                                        const HandEyeCollectionParams& params);
+
+struct HandEyeCollection {
+  std::vector<HandEyeSample> samples;
+  int visited = 0;  ///< targets the arm reached
+  int unseen = 0;   ///< of those, how many had no marker pose
+};
+
+/// Visits targets until params.poses samples are collected: move(q, measured) moves the arm and
+/// returns false when the target was refused (skipped); observe() returns the marker pose seen at
+/// the arm's position (nullopt when not found); the sample's B_T_E is kin.forward(measured).
+[[nodiscard]] HandEyeCollection collect_hand_eye(std::span<const JointVector> targets, const PsmKinematics& kin,
+                                                 int wanted,
+                                                 const std::function<bool(const JointVector&, JointVector&)>& move,
+                                                 const std::function<std::optional<Pose>()>& observe);
 
 }  // namespace ts::control

@@ -1,0 +1,232 @@
+// `tissue-scan calibrate hand-eye --hal mock [--poses N] [--seed S] [--trials K] [-o FILE.yaml] [--json]`:
+// collects (B_T_E, C_T_M) pairs by moving the arm through a spread of poses and watching the probe's
+// marker with the project's detector, solves Shah's hand-eye problem and writes the result.
+//
+// The mock: the bench world renders the probe where the simulated arm holds it, C_T_M = C_T_B *
+// B_T_E_true(q) * E_T_M, with the arm's true kinematics carrying seeded model errors the controller
+// is not told (joint offsets up to +-0.5 deg, insertion offset up to +-1 mm); the controller uses
+// the nominal kinematics. The errors reported are against the simulator's C_T_B and E_T_M.
+// Until the PSM plant behind hal::ArmIO lands (bench world II), the mock arm reaches each joint
+// target exactly; on hardware the collection needs the qla backend (not built yet).
+#include <algorithm>
+#include <cstdio>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
+#include <string>
+#include <vector>
+
+#include "cli.hpp"
+#include "ts/control/hand_eye.hpp"
+#include "ts/control/marker_tracker.hpp"
+#include "ts/control/psm_kinematics.hpp"
+#include "ts/hal/mock/bench_world.hpp"
+#include "ts/io/errors.hpp"
+#include "ts/io/hand_eye_file.hpp"
+#include "ts/io/json_output.hpp"
+
+namespace ts::app {
+namespace {
+
+struct CalibrateOptions {
+  std::string hal = "mock";
+  int poses = 15;
+  std::uint64_t seed = 1;
+  int trials = 1;
+  bool model_errors = true;
+  std::string out;
+  bool json = false;
+};
+
+struct TrialResult {
+  control::HandEyeResult solution;
+  control::HandEyeCollection collection;
+  PoseError C_T_B, E_T_M;
+};
+
+// The tool tip frame E in the probe's marker frame M: at the grasp point (the probe's back end),
+// z into the probe along the shaft (the tool points at what it holds), x across it.
+Pose marker_T_tip(const hal::mock::ProbeModel& probe) {
+  const Vec3 z = -probe.shaft_direction_M.normalized();
+  const Vec3 x = Vec3::UnitZ().cross(z).normalized();
+  Mat3 R;
+  R.col(0) = x;
+  R.col(1) = z.cross(x);
+  R.col(2) = z;
+  return make_pose(R, probe.shaft_origin_M);
+}
+
+TrialResult run_trial(const CalibrateOptions& o, std::uint64_t seed) {
+  hal::mock::BenchConfig cfg;
+  cfg.motion = {hal::MotionKind::still, hal::Axis::x, seed};
+  cfg.seed = seed;
+  hal::mock::BenchWorld world(cfg);
+  const control::PsmKinematics kin;  // nominal: what the controller knows
+  // Seeded model errors of the true arm (SplitMix64, identical everywhere).
+  std::uint64_t state = seed * 0x2545F4914F6CDD1DULL + 7;
+  auto uniform = [&state]() {
+    std::uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    z ^= z >> 31;
+    return 2.0 * (static_cast<double>(z >> 11) * 0x1.0p-53) - 1.0;
+  };
+  control::JointVector offset{};
+  for (std::size_t i = 0; i < offset.size() && o.model_errors; ++i)
+    offset[i] = i == 2 ? mm_to_m(1.0) * uniform() : deg_to_rad(0.5) * uniform();
+  auto true_forward = [&](const control::JointVector& q) {
+    control::JointVector qt = q;
+    for (std::size_t i = 0; i < qt.size(); ++i) qt[i] += offset[i];
+    return kin.forward(qt);
+  };
+  const control::JointVector centre{0.0, 0.0, 0.12, 0.0, 0.0, 0.0};
+  const Pose E_T_M = marker_T_tip(cfg.probe).inverse();
+  const Pose C_T_B = cfg.C_T_M * E_T_M.inverse() * true_forward(centre).inverse();
+  control::JointVector q = centre;
+  world.set_probe_source([&](double) { return C_T_B * true_forward(q) * E_T_M; });
+  control::MarkerTracker tracker(cfg.rig.camera);
+  hal::mock::RenderedPair pair;
+  cv::Mat grey;
+  std::uint64_t frame = 0;
+  control::HandEyeCollectionParams params;
+  params.poses = o.poses;
+  params.max_targets = 4 * o.poses + 20;
+  params.seed = seed;
+  const auto targets = control::hand_eye_targets(centre, kin, params);
+  TrialResult r;
+  r.collection = control::collect_hand_eye(
+      targets, kin, o.poses,
+      [&](const control::JointVector& target, control::JointVector& measured) {
+        if (!kin.check_limits(target).is_ok()) return false;
+        q = target;
+        measured = target;
+        return true;
+      },
+      [&]() -> std::optional<Pose> {
+        const double t = 0.04 * static_cast<double>(frame);
+        world.render(t, frame, pair);
+        cv::cvtColor(pair.left, grey, cv::COLOR_BGR2GRAY);
+        const auto e = tracker.update(
+            ImageView<const std::uint8_t>(grey.data, grey.cols, grey.rows, static_cast<std::ptrdiff_t>(grey.step), 1),
+            static_cast<std::int64_t>(frame) * 40'000'000);
+        ++frame;
+        if (!e.found) return std::nullopt;
+        return e.C_T_M;
+      });
+  if (static_cast<int>(r.collection.samples.size()) < o.poses) {
+    throw io::InputError("calibrate hand-eye: the marker was seen at only " +
+                         std::to_string(r.collection.samples.size()) + " of " + std::to_string(r.collection.visited) +
+                         " arm poses (wanted " + std::to_string(o.poses) +
+                         "): reduce --poses or check that the probe is in view");
+  }
+  try {
+    r.solution = control::solve_hand_eye_shah(r.collection.samples);
+  } catch (const std::invalid_argument& e) {
+    throw io::InputError(std::string("calibrate hand-eye: ") + e.what());
+  }
+  r.C_T_B = pose_error(C_T_B, r.solution.C_T_B);
+  r.E_T_M = pose_error(E_T_M, r.solution.E_T_M);
+  return r;
+}
+
+double median(std::vector<double> v) {
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+int run_calibrate(const CalibrateOptions& o) {
+  if (o.hal != "mock") {
+    throw io::InputError("calibrate hand-eye: --hal " + o.hal +
+                         " needs the qla backend, which is not built yet; use --hal mock");
+  }
+  std::vector<TrialResult> trials;
+  for (int k = 0; k < o.trials; ++k) {
+    const std::uint64_t seed = o.seed + static_cast<std::uint64_t>(k);
+    trials.push_back(run_trial(o, seed));
+    const auto& t = trials.back();
+    std::fprintf(stderr,
+                 "calibrate hand-eye: trial %d/%d (seed %llu): %zu poses (%d visited, %d without the marker), C_T_B "
+                 "error %.3f deg / %.3f mm\n",
+                 k + 1, o.trials, static_cast<unsigned long long>(seed), t.collection.samples.size(),
+                 t.collection.visited, t.collection.unseen, rad_to_deg(t.C_T_B.rotation_rad),
+                 m_to_mm(t.C_T_B.translation_m));
+  }
+  std::vector<double> br, bt, mr, mt;
+  for (const auto& t : trials) {
+    br.push_back(rad_to_deg(t.C_T_B.rotation_rad));
+    bt.push_back(m_to_mm(t.C_T_B.translation_m));
+    mr.push_back(rad_to_deg(t.E_T_M.rotation_rad));
+    mt.push_back(m_to_mm(t.E_T_M.translation_m));
+  }
+  const auto& first = trials.front();
+  if (!o.out.empty()) {
+    io::HandEyeFile f;
+    f.C_T_B = first.solution.C_T_B;
+    f.E_T_M = first.solution.E_T_M;
+    f.poses = first.solution.poses;
+    f.rms_rotation_deg = first.solution.rms_rotation_deg;
+    f.rms_translation_mm = first.solution.rms_translation_mm;
+    f.source = "mock (seed " + std::to_string(o.seed) + ")";
+    io::write_hand_eye_file(o.out, f);
+  }
+  if (o.json) {
+    nlohmann::json per = nlohmann::json::array();
+    for (std::size_t k = 0; k < trials.size(); ++k) {
+      per.push_back({{"seed", o.seed + k},
+                     {"rotation_error_deg", br[k]},
+                     {"translation_error_mm", bt[k]},
+                     {"marker", {{"rotation_error_deg", mr[k]}, {"translation_error_mm", mt[k]}}}});
+    }
+    io::emit_json_object({{"hal", o.hal},
+                          {"model_errors", o.model_errors},
+                          {"poses", first.solution.poses},
+                          {"visited", first.collection.visited},
+                          {"unseen", first.collection.unseen},
+                          {"trials", o.trials},
+                          {"rotation_error_deg", median(br)},
+                          {"translation_error_mm", median(bt)},
+                          {"marker", {{"rotation_error_deg", median(mr)}, {"translation_error_mm", median(mt)}}},
+                          {"residuals",
+                           {{"rms_rotation_deg", first.solution.rms_rotation_deg},
+                            {"rms_translation_mm", first.solution.rms_translation_mm}}},
+                          {"per_trial", per},
+                          {"output", o.out}});
+  } else {
+    std::printf("hand-eye calibration (Shah), --hal %s, %d poses, %d trial(s) from seed %llu\n", o.hal.c_str(), o.poses,
+                o.trials, static_cast<unsigned long long>(o.seed));
+    std::printf("  %-22s median %.3f deg, %.3f mm (against the simulator's truth)\n", "C_T_B error", median(br),
+                median(bt));
+    std::printf("  %-22s median %.3f deg, %.3f mm\n", "E_T_M error", median(mr), median(mt));
+    std::printf("  %-22s %.3f deg, %.3f mm RMS over the poses (seed %llu)\n", "residuals",
+                first.solution.rms_rotation_deg, first.solution.rms_translation_mm,
+                static_cast<unsigned long long>(o.seed));
+    if (!o.out.empty()) std::printf("  written: %s\n", o.out.c_str());
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+Subcommand calibrate_subcommand() {
+  return {"calibrate", "Calibrations: hand-eye (the PSM base in the camera, the marker on the tool)",
+          [](CLI::App& sub) -> Action {
+            sub.require_subcommand(1);
+            CLI::App* he = sub.add_subcommand("hand-eye", "Collect poses and solve the hand-eye calibration (Shah)");
+            auto o = std::make_shared<CalibrateOptions>();
+            he->add_option("--hal", o->hal, "Arm and camera backend (mock: the bench world)")->capture_default_str();
+            he->add_option("--poses", o->poses, "Poses to collect")->check(CLI::Range(3, 200))->capture_default_str();
+            he->add_option("--seed", o->seed, "Seed of the pose spread and of the mock's model errors")
+                ->capture_default_str();
+            he->add_option("--trials", o->trials, "Repeat with seeds S, S+1, ... and report the median error (mock)")
+                ->check(CLI::Range(1, 100))
+                ->capture_default_str();
+            he->add_option("--model-errors", o->model_errors,
+                           "The mock arm's unmodelled joint offsets (+-0.5 deg, insertion +-1 mm): true or false")
+                ->capture_default_str();
+            he->add_option("-o,--output", o->out, "Write the result to this YAML file (read by the scan)");
+            he->add_flag("--json", o->json, "Print one JSON object on stdout");
+            return [o] { return run_calibrate(*o); };
+          }};
+}
+
+}  // namespace ts::app
