@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "support/peer_report.hpp"
+#include "ts/control/marker_tracker.hpp"
 #include "ts/control/tissue_tracker.hpp"
 #include "ts/hal/mock/bench_world.hpp"
 #include "ts/kernels/color.hpp"
@@ -279,8 +280,84 @@ void opencv_tissue_step(benchmark::State& state) {
   state.counters["pose_fraction"] = tracked / n;
 }
 
+// ---- KeyDot marker detection (paper Sec. III-B) on bench-world frames -------------------------
+// 40 frames of the probe swinging (+-25 deg, +-4 mm) over the tissue, with sensor noise. Ours:
+// MarkerTracker::update while tracking (window around the last pose) and with a full search every
+// frame. Peer: cv::findCirclesGrid (asymmetric grid, 7 x 3) on the same frames: OpenCV 4.6 cannot
+// find a 3-row asymmetric grid (tracking_anchor.md section 5), so its found fraction is 0 and
+// its time is what the search costs.
+struct MarkerFrames {
+  std::vector<cv::Mat> grey;
+  ts::kernels::RectifiedCamera camera;
+};
+
+const MarkerFrames& marker_frames() {
+  static const MarkerFrames mf = [] {
+    MarkerFrames m;
+    ts::hal::mock::BenchConfig c;
+    c.motion = {ts::hal::MotionKind::still, ts::hal::Axis::x, 1};
+    c.texture = std::string(TS_TEST_DATA_DIR) + "/tracking/surgt_labelling_invivo/left_0000.png";
+    ts::hal::mock::BenchWorld world(c);
+    m.camera = c.rig.camera;
+    const ts::Pose M0 = c.C_T_M;
+    world.set_probe_source([M0](double t) {
+      return M0 * ts::make_pose(ts::Vec3(1.0, 0.3, 0.0), ts::deg_to_rad(25.0) * std::sin(t),
+                                ts::Vec3(0.004 * std::sin(2 * t), 0.003 * std::cos(t), 0.0));
+    });
+    ts::hal::mock::RenderedPair pair;
+    for (int k = 0; k < 40; ++k) {
+      world.render(0.04 * k, static_cast<std::uint64_t>(k), pair);
+      cv::Mat g;
+      cv::cvtColor(pair.left, g, cv::COLOR_BGR2GRAY);
+      m.grey.push_back(g);
+    }
+    return m;
+  }();
+  return mf;
+}
+
+void ours_marker(benchmark::State& state, bool full_search) {
+  const MarkerFrames& m = marker_frames();
+  ts::control::MarkerTracker tracker(m.camera);
+  std::size_t k = 0;
+  double found = 0, n = 0;
+  for (auto _ : state) {
+    const std::size_t f = ping_pong(k++, m.grey.size());
+    if (full_search) tracker.reset();
+    const auto e = tracker.update(view_of<const std::uint8_t>(m.grey[f]), static_cast<std::int64_t>(k));
+    found += e.found ? 1.0 : 0.0;
+    n += 1.0;
+  }
+  state.counters["found_fraction"] = found / n;
+}
+
+void opencv_circles_grid(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const MarkerFrames& m = marker_frames();
+  std::size_t k = 0;
+  double found = 0, n = 0;
+  std::vector<cv::Point2f> centres;
+  for (auto _ : state) {
+    const std::size_t f = ping_pong(k++, m.grey.size());
+    found += cv::findCirclesGrid(m.grey[f], cv::Size(7, 3), centres, cv::CALIB_CB_ASYMMETRIC_GRID) ? 1.0 : 0.0;
+    n += 1.0;
+  }
+  state.counters["found_fraction"] = found / n;
+}
+
 }  // namespace
 
+BENCHMARK_CAPTURE(ours_marker, tracking, false)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(1.0)
+    ->Repetitions(3)
+    ->ReportAggregatesOnly(true);
+BENCHMARK_CAPTURE(ours_marker, full, true)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(1.0)
+    ->Repetitions(3)
+    ->ReportAggregatesOnly(true);
+BENCHMARK(opencv_circles_grid)->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true);
 BENCHMARK(ours_tissue_step)->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true);
 BENCHMARK(opencv_tissue_step)->Unit(benchmark::kMillisecond)->MinTime(2.0)->Repetitions(3)->ReportAggregatesOnly(true);
 BENCHMARK_CAPTURE(ours_median_flow, small, false)
@@ -311,5 +388,7 @@ int main(int argc, char** argv) {
         "cv::legacy::MedianFlow"},
        {"MedianFlow 40 ROIs, large warps", "ours_median_flow/large", "opencv_median_flow/large",
         "cv::legacy::MedianFlow"},
-       {"tissue step, 30 ROIs (Fig. 3)", "ours_tissue_step", "opencv_tissue_step", "OpenCV parts"}});
+       {"tissue step, 30 ROIs (Fig. 3)", "ours_tissue_step", "opencv_tissue_step", "OpenCV parts"},
+       {"KeyDot marker, tracking", "ours_marker/tracking", "opencv_circles_grid", "cv::findCirclesGrid"},
+       {"KeyDot marker, full search", "ours_marker/full", "opencv_circles_grid", "cv::findCirclesGrid"}});
 }
