@@ -8,6 +8,7 @@ add_library(ts_kernels STATIC
   src/geometry/delaunay.cpp
   src/geometry/cloud.cpp
   src/geometry/rigid.cpp
+  src/geometry/surface_point.cpp
   src/stereo/elas_kernels.cpp
   src/stereo/elas.cpp
   src/tracking/optical_flow.cpp

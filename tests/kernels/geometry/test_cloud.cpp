@@ -1,5 +1,6 @@
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "ts/kernels/dispatch.hpp"
@@ -92,4 +93,31 @@ TEST_CASE("Reprojection and normals: every SIMD target agrees with the reference
   }
   Image<float> d(4, 4), wrong(4, 4);
   CHECK_THROWS_AS(reproject(d.cview(), kCam, wrong), std::invalid_argument);
+}
+
+TEST_CASE("surface_point: sub-pixel exact on a tilted plane, robust to a wild and a missing point",
+          "[kernels][geometry]") {
+  const ts::kernels::RectifiedCamera cam{600.0f, 30.0f, 20.0f, 0.004f, 0.0f};
+  ts::Image<float> xyz(64, 48, 3);
+  // Plane z = 0.07 + 0.2 x (metres), sampled through every pixel's ray.
+  auto ray_depth = [](double rx) { return 0.07 / (1.0 - 0.2 * rx); };
+  for (int v = 0; v < 48; ++v) {
+    for (int u = 0; u < 64; ++u) {
+      const double rx = (u - 30.0) / 600.0, ry = (v - 20.0) / 600.0, z = ray_depth(rx);
+      xyz.at(u, v, 0) = static_cast<float>(rx * z);
+      xyz.at(u, v, 1) = static_cast<float>(ry * z);
+      xyz.at(u, v, 2) = static_cast<float>(z);
+    }
+  }
+  const double u = 31.37, v = 22.81;
+  const double rx = (u - 30.0) / 600.0, ry = (v - 20.0) / 600.0, z = ray_depth(rx);
+  xyz.at(32, 23, 2) = 0.2f;  // a wild depth
+  xyz.at(30, 22, 2) = std::numeric_limits<float>::quiet_NaN();
+  const auto p = ts::kernels::surface_point(xyz.cview(), cam, static_cast<float>(u), static_cast<float>(v), 7, 5);
+  REQUIRE(p);
+  CHECK(p->z() == Approx(z).epsilon(1e-4));
+  CHECK(p->x() == Approx(rx * z).margin(1e-7));
+  CHECK(p->y() == Approx(ry * z).margin(1e-7));
+  CHECK_FALSE(ts::kernels::surface_point(xyz.cview(), cam, -40.0f, 5.0f, 7, 5));
+  CHECK_THROWS_AS(ts::kernels::surface_point(xyz.cview(), cam, 3.0f, 3.0f, 8, 5), std::invalid_argument);
 }

@@ -10,7 +10,10 @@
 // Each has a scalar reference and SIMD paths (float: equal within 1e-5 relative to the magnitude).
 #pragma once
 
+#include <optional>
+
 #include "ts/core/image.hpp"
+#include "ts/core/pose.hpp"
 
 namespace ts::kernels {
 
@@ -29,5 +32,15 @@ void reproject_ref(ImageView<const float> disparity, const RectifiedCamera& cam,
 /// xyz and normals: 3 channels, same size; step >= 1.
 void normals(ImageView<const float> xyz, int step, ImageView<float> normals);
 void normals_ref(ImageView<const float> xyz, int step, ImageView<float> normals);
+
+/// The surface point seen at sub-pixel (u, v), robustly: the median depth of the valid points
+/// (finite, z > 0) of the `window` x `window` pixels around (u, v) (the value at the window's centre
+/// pixel on a locally planar surface), moved to (u, v) by the median depth slopes along u and v,
+/// back-projected through (u, v)'s ray with `cam` (the cloud's x, y must follow it). One missing or
+/// wild disparity moves none of the medians. nullopt with fewer than min_points valid points or a
+/// non-finite (u, v). Throws std::invalid_argument for a window not odd in [1, 15], min_points < 1
+/// or a cloud that is not 3-channel. Scalar: called for a few dozen points per frame.
+[[nodiscard]] std::optional<Vec3> surface_point(ImageView<const float> cloud, const RectifiedCamera& cam, float u,
+                                                float v, int window, int min_points);
 
 }  // namespace ts::kernels
