@@ -1,0 +1,152 @@
+#include "ts/control/servoing.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace ts::control {
+
+ProbeGeometry plate_probe_geometry(const KeyDot& marker, double body_height_m) {
+  const Vec3 centre((KeyDot::kCols - 1 + 0.5) * marker.spacing_m, marker.spacing_m, -body_height_m);
+  Mat3 R;
+  R.col(0) = Vec3::UnitX();
+  R.col(1) = -Vec3::UnitY();
+  R.col(2) = -Vec3::UnitZ();
+  return {"KeyDot plate probe (bench world)", make_pose(R, centre)};
+}
+
+namespace {
+
+std::optional<Vec3> normal_at(ImageView<const float> normals, double u, double v, int window) {
+  const int r = window / 2, u0 = static_cast<int>(std::lround(u)), v0 = static_cast<int>(std::lround(v));
+  std::vector<double> c[3];
+  for (int y = std::max(v0 - r, 0); y <= std::min(v0 + r, normals.height() - 1); ++y) {
+    for (int x = std::max(u0 - r, 0); x <= std::min(u0 + r, normals.width() - 1); ++x) {
+      const float* n = normals.row(y) + 3 * x;
+      if (!std::isfinite(n[0]) || !std::isfinite(n[1]) || !std::isfinite(n[2])) continue;
+      for (int k = 0; k < 3; ++k) c[k].push_back(static_cast<double>(n[k]));
+    }
+  }
+  if (c[0].size() < 3) return std::nullopt;
+  Vec3 m;
+  for (int k = 0; k < 3; ++k) {
+    std::nth_element(c[k].begin(), c[k].begin() + static_cast<std::ptrdiff_t>(c[k].size() / 2), c[k].end());
+    m(k) = c[k][c[k].size() / 2];
+  }
+  return m.norm() > 1e-9 ? std::optional<Vec3>(m.normalized()) : std::nullopt;
+}
+
+// Rotates `from` towards `to` by at most max_angle (radians) and translates by at most max_dist.
+Pose limited_step(const Pose& from, const Pose& to, double max_dist, double max_angle, bool& limited) {
+  const Vec3 dp = to.translation() - from.translation();
+  const double d = dp.norm();
+  const Eigen::Quaterniond qa(from.linear()), qb(to.linear());
+  const double angle = qa.angularDistance(qb);
+  const double ft = d > max_dist ? max_dist / d : 1.0;
+  const double fr = angle > max_angle ? max_angle / angle : 1.0;
+  limited = ft < 1.0 || fr < 1.0;
+  Pose out = Pose::Identity();
+  out.translation() = from.translation() + ft * dp;
+  out.linear() = qa.slerp(fr, qb).toRotationMatrix();
+  return out;
+}
+
+}  // namespace
+
+std::vector<Waypoint> build_scan_plan(std::span<const Eigen::Vector2d> polyline, ImageView<const float> cloud,
+                                      ImageView<const float> normals, const kernels::RectifiedCamera& cam,
+                                      const ScanPlanParams& p) {
+  if (polyline.empty()) throw std::invalid_argument("scan plan: the polyline has no points");
+  if (!(p.spacing_m > 0.0)) throw std::invalid_argument("scan plan: spacing must be > 0");
+  if (!normals.same_shape(cloud)) throw std::invalid_argument("scan plan: the normals and the cloud differ in size");
+  std::vector<Waypoint> vertices;
+  for (std::size_t i = 0; i < polyline.size(); ++i) {
+    const auto& px = polyline[i];
+    const bool inside = px.x() >= 0 && px.y() >= 0 && px.x() < cloud.width() && px.y() < cloud.height();
+    const auto point = inside ? kernels::surface_point(cloud, cam, static_cast<float>(px.x()),
+                                                       static_cast<float>(px.y()), p.cloud_window, p.min_cloud_points)
+                              : std::nullopt;
+    const auto n = inside ? normal_at(normals, px.x(), px.y(), p.cloud_window) : std::nullopt;
+    if (!point || !n) {
+      throw std::invalid_argument("scan plan: point " + std::to_string(i + 1) + " (" + std::to_string(px.x()) + ", " +
+                                  std::to_string(px.y()) +
+                                  ") has no surface point or normal in the reference cloud: put the polyline on the "
+                                  "tissue");
+    }
+    // Cloud normals face the camera; the probe presses along the inward normal.
+    vertices.push_back({*point, -*n});
+  }
+  // Every vertex is a waypoint (the path passes through the points the operator chose); between
+  // two vertices, waypoints every spacing_m from the first, the last piece shorter.
+  std::vector<Waypoint> plan{vertices.front()};
+  for (std::size_t i = 1; i < vertices.size(); ++i) {
+    const Vec3 a = vertices[i - 1].p_C0, b = vertices[i].p_C0;
+    const double len = (b - a).norm();
+    for (double d = p.spacing_m; d < len - 1e-9; d += p.spacing_m) {
+      const double f = d / len;
+      plan.push_back(
+          {a + f * (b - a), ((1.0 - f) * vertices[i - 1].inward_C0 + f * vertices[i].inward_C0).normalized()});
+    }
+    if (len > 1e-9) plan.push_back(vertices[i]);
+  }
+  return plan;
+}
+
+Waypoint plan_target(std::span<const Waypoint> plan, ScanTask task, double t_s, double speed_mps) {
+  if (plan.empty()) throw std::invalid_argument("plan_target: empty plan");
+  if (task == ScanTask::hold || plan.size() == 1) return plan.front();
+  double s = std::max(0.0, t_s) * speed_mps;  // arc length travelled
+  for (std::size_t i = 1; i < plan.size(); ++i) {
+    const double len = (plan[i].p_C0 - plan[i - 1].p_C0).norm();
+    if (s <= len && len > 0.0) {
+      const double f = s / len;
+      return {plan[i - 1].p_C0 + f * (plan[i].p_C0 - plan[i - 1].p_C0),
+              ((1.0 - f) * plan[i - 1].inward_C0 + f * plan[i].inward_C0).normalized()};
+    }
+    s -= len;
+  }
+  return plan.back();
+}
+
+PbvsController::PbvsController(const Pose& E_T_M, ProbeGeometry probe, PbvsParams params)
+    : E_T_M_(E_T_M), probe_(std::move(probe)), p_(params) {
+  if (!E_T_M.matrix().allFinite() || !probe_.M_T_P.matrix().allFinite()) {
+    throw std::invalid_argument("PbvsController: E_T_M and the probe geometry must be finite");
+  }
+  if (!(p_.max_speed_mps > 0.0) || !(p_.max_angular_speed_rps > 0.0) || !std::isfinite(p_.contact_offset_m)) {
+    throw std::invalid_argument("PbvsController: the speed limits must be > 0 and the contact offset finite");
+  }
+}
+
+Pose PbvsController::desired_contact(const Waypoint& w, const Pose& T_now_init, const Pose& C_T_P_now) const {
+  const Vec3 z = (T_now_init.linear() * w.inward_C0).normalized();
+  // Turned about the normal like the probe is now: its x projected onto the plane normal to z.
+  Vec3 x = C_T_P_now.linear().col(0);
+  x -= x.dot(z) * z;
+  if (x.norm() < 1e-6) x = z.unitOrthogonal();
+  x.normalize();
+  Mat3 R;
+  R.col(0) = x;
+  R.col(1) = z.cross(x);
+  R.col(2) = z;
+  return make_pose(R, T_now_init * w.p_C0);
+}
+
+PbvsOutput PbvsController::step(const Pose& C_T_M, const Pose& B_T_E_at_capture, const Pose& C_T_P_star,
+                                const Pose& previous_goal, double dt_s) const {
+  PbvsOutput out;
+  // Press along the contact frame's z (into the tissue), then the marker pose that puts the face there.
+  const Pose pressed = C_T_P_star * make_pose(Mat3::Identity(), Vec3(0, 0, p_.contact_offset_m));
+  out.C_T_M_star = pressed * probe_.M_T_P.inverse();
+  const Pose M_T_Mstar = C_T_M.inverse() * out.C_T_M_star;  // eq. 2
+  out.error_mm = m_to_mm(M_T_Mstar.translation().norm());
+  out.error_deg = rad_to_deg(rotation_angle(M_T_Mstar.linear()));
+  out.B_T_E_star = B_T_E_at_capture * E_T_M_ * M_T_Mstar * E_T_M_.inverse();  // eq. 4
+  const double dt = std::clamp(dt_s, 0.0, 0.1);
+  out.B_T_E_goal =
+      limited_step(previous_goal, out.B_T_E_star, p_.max_speed_mps * dt, p_.max_angular_speed_rps * dt, out.limited);
+  return out;
+}
+
+}  // namespace ts::control

@@ -1,0 +1,120 @@
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "ts/control/servoing.hpp"
+#include "ts/kernels/geometry/cloud.hpp"
+
+using namespace ts;
+using namespace ts::control;
+
+namespace {
+const Pose kC_T_B = make_pose(Vec3(0.2, 1.0, -0.4), deg_to_rad(130.0), Vec3(0.02, -0.05, 0.15));
+const Pose kE_T_M = make_pose(Vec3(1.0, 0.1, 0.3), deg_to_rad(70.0), Vec3(0.004, 0.012, -0.008));
+const Pose kB_T_E = make_pose(Vec3(0.1, -0.3, 1.0), deg_to_rad(40.0), Vec3(0.01, 0.02, -0.12));
+}  // namespace
+
+TEST_CASE("PBVS: the goal of eq. 4 puts the probe face on the desired contact frame", "[control][servoing]") {
+  const ProbeGeometry probe = plate_probe_geometry();
+  PbvsController pbvs(kE_T_M, probe);
+  const Pose C_T_M = kC_T_B * kB_T_E * kE_T_M;
+  const Pose C_T_P_now = C_T_M * probe.M_T_P;
+  const Waypoint w{Vec3(0.003, -0.002, 0.068), Vec3(0.1, -0.2, 1.0).normalized()};
+  const Pose M = make_pose(Vec3(0, 1, 1), deg_to_rad(3.0), Vec3(0.001, 0.002, -0.0015));  // tissue moved
+  const Pose P_star = pbvs.desired_contact(w, M, C_T_P_now);
+  CHECK((P_star.translation() - M * w.p_C0).norm() < 1e-15);
+  CHECK((P_star.linear().col(2) - M.linear() * w.inward_C0).norm() < 1e-12);
+  const auto out = pbvs.step(C_T_M, kB_T_E, P_star, kB_T_E, 1e9);  // no rate limit in effect
+  // The arm at B_T_E* holds the marker at C_T_M*, whose face is 1 mm into the tissue at P*.
+  const Pose face = kC_T_B * out.B_T_E_star * kE_T_M * probe.M_T_P;
+  CHECK((face.translation() - (P_star.translation() + 0.001 * P_star.linear().col(2))).norm() < 1e-12);
+  CHECK(rotation_angle(face.linear().transpose() * P_star.linear()) < 1e-12);
+  CHECK(out.error_mm > 1.0);
+  // At the goal, the error of eq. 2 is zero.
+  const Pose C_T_M_at_goal = kC_T_B * out.B_T_E_star * kE_T_M;
+  const auto again = pbvs.step(C_T_M_at_goal, out.B_T_E_star, P_star, out.B_T_E_star, 0.04);
+  CHECK(again.error_mm < 1e-9);
+  CHECK(again.error_deg < 1e-9);
+  CHECK((again.B_T_E_goal.matrix() - out.B_T_E_star.matrix()).norm() < 1e-12);
+}
+
+TEST_CASE("PBVS: the arm pose at the image's capture time, not the newest, gives the right goal",
+          "[control][servoing]") {
+  const ProbeGeometry probe = plate_probe_geometry();
+  PbvsController pbvs(kE_T_M, probe);
+  const Pose B_T_E_then = kB_T_E;
+  const Pose B_T_E_now = kB_T_E * make_pose(Vec3::UnitX(), deg_to_rad(1.0), Vec3(0.0005, 0, 0));  // moved in 40 ms
+  const Pose C_T_M_then = kC_T_B * B_T_E_then * kE_T_M;
+  const Pose P_star =
+      pbvs.desired_contact({Vec3(0, 0, 0.07), Vec3::UnitZ()}, Pose::Identity(), C_T_M_then * probe.M_T_P);
+  const auto right = pbvs.step(C_T_M_then, B_T_E_then, P_star, B_T_E_now, 1e9);
+  const auto wrong = pbvs.step(C_T_M_then, B_T_E_now, P_star, B_T_E_now, 1e9);
+  const Pose want = kC_T_B.inverse() * right.C_T_M_star * kE_T_M.inverse();
+  CHECK(pose_error(right.B_T_E_star, want).translation_m < 1e-12);
+  CHECK(pose_error(wrong.B_T_E_star, want).translation_m > 2e-4);
+}
+
+TEST_CASE("PBVS: the goal moves at most the rate limits per cycle and converges", "[control][servoing]") {
+  const ProbeGeometry probe = plate_probe_geometry();
+  PbvsParams limits;
+  limits.max_speed_mps = 0.01;
+  limits.max_angular_speed_rps = deg_to_rad(30.0);
+  PbvsController pbvs(kE_T_M, probe, limits);
+  const Pose target_face =
+      kC_T_B * kB_T_E * make_pose(Vec3(1, 1, 0), deg_to_rad(20.0), Vec3(0.006, -0.004, 0.003)) * kE_T_M * probe.M_T_P;
+  Pose goal = kB_T_E;
+  const double dt = 0.04;
+  int cycles = 0;
+  for (; cycles < 200; ++cycles) {
+    const Pose C_T_M = kC_T_B * goal * kE_T_M;  // the arm follows its goal exactly
+    const auto out = pbvs.step(C_T_M, goal, target_face * make_pose(Mat3::Identity(), Vec3(0, 0, -0.001)), goal, dt);
+    CHECK((out.B_T_E_goal.translation() - goal.translation()).norm() <= 0.01 * dt + 1e-12);
+    CHECK(rotation_angle(goal.linear().transpose() * out.B_T_E_goal.linear()) <= deg_to_rad(30.0) * dt + 1e-9);
+    goal = out.B_T_E_goal;
+    if (!out.limited && out.error_mm < 1e-6) break;
+  }
+  CHECK(cycles > 5);   // it had to be limited
+  CHECK(cycles < 60);  // ~8 mm at 10 mm/s, 20 deg at 30 deg/s: under 1 s
+}
+
+TEST_CASE("scan plan: lifted from the reference cloud, resampled every mm, normals inward; off-tissue refused",
+          "[control][servoing]") {
+  const kernels::RectifiedCamera cam{600.0f, 64.0f, 48.0f, 0.004f, 0.0f};
+  Image<float> xyz(128, 96, 3), nrm(128, 96, 3);
+  for (int v = 0; v < 96; ++v) {
+    for (int u = 0; u < 128; ++u) {
+      const double rx = (u - 64.0) / 600.0, ry = (v - 48.0) / 600.0, z = 0.07;  // fronto-parallel at 70 mm
+      xyz.at(u, v, 0) = static_cast<float>(rx * z);
+      xyz.at(u, v, 1) = static_cast<float>(ry * z);
+      xyz.at(u, v, 2) = static_cast<float>(z);
+    }
+  }
+  kernels::normals(xyz.cview(), 2, nrm.view());
+  const std::vector<Eigen::Vector2d> line{{30.0, 40.0}, {100.0, 40.0}, {100.0, 70.0}};
+  const auto plan = build_scan_plan(line, xyz.cview(), nrm.cview(), cam);
+  // 70 px (8.17 mm) then 30 px (3.5 mm) at 0.1167 mm/px: 0, 1..8, the corner, +1..+3, the end.
+  REQUIRE(plan.size() == 14);
+  for (std::size_t i = 1; i < plan.size(); ++i) {
+    const double d = (plan[i].p_C0 - plan[i - 1].p_C0).norm();
+    if (i == 9 || i == 13) {
+      CHECK(d < 0.001);  // the last piece of a segment
+    } else {
+      CHECK(d == Approx(0.001).epsilon(1e-6));
+    }
+  }
+  CHECK((plan[9].p_C0 - plan[0].p_C0).norm() == Approx(70.0 / 600.0 * 0.07).epsilon(1e-6));
+  for (const auto& w : plan)
+    CHECK(w.inward_C0.z() == Approx(1.0).epsilon(1e-9));  // into the surface, away from the camera
+  CHECK(plan.front().p_C0.x() == Approx((30.0 - 64.0) / 600.0 * 0.07).margin(1e-9));
+  // Sweep at 5 mm/s: after 1 s, 5 mm along the first segment; hold: always the first point.
+  CHECK((plan_target(plan, ScanTask::sweep, 1.0, 0.005).p_C0 - plan[5].p_C0).norm() < 1e-9);
+  CHECK((plan_target(plan, ScanTask::hold, 3.0, 0.005).p_C0 - plan[0].p_C0).norm() < 1e-12);
+  CHECK((plan_target(plan, ScanTask::sweep, 100.0, 0.005).p_C0 - plan.back().p_C0).norm() < 1e-12);
+  // A vertex in a hole of the cloud: refused, naming it.
+  for (int v = 60; v < 80; ++v)
+    for (int u = 90; u < 110; ++u) xyz.at(u, v, 2) = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_WITH(build_scan_plan(line, xyz.cview(), nrm.cview(), cam), Catch::Contains("point 3 (100"));
+  const std::vector<Eigen::Vector2d> outside{{-5.0, 10.0}};
+  CHECK_THROWS_WITH(build_scan_plan(outside, xyz.cview(), nrm.cview(), cam), Catch::Contains("point 1"));
+}
