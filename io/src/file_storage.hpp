@@ -9,6 +9,22 @@
 
 namespace ts::io {
 
+/// Opens `path` for reading or for writing YAML; throws InputError "<cannot_what> '<path>' (<hint>)"
+/// when that fails (OpenCV may throw or just fail).
+inline cv::FileStorage open_storage(const std::string& path, bool write, const std::string& what) {
+  cv::FileStorage fs;
+  try {
+    fs.open(path, write ? cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML : cv::FileStorage::READ);
+  } catch (const cv::Exception&) {
+  }
+  if (!fs.isOpened()) {
+    throw InputError(
+        (write ? "cannot write " : "cannot open ") + what + " '" + path +
+        (write ? "' (check the folder exists and is writable)" : "' (missing, or not OpenCV FileStorage YAML)"));
+  }
+  return fs;
+}
+
 /// Field `name` of `fs` as a CV_64F matrix of rows x cols (0 = any), all finite. Throws
 /// InputError "<kind> '<path>': field '<name>' ..." naming what was expected (`expect`).
 inline cv::Mat read_storage_matrix(const cv::FileStorage& fs, const char* kind, const std::string& path,

@@ -46,13 +46,7 @@ void write_hand_eye_file(const std::string& path, HandEyeFile f) {
     std::strftime(b, sizeof b, "%Y-%m-%dT%H:%M:%SZ", &tm);
     f.created = b;
   }
-  cv::FileStorage fs;
-  try {
-    fs.open(path, cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML);
-  } catch (const cv::Exception&) {
-  }
-  if (!fs.isOpened())
-    throw InputError("cannot write hand-eye file '" + path + "' (check the folder exists and is writable)");
+  cv::FileStorage fs = open_storage(path, true, "hand-eye file");
   fs << "C_T_B" << to_mat(f.C_T_B) << "E_T_M" << to_mat(f.E_T_M) << "poses" << f.poses << "rms_rotation_deg"
      << f.rms_rotation_deg << "rms_translation_mm" << f.rms_translation_mm << "method" << f.method << "source"
      << f.source << "created" << f.created;
@@ -60,14 +54,7 @@ void write_hand_eye_file(const std::string& path, HandEyeFile f) {
 }
 
 HandEyeFile read_hand_eye_file(const std::string& path) {
-  cv::FileStorage fs;
-  try {
-    fs.open(path, cv::FileStorage::READ);
-  } catch (const cv::Exception&) {
-  }
-  if (!fs.isOpened()) {
-    throw InputError("cannot open hand-eye file '" + path + "' (missing, or not OpenCV FileStorage YAML)");
-  }
+  cv::FileStorage fs = open_storage(path, false, "hand-eye file");
   HandEyeFile f;
   f.C_T_B = read_pose(fs, path, "C_T_B");
   f.E_T_M = read_pose(fs, path, "E_T_M");

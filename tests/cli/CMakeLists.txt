@@ -11,7 +11,7 @@ endfunction()
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench, track, calibrate\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench, track, calibrate, plan\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
@@ -111,3 +111,13 @@ ts_cli_test(calibrate_hand_eye_model_errors 0 ARGS calibrate hand-eye --poses 10
             STDOUT "\"rotation_error_deg\":[01]\\.[0-9]+,\"translation_error_mm\":[01]\\.[0-9]+")
 ts_cli_test(calibrate_hand_eye_qla 1 ARGS calibrate hand-eye --hal qla STDERR "qla backend, which is not built yet; use --hal mock")
 ts_cli_test(calibrate_hand_eye_two_poses 2 ARGS calibrate hand-eye --poses 2 STDERR "--poses")
+# plan: the polyline on the reference image, saved for the scan (spaces separate the points here:
+# a ';' would split the CMake list).
+ts_cli_test(plan_points 0 ARGS plan --image ${TS_INVIVO}/left_0000.png --points "200,300 260,310 330,300" --task sweep
+            -o ${CMAKE_CURRENT_BINARY_DIR}/plan.yaml --json
+            STDOUT "^{.*\"points\":3.*\"task\":\"sweep\"}\n$"
+            FILE ${CMAKE_CURRENT_BINARY_DIR}/plan.yaml FILE_REGEX "image_width: 720.*points: !!opencv-matrix.*rows: 3.*task: sweep")
+ts_cli_test(plan_bad_point 2 ARGS plan --image ${TS_INVIVO}/left_0000.png --points "200,300 abc" -o x.yaml
+            STDERR "'abc' is not a point 'u,v'")
+ts_cli_test(plan_outside 1 ARGS plan --image ${TS_INVIVO}/left_0000.png --points "200,300 900,10" -o x.yaml
+            STDERR "point 2 \\(900.*outside the 720x576 image")
