@@ -16,6 +16,45 @@ ProbeGeometry plate_probe_geometry(const KeyDot& marker, double body_height_m) {
   return {"KeyDot plate probe (bench world)", make_pose(R, centre)};
 }
 
+PivotResult pivot_calibration(std::span<const Pose> C_T_M) {
+  if (C_T_M.size() < 4) {
+    throw std::invalid_argument("pivot calibration: " + std::to_string(C_T_M.size()) +
+                                " poses; rock the probe about its contact point through at least 4");
+  }
+  // The rotations must span two axes: the spread of the marker's z axis and of its x axis.
+  double spread_z = 0.0, spread_x = 0.0;
+  for (std::size_t i = 1; i < C_T_M.size(); ++i) {
+    spread_z = std::max(spread_z, rotation_angle(C_T_M[0].linear().transpose() * C_T_M[i].linear()));
+    const Vec3 a = C_T_M[0].linear().col(2), b = C_T_M[i].linear().col(2);
+    spread_x = std::max(spread_x, std::acos(std::clamp(a.dot(b), -1.0, 1.0)));
+  }
+  if (spread_z < deg_to_rad(10.0) || spread_x < deg_to_rad(5.0)) {
+    throw std::invalid_argument("pivot calibration: the probe turned by only " + std::to_string(rad_to_deg(spread_z)) +
+                                " deg: rock it by at least 10 deg in two directions about the contact point");
+  }
+  const auto n = static_cast<Eigen::Index>(C_T_M.size());
+  Eigen::MatrixXd A(3 * n, 6);
+  Eigen::VectorXd b(3 * n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Pose& T = C_T_M[static_cast<std::size_t>(i)];
+    A.block<3, 3>(3 * i, 0) = T.linear();
+    A.block<3, 3>(3 * i, 3) = -Mat3::Identity();
+    b.segment<3>(3 * i) = -T.translation();
+  }
+  const Eigen::VectorXd x = A.colPivHouseholderQr().solve(b);
+  PivotResult r{x.head<3>(), x.tail<3>(), 0.0};
+  double se = 0.0;
+  for (const auto& T : C_T_M) se += (T * r.p_M - r.p_C).squaredNorm();
+  r.rms_mm = m_to_mm(std::sqrt(se / static_cast<double>(C_T_M.size())));
+  return r;
+}
+
+ProbeGeometry with_contact_point(ProbeGeometry probe, const Vec3& p_M) {
+  probe.M_T_P.translation() = p_M;
+  probe.name += " (pivot-calibrated contact point)";
+  return probe;
+}
+
 namespace {
 
 std::optional<Vec3> normal_at(ImageView<const float> normals, double u, double v, int window) {

@@ -13,6 +13,8 @@ namespace {
 const Pose kC_T_B = make_pose(Vec3(0.2, 1.0, -0.4), deg_to_rad(130.0), Vec3(0.02, -0.05, 0.15));
 const Pose kE_T_M = make_pose(Vec3(1.0, 0.1, 0.3), deg_to_rad(70.0), Vec3(0.004, 0.012, -0.008));
 const Pose kB_T_E = make_pose(Vec3(0.1, -0.3, 1.0), deg_to_rad(40.0), Vec3(0.01, 0.02, -0.12));
+// A plate orientation facing the camera, for building marker poses.
+Mat3 facing_rotation() { return make_pose(Vec3::UnitX(), deg_to_rad(160.0), Vec3::Zero()).linear(); }
 }  // namespace
 
 TEST_CASE("PBVS: the goal of eq. 4 puts the probe face on the desired contact frame", "[control][servoing]") {
@@ -117,4 +119,23 @@ TEST_CASE("scan plan: lifted from the reference cloud, resampled every mm, norma
   CHECK_THROWS_WITH(build_scan_plan(line, xyz.cview(), nrm.cview(), cam), Catch::Contains("point 3 (100"));
   const std::vector<Eigen::Vector2d> outside{{-5.0, 10.0}};
   CHECK_THROWS_WITH(build_scan_plan(outside, xyz.cview(), nrm.cview(), cam), Catch::Contains("point 1"));
+}
+
+TEST_CASE("pivot calibration: the contact point from rocking the probe about it", "[control][servoing]") {
+  const Vec3 p_M(0.016, 0.0025, -0.010), p_C(0.004, 0.012, 0.068);
+  std::vector<Pose> poses;
+  for (int i = 0; i < 12; ++i) {
+    const Mat3 R = make_pose(Vec3(std::cos(i), std::sin(i), 0.3), deg_to_rad(5.0 + 2.0 * i), Vec3::Zero()).linear() *
+                   facing_rotation();
+    poses.push_back(make_pose(R, p_C - R * p_M));
+  }
+  const auto r = pivot_calibration(poses);
+  CHECK((r.p_M - p_M).norm() < 1e-12);
+  CHECK((r.p_C - p_C).norm() < 1e-12);
+  CHECK(r.rms_mm < 1e-9);
+  const auto probe = with_contact_point(plate_probe_geometry(), r.p_M);
+  CHECK((probe.M_T_P.translation() - p_M).norm() < 1e-15);
+  CHECK_THROWS_WITH(pivot_calibration(std::span(poses).first(3)), Catch::Contains("at least 4"));
+  std::vector<Pose> still(6, poses[0]);
+  CHECK_THROWS_WITH(pivot_calibration(still), Catch::Contains("rock it"));
 }

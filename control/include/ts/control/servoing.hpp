@@ -31,6 +31,20 @@ struct ProbeGeometry {
 /// contact frame under the plate's centre on the bottom face, z = -z_M (into the tissue), x = x_M.
 [[nodiscard]] ProbeGeometry plate_probe_geometry(const KeyDot& marker = {}, double body_height_m = 0.010);
 
+/// Pivot calibration of the probe's contact point: the operator rests the transducer face's centre on
+/// a fixed point and rocks the probe; every marker pose satisfies C_T_M_i * p_M = p_C. Least squares
+/// over [R_i  -I] [p_M; p_C] = -t_i gives the contact point in M (p_M) and the pivot in C (p_C).
+struct PivotResult {
+  Vec3 p_M = Vec3::Zero();  ///< the contact point in the marker frame
+  Vec3 p_C = Vec3::Zero();  ///< the pivot in the camera frame
+  double rms_mm = 0.0;      ///< |C_T_M_i p_M - p_C| RMS over the poses
+};
+/// Throws std::invalid_argument for fewer than 4 poses or rotations spanning less than 10 degrees
+/// about two axes (the point would be undetermined), naming what to do.
+[[nodiscard]] PivotResult pivot_calibration(std::span<const Pose> C_T_M);
+/// The probe geometry with its contact point replaced by a pivot-calibrated one (orientation kept).
+[[nodiscard]] ProbeGeometry with_contact_point(ProbeGeometry probe, const Vec3& p_M);
+
 struct Waypoint {
   Vec3 p_C0 = Vec3::Zero();        ///< on the reference surface, reference camera frame (metres)
   Vec3 inward_C0 = Vec3::UnitZ();  ///< unit inward surface normal there
