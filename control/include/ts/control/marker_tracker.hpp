@@ -53,8 +53,8 @@ struct MarkerTrackerParams {
   /// A blob's area over its bounding box area: a filled ellipse gives pi/4 = 0.785 with its axes
   /// along the image's, down to ~0.6 for a thin ellipse at 45 deg.
   double min_fill_ratio = 0.45;
-  /// Circles of one plate have areas within this factor of their median (a 60-degree tilt
-  /// foreshortens all of them alike; perspective across the plate changes them by < 1.5x).
+  /// Circles of one plate have areas within this factor of their median (a tilt foreshortens all
+  /// of them alike; only perspective across the plate makes them differ).
   double max_area_ratio = 2.5;
   /// Reject a pose whose RMS reprojection error exceeds this (pixels).
   double max_reprojection_px = 1.5;

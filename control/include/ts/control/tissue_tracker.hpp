@@ -44,7 +44,7 @@ namespace ts::control {
 struct TissueTrackerParams {
   /// Tissue colour (OpenCV 8-bit HSV): reds and pinks, hue 135..179 and 0..15 (wraps), S >= 40
   /// (drops specular highlights and the grey metal of the instruments), V >= 40 (drops shadow).
-  /// On the shared in-vivo frame 97 % of the hues lie in 135..15 (docs/tracking.md).
+  /// On the shared in-vivo frame about 99 % of the hues lie in 135..15 (docs/tracking.md).
   kernels::HsvRange tissue{135, 15, 40, 255, 40, 255};
   int rois = 30;       ///< ROIs placed at init (the issue's 30-ROI tracking step)
   int roi_width = 20;  ///< ROI size in pixels (the paper's 20 x 25)
@@ -59,21 +59,22 @@ struct TissueTrackerParams {
   /// an instrument edge in the corner of a box but not a box half covered.
   float min_tissue_fraction = 0.6f;
   /// Appearance, histogram: stop when the correlation (HISTCMP_CORREL) of the ROI's 32-bin grey
-  /// histogram with its reference drops below this. Tissue under the breathing motion keeps
-  /// > 0.8; an instrument or the probe over the ROI gives < 0.3.
+  /// histogram with its reference drops below this: halfway between 1 (the same appearance) and 0
+  /// (unrelated histograms); the occlusion and blob tests in tests/control exercise it.
   float min_histogram_correlation = 0.5f;
   int histogram_bins = 32;
   /// Appearance, ORB: stop when the Hamming distance of the ROI-centre ORB descriptor (256 bits)
-  /// to its reference exceeds this. Random descriptors differ by ~128 bits; the same tissue
-  /// under small motion by < 50.
+  /// to its reference exceeds this: well below the ~128 bits by which unrelated binary
+  /// descriptors differ on average.
   int max_orb_distance = 80;
   /// 3-D point of an ROI: from the valid cloud depths in this window (odd, px) around the ROI
   /// centre, by medians (see the file comment), so a missing or noisy disparity does not move it.
   int cloud_window = 11;
   /// At least this many valid cloud points in the window, else the ROI has no 3-D point this frame.
   int min_cloud_points = 5;
-  /// RANSAC over ROI correspondences. 1.5 mm inlier threshold: the stereo depth noise at 70 mm
-  /// with a 4 mm baseline is ~0.3-0.5 mm, the free-form deformation of the paper ~1 mm.
+  /// RANSAC over ROI correspondences. 1.5 mm inlier threshold: at 65 mm with f = 630 px and a
+  /// 4.1 mm baseline, 0.1 px of disparity is 0.16 mm of depth, so several tenths of a pixel of
+  /// stereo error stay inliers while a drifted ROI does not.
   kernels::RansacRigidParams ransac{};
   /// An ROI that is a RANSAC outlier for this many consecutive frames is stopped (it drifted).
   int max_outlier_frames = 3;
