@@ -273,5 +273,35 @@ float histogram_correlation(std::span<const float> a, std::span<const float> b) 
   return den > 1e-300 ? static_cast<float>(sab / den) : 0.0f;
 }
 
+double image_ncc(ImageView<const std::uint8_t> a, ImageView<const std::uint8_t> b) {
+  if (!a.same_shape(b) || a.channels() != 1) {
+    throw std::invalid_argument("image_ncc: images of " + std::to_string(a.width()) + "x" + std::to_string(a.height()) +
+                                "x" + std::to_string(a.channels()) + " and " + std::to_string(b.width()) + "x" +
+                                std::to_string(b.height()) + "x" + std::to_string(b.channels()) +
+                                " (want equal sizes, 1 channel)");
+  }
+  // Integer sums are exact: 255^2 * pixels fits in 64 bits for any image.
+  std::int64_t sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
+  for (int y = 0; y < a.height(); ++y) {
+    const std::uint8_t* ra = a.row(y);
+    const std::uint8_t* rb = b.row(y);
+    for (int x = 0; x < a.width(); ++x) {
+      const std::int64_t va = ra[x], vb = rb[x];
+      sa += va;
+      sb += vb;
+      saa += va * va;
+      sbb += vb * vb;
+      sab += va * vb;
+    }
+  }
+  const double n = static_cast<double>(a.width()) * static_cast<double>(a.height());
+  if (n == 0.0) return 0.0;
+  const double cov = static_cast<double>(sab) - static_cast<double>(sa) * static_cast<double>(sb) / n;
+  const double va = static_cast<double>(saa) - static_cast<double>(sa) * static_cast<double>(sa) / n;
+  const double vb = static_cast<double>(sbb) - static_cast<double>(sb) * static_cast<double>(sb) / n;
+  if (va <= 0.0 || vb <= 0.0) return 0.0;
+  return cov / std::sqrt(va * vb);
+}
+
 }  // namespace ts::kernels
 #endif  // HWY_ONCE

@@ -41,4 +41,9 @@ void gray_histogram(ImageView<const std::uint8_t> gray, std::span<float> bins);
 /// shape, 0 when either is flat. Throws std::invalid_argument for different sizes.
 [[nodiscard]] float histogram_correlation(std::span<const float> a, std::span<const float> b);
 
+/// Normalised cross-correlation of two equally sized 1-channel 8-bit images over all pixels (the
+/// paper's ultrasound stability measure); 0 when either has no variance (a black frame correlates
+/// with nothing). Throws std::invalid_argument on a size or channel mismatch.
+[[nodiscard]] double image_ncc(ImageView<const std::uint8_t> a, ImageView<const std::uint8_t> b);
+
 }  // namespace ts::kernels
