@@ -38,7 +38,7 @@ ts_add_test_suite(test_hal
           hal/canopen/test_sdo_client.cpp hal/canopen/test_stage.cpp
   LIBS ts_hal ts_hal_mock ts_hal_canopen)
 ts_add_test_suite(test_control
-  SOURCES control/test_executive.cpp control/test_joint_pid.cpp control/test_psm_kinematics.cpp control/test_psm_servo.cpp control/test_vision_supervisor.cpp control/test_tissue_tracker.cpp control/test_marker_tracker.cpp control/test_hand_eye.cpp control/test_pose_history.cpp control/test_servoing.cpp
+  SOURCES control/test_executive.cpp control/test_joint_pid.cpp control/test_psm_kinematics.cpp control/test_psm_servo.cpp control/test_vision_supervisor.cpp control/test_tissue_tracker.cpp control/test_marker_tracker.cpp control/test_hand_eye.cpp control/test_pose_history.cpp control/test_servoing.cpp control/test_scan_sequence.cpp
   LIBS ts_control ts_hal_mock)
 
 add_subdirectory(cli)

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "cli.hpp"
+#include "sim_arm.hpp"
 #include "ts/control/hand_eye.hpp"
 #include "ts/control/marker_tracker.hpp"
 #include "ts/control/psm_kinematics.hpp"
@@ -38,97 +39,6 @@ struct CalibrateOptions {
   bool json = false;
 };
 
-struct TrialResult {
-  control::HandEyeResult solution;
-  control::HandEyeCollection collection;
-  PoseError C_T_B, E_T_M;
-};
-
-// The tool tip frame E in the probe's marker frame M: at the grasp point (the probe's back end),
-// z into the probe along the shaft (the tool points at what it holds), x across it.
-Pose marker_T_tip(const hal::mock::ProbeModel& probe) {
-  const Vec3 z = -probe.shaft_direction_M.normalized();
-  const Vec3 x = Vec3::UnitZ().cross(z).normalized();
-  Mat3 R;
-  R.col(0) = x;
-  R.col(1) = z.cross(x);
-  R.col(2) = z;
-  return make_pose(R, probe.shaft_origin_M);
-}
-
-TrialResult run_trial(const CalibrateOptions& o, std::uint64_t seed) {
-  hal::mock::BenchConfig cfg;
-  cfg.motion = {hal::MotionKind::still, hal::Axis::x, seed};
-  cfg.seed = seed;
-  hal::mock::BenchWorld world(cfg);
-  const control::PsmKinematics kin;  // nominal: what the controller knows
-  // Seeded model errors of the true arm (SplitMix64, identical everywhere).
-  std::uint64_t state = seed * 0x2545F4914F6CDD1DULL + 7;
-  auto uniform = [&state]() {
-    std::uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    z ^= z >> 31;
-    return 2.0 * (static_cast<double>(z >> 11) * 0x1.0p-53) - 1.0;
-  };
-  control::JointVector offset{};
-  for (std::size_t i = 0; i < offset.size() && o.model_errors; ++i)
-    offset[i] = i == 2 ? mm_to_m(1.0) * uniform() : deg_to_rad(0.5) * uniform();
-  auto true_forward = [&](const control::JointVector& q) {
-    control::JointVector qt = q;
-    for (std::size_t i = 0; i < qt.size(); ++i) qt[i] += offset[i];
-    return kin.forward(qt);
-  };
-  const control::JointVector centre{0.0, 0.0, 0.12, 0.0, 0.0, 0.0};
-  const Pose E_T_M = marker_T_tip(cfg.probe).inverse();
-  const Pose C_T_B = cfg.C_T_M * E_T_M.inverse() * true_forward(centre).inverse();
-  control::JointVector q = centre;
-  world.set_probe_source([&](double) { return C_T_B * true_forward(q) * E_T_M; });
-  control::MarkerTracker tracker(cfg.rig.camera);
-  hal::mock::RenderedPair pair;
-  cv::Mat grey;
-  std::uint64_t frame = 0;
-  control::HandEyeCollectionParams params;
-  params.poses = o.poses;
-  params.max_targets = 4 * o.poses + 20;
-  params.seed = seed;
-  const auto targets = control::hand_eye_targets(centre, kin, params);
-  TrialResult r;
-  r.collection = control::collect_hand_eye(
-      targets, kin, o.poses,
-      [&](const control::JointVector& target, control::JointVector& measured) {
-        if (!kin.check_limits(target).is_ok()) return false;
-        q = target;
-        measured = target;
-        return true;
-      },
-      [&]() -> std::optional<Pose> {
-        const double t = 0.04 * static_cast<double>(frame);
-        world.render(t, frame, pair);
-        cv::cvtColor(pair.left, grey, cv::COLOR_BGR2GRAY);
-        const auto e = tracker.update(
-            ImageView<const std::uint8_t>(grey.data, grey.cols, grey.rows, static_cast<std::ptrdiff_t>(grey.step), 1),
-            static_cast<std::int64_t>(frame) * 40'000'000);
-        ++frame;
-        if (!e.found) return std::nullopt;
-        return e.C_T_M;
-      });
-  if (static_cast<int>(r.collection.samples.size()) < o.poses) {
-    throw io::InputError("calibrate hand-eye: the marker was seen at only " +
-                         std::to_string(r.collection.samples.size()) + " of " + std::to_string(r.collection.visited) +
-                         " arm poses (wanted " + std::to_string(o.poses) +
-                         "): reduce --poses or check that the probe is in view");
-  }
-  try {
-    r.solution = control::solve_hand_eye_shah(r.collection.samples);
-  } catch (const std::invalid_argument& e) {
-    throw io::InputError(std::string("calibrate hand-eye: ") + e.what());
-  }
-  r.C_T_B = pose_error(C_T_B, r.solution.C_T_B);
-  r.E_T_M = pose_error(E_T_M, r.solution.E_T_M);
-  return r;
-}
-
 double median(std::vector<double> v) {
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
   return v[v.size() / 2];
@@ -139,10 +49,10 @@ int run_calibrate(const CalibrateOptions& o) {
     throw io::InputError("calibrate hand-eye: --hal " + o.hal +
                          " needs the qla backend, which is not built yet; use --hal mock");
   }
-  std::vector<TrialResult> trials;
+  std::vector<MockHandEye> trials;
   for (int k = 0; k < o.trials; ++k) {
     const std::uint64_t seed = o.seed + static_cast<std::uint64_t>(k);
-    trials.push_back(run_trial(o, seed));
+    trials.push_back(run_mock_hand_eye(seed, o.poses, o.model_errors));
     const auto& t = trials.back();
     std::fprintf(stderr,
                  "calibrate hand-eye: trial %d/%d (seed %llu): %zu poses (%d visited, %d without the marker), C_T_B "

@@ -11,7 +11,7 @@ endfunction()
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench, track, calibrate, plan\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench, track, calibrate, plan, scan\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
@@ -121,3 +121,10 @@ ts_cli_test(plan_bad_point 2 ARGS plan --image ${TS_INVIVO}/left_0000.png --poin
             STDERR "'abc' is not a point 'u,v'")
 ts_cli_test(plan_outside 1 ARGS plan --image ${TS_INVIVO}/left_0000.png --points "200,300 900,10" -o x.yaml
             STDERR "point 2 \\(900.*outside the 720x576 image")
+
+# scan: bad input is refused with a message naming it, before anything moves.
+ts_cli_test(scan_unknown_motion 2 ARGS scan --motion wobble STDERR "wobble")
+ts_cli_test(scan_unknown_task 2 ARGS scan --task dance STDERR "dance")
+ts_cli_test(scan_qla 1 ARGS scan --hal qla STDERR "no board answers because the qla backend")
+ts_cli_test(scan_bad_texture 1 ARGS scan --texture /nonexistent/phantom.png STDERR "/nonexistent/phantom.png")
+ts_cli_test(scan_bad_plan 1 ARGS scan --plan /nonexistent/plan.yaml STDERR "/nonexistent/plan.yaml")

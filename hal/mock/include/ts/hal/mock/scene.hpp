@@ -78,8 +78,8 @@ struct ProbeModel {
   double body_height_m = 0.010;  ///< below the plate (along -z of M)
   double shaft_radius_m = 0.0042;
   double shaft_length_m = 0.150;
-  Vec3 shaft_origin_M{0.034, 0.00250, -0.005};  ///< where the grasper holds the probe (its back end)
-  Vec3 shaft_direction_M{0.72, -0.55, 0.30};    ///< out of view (normalised when used)
+  Vec3 shaft_origin_M{0.039, 0.00250, -0.006};  ///< where the grasper holds the probe (its back end)
+  Vec3 shaft_direction_M{0.85, -0.50, 0.06};    ///< out of view (normalised when used)
 };
 
 /// Everything that moves, at one instant.

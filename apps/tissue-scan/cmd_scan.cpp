@@ -1,0 +1,599 @@
+// `tissue-scan scan`: the autonomous ultrasound scan under tissue motion (paper Sec. III and IV), on
+// the bench world (--hal mock) in virtual time.
+//
+// Wiring, per the paper's three loops:
+//   servo  1.5 kHz  actuator encoders -> PsmServo (servo_cp towards the visual servo's goal, the
+//                   dVRK PID) -> motor efforts -> the PSM actuator plant; B_T_E into PoseHistory
+//   probe  25 Hz    each stereo pair, 40 ms after its exposure: MarkerTracker -> PbvsController
+//                   (eq. 4, B_T_E at the capture time) -> the servo's goal; the ultrasound frame
+//   tissue 10 Hz    the newest delivered pair: ELAS -> point cloud -> TissueTracker -> the plan's
+//                   transform (frozen at identity with --no-mc)
+// The sequence (control::ScanSequence): approach 10 mm above the first plan point, descend into
+// contact, the task (hold / sweep), retreat. The mock arm carries seeded model errors; the
+// controller knows the nominal kinematics and the hand-eye calibration it runs at start-up.
+// Errors against the bench world's truth from the first contact on, as the paper defines them.
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "cli.hpp"
+#include "sim_arm.hpp"
+#include "stereo_options.hpp"
+#include "ts/control/joint_pid.hpp"
+#include "ts/control/marker_tracker.hpp"
+#include "ts/control/pose_history.hpp"
+#include "ts/control/psm_servo.hpp"
+#include "ts/control/scan_sequence.hpp"
+#include "ts/control/servoing.hpp"
+#include "ts/control/tissue_tracker.hpp"
+#include "ts/core/rates.hpp"
+#include "ts/hal/mock/actuator_plant.hpp"
+#include "ts/hal/mock/bench_world.hpp"
+#include "ts/hal/mock/ultrasound_sim.hpp"
+#include "ts/hal/motion.hpp"
+#include "ts/io/errors.hpp"
+#include "ts/io/image_files.hpp"
+#include "ts/io/plan_file.hpp"
+#include "ts/kernels/color.hpp"
+#include "ts/kernels/dispatch.hpp"
+#include "ts/kernels/geometry/cloud.hpp"
+#include "ts/kernels/stereo/elas.hpp"
+#include "ts/kernels/tracking/appearance.hpp"
+
+namespace ts::app {
+namespace {
+
+std::atomic<int> g_interrupts{0};
+extern "C" void on_scan_signal(int /*sig*/) { g_interrupts.fetch_add(1); }
+
+struct ScanOptions {
+  std::string hal = "mock";
+  std::string motion = "profile3";
+  std::string axis = "x";
+  double seconds = 30.0;
+  std::uint64_t seed = 1;
+  std::string texture;
+  std::string task = "sweep";
+  bool task_given = false;
+  std::string plan;
+  bool no_mc = false;
+  bool realtime = false;
+  std::string json;
+  std::string out;
+};
+
+struct Stats {
+  std::vector<double> v;
+  void add(double x) { v.push_back(x); }
+  [[nodiscard]] double mean() const {
+    if (v.empty()) return std::nan("");
+    double s = 0;
+    for (double x : v) s += x;
+    return s / static_cast<double>(v.size());
+  }
+  [[nodiscard]] double stdev() const {
+    if (v.size() < 2) return v.empty() ? std::nan("") : 0.0;
+    const double m = mean();
+    double s = 0;
+    for (double x : v) s += (x - m) * (x - m);
+    return std::sqrt(s / static_cast<double>(v.size() - 1));
+  }
+  [[nodiscard]] double median() const {
+    if (v.empty()) return std::nan("");
+    std::vector<double> c = v;
+    std::nth_element(c.begin(), c.begin() + static_cast<std::ptrdiff_t>(c.size() / 2), c.end());
+    return c[c.size() / 2];
+  }
+};
+
+nlohmann::json num(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
+nlohmann::json mean_std(const Stats& s) { return {{"mean", num(s.mean())}, {"std", num(s.stdev())}}; }
+
+double wall_ms(std::chrono::steady_clock::time_point a) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count();
+}
+
+ImageView<const std::uint8_t> view_of(const cv::Mat& m) {
+  return {m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step), m.channels()};
+}
+
+/// A stereo pair with the truth at its exposure.
+struct Exposure {
+  hal::mock::RenderedPair pair;
+  std::int64_t t_ns = 0;
+  Pose C_T_M_true = Pose::Identity();
+  Pose C_T_T_true = Pose::Identity();
+  bool valid = false;
+};
+
+/// The built-in plan: a 20 mm line across the middle of the tissue in the reference image (the
+/// image of the tissue's x axis through its centre, at the surface).
+std::vector<Eigen::Vector2d> default_polyline(const hal::mock::BenchWorld& world) {
+  const auto& cam = world.config().rig.camera;
+  const Pose C_T_T = world.tissue_pose(0.0);
+  std::vector<Eigen::Vector2d> px;
+  for (double x : {-0.010, 0.010}) {
+    const Vec3 p = C_T_T * world.phantom().point(x, 0.0);
+    px.emplace_back(static_cast<double>(cam.f_px) * p.x() / p.z() + static_cast<double>(cam.cx),
+                    static_cast<double>(cam.f_px) * p.y() / p.z() + static_cast<double>(cam.cy));
+  }
+  return px;
+}
+
+int run_scan(const ScanOptions& o) {
+  if (o.hal != "mock") {
+    throw io::InputError("scan: --hal " + o.hal +
+                         ": no board answers because the qla backend (FPGA1394/QLA over firmware_bridge) is not "
+                         "built yet; use --hal mock");
+  }
+  const auto wall0 = std::chrono::steady_clock::now();
+  hal::mock::BenchConfig cfg;
+  cfg.motion = {hal::parse_motion_kind(o.motion), hal::parse_axis(o.axis), o.seed};
+  cfg.seed = o.seed;
+  cfg.texture = o.texture;
+  // The arm starts with the probe picked up in the lower left of the view, 50 mm from the camera,
+  // clear of the moving tissue.
+  cfg.C_T_M.translation() = Vec3(-0.022, 0.016, 0.050);
+  if (!o.out.empty()) ensure_output_dir(o.out);
+  hal::mock::BenchWorld world(cfg);
+  const auto& cam = cfg.rig.camera;
+  const int w = cfg.rig.width_px, h = cfg.rig.height_px;
+
+  // The plan: from the file, or the built-in line; the task from --task, else the file's.
+  std::vector<Eigen::Vector2d> polyline = default_polyline(world);
+  control::ScanTask task = o.task == "hold" ? control::ScanTask::hold : control::ScanTask::sweep;
+  double speed_mps = 0.003, spacing_m = 0.001;
+  if (!o.plan.empty()) {
+    const io::PlanFile pf = io::read_plan_file(o.plan);
+    if (pf.image_width != w || pf.image_height != h) {
+      throw io::InputError("scan: the plan '" + o.plan + "' was drawn on a " + std::to_string(pf.image_width) + "x" +
+                           std::to_string(pf.image_height) + " image, the endoscope gives " + std::to_string(w) + "x" +
+                           std::to_string(h) + ": draw it on a reference frame of this camera");
+    }
+    polyline = pf.points;
+    if (!o.task_given) task = pf.task == "hold" ? control::ScanTask::hold : control::ScanTask::sweep;
+    speed_mps = mm_to_m(pf.speed_mm_s);
+    spacing_m = mm_to_m(pf.spacing_mm);
+  }
+
+  // Start-up 1: the hand-eye calibration of this arm (the probe picked up, its marker watched).
+  std::fprintf(stderr, "scan: start-up: hand-eye calibration on the mock (15 poses)\n");
+  const MockHandEye he = run_mock_hand_eye(o.seed, 15, true);
+  std::fprintf(stderr, "scan: hand-eye E_T_M error %.3f deg / %.3f mm against the truth\n",
+               rad_to_deg(he.E_T_M.rotation_rad), m_to_mm(he.E_T_M.translation_m));
+  const MockArm arm = make_mock_arm(cfg, o.seed, true);
+  const control::ProbeGeometry probe = control::plate_probe_geometry(cfg.probe.marker, cfg.probe.body_height_m);
+  control::PbvsController pbvs(he.solution.E_T_M, probe);
+
+  // Start-up 2: the arm. The plant starts where the probe was picked up (the marker at cfg.C_T_M).
+  hal::mock::ActuatorPlant plant(6, 7, o.seed);
+  {
+    const auto a = arm.kin.joint_to_actuator(
+        {arm.centre[0], arm.centre[1], arm.centre[2], arm.centre[3], arm.centre[4], arm.centre[5], 0.0});
+    for (int i = 0; i < 7; ++i) plant.set_position(i, a[static_cast<std::size_t>(i)]);
+  }
+  const double servo_dt = 1.0 / rates::kServo.rate_hz;
+  const std::int64_t servo_ns = rates::kServo.period_ns;
+  control::PsmServo servo(arm.kin, control::classic_psm_gains(), servo_dt);
+  std::array<double, 7> aq{}, aqd{}, effort{};
+  hal::mock::read_joints(plant, aq, aqd);
+  servo.measure(aq, aqd);
+  {
+    // The encoders and the nominal kinematics must agree with where the plant is (within the
+    // encoders' resolution); otherwise the arm is not what the controller thinks it is.
+    const auto q = arm.kin.actuator_to_joint(aq);
+    for (std::size_t i = 0; i < 6; ++i) {
+      if (std::abs(q[i] - arm.centre[i]) > 1e-3) {
+        throw io::InputError("scan: start-up check failed: joint " + std::to_string(i + 1) + " reads " +
+                             std::to_string(q[i]) + " where it was set to " + std::to_string(arm.centre[i]));
+      }
+    }
+  }
+  auto true_joints = [&]() {
+    std::array<double, 7> act{};
+    for (int i = 0; i < 7; ++i) act[static_cast<std::size_t>(i)] = plant.position(i);
+    const auto j = arm.kin.actuator_to_joint(act);
+    return control::JointVector{j[0], j[1], j[2], j[3], j[4], j[5]};
+  };
+  world.set_probe_source([&](double) { return arm.marker_in_camera(true_joints()); });
+  Pose goal = servo.measured_cp();
+  control::PoseHistory history;
+
+  // Vision.
+  kernels::stereo::Elas elas(elas_params_of(ElasOptions{"robotics", 128}), w, h);
+  Image<std::uint8_t> gl(w, h), gr(w, h);
+  Image<float> disparity(w, h), cloud(w, h, 3), normals(w, h, 3);
+  control::TissueTracker tissue(cam);
+  control::MarkerTracker marker(cam);
+  hal::mock::UltrasoundSimulator us(world.phantom(), o.seed);
+  Image<std::uint8_t> us_frame, us_reference;
+  Stats t_recon, t_track, t_marker, t_servo, t_us;
+  auto reconstruct = [&](const hal::mock::RenderedPair& p) {
+    const auto a = std::chrono::steady_clock::now();
+    kernels::bgr_to_gray(view_of(p.left), gl.view());
+    kernels::bgr_to_gray(view_of(p.right), gr.view());
+    const Status s = elas.compute(gl.cview(), gr.cview(), disparity.view());
+    if (!s.is_ok()) throw io::InputError(std::string("scan: ELAS failed: ") + std::string(s.reason()));
+    kernels::reproject(disparity.cview(), cam, cloud.view());
+    t_recon.add(wall_ms(a));
+  };
+
+  // The reference frame (t = 0): the plan lifted onto the reconstructed surface; the tracker starts.
+  std::array<Exposure, 2> exposures;
+  const Pose C_T_T0 = world.tissue_pose(0.0);
+  // The reference frame is taken before the probe is brought into view (as the operator would draw
+  // the plan on it): the plan and the tracker's ROIs on unoccluded tissue.
+  {
+    hal::mock::SceneState s0 = world.scene(0.0);
+    s0.probe_visible = false;
+    world.renderer().render(s0, 0, exposures[0].pair);
+  }
+  exposures[0].t_ns = 0;
+  exposures[0].C_T_M_true = world.marker_pose(0.0);
+  exposures[0].C_T_T_true = C_T_T0;
+  exposures[0].valid = true;
+  reconstruct(exposures[0].pair);
+  kernels::normals(cloud.cview(), 2, normals.view());
+  std::vector<control::Waypoint> plan;
+  try {
+    control::ScanPlanParams pp;
+    pp.spacing_m = spacing_m;
+    plan = control::build_scan_plan(polyline, cloud.cview(), normals.cview(), cam, pp);
+  } catch (const std::invalid_argument& e) {
+    throw io::InputError(std::string("scan: the plan") + (o.plan.empty() ? "" : " '" + o.plan + "'") +
+                         " does not lie on the reconstructed tissue: " + e.what() +
+                         "; draw it on the tissue, away from the probe and the image border");
+  }
+  double plan_length = 0.0;
+  for (std::size_t i = 1; i < plan.size(); ++i) plan_length += (plan[i].p_C0 - plan[i - 1].p_C0).norm();
+  std::optional<Pose> T_now_init = Pose::Identity();
+  {
+    const auto e = tissue.init(view_of(exposures[0].pair.left), cloud.cview());
+    if (!e.T_now_init)
+      throw io::InputError("scan: the tissue tracker could not start on the reference frame: " + e.reason);
+  }
+
+  // The run.
+  const double retreat_s = 2.5;
+  control::ScanSequence sequence(std::max(0.0, o.seconds - retreat_s));
+  control::ScanCommand command;
+  const std::int64_t end_ns = static_cast<std::int64_t>(std::llround(o.seconds * 1e9));
+  const std::int64_t camera_ns = rates::period_from_hz(cfg.camera_rate_hz);
+  const std::int64_t latency_ns = cfg.camera_latency_ns;
+  const std::int64_t tissue_ns = rates::kTissue.period_ns;
+  std::uint64_t next_exposure = 1, next_delivery = 0;
+  std::int64_t next_tissue_ns = tissue_ns;
+  int newest_delivered = -1;
+  long long servo_cycles = 0, probe_cycles = 0, tissue_cycles = 0, overruns = 0, marker_misses = 0, refused = 0;
+  long long us_frames = 0, us_contact_frames = 0;
+  Stats trk_mm, trk_deg, vs_mm, vs_deg, place_mm, place_deg, ncc;
+  bool have_us_reference = false;
+  double hold_since_s = -1.0;  // the task holds one point from here on (hold: the task start)
+  std::string fault;
+  std::vector<std::pair<control::ScanPhase, double>> timeline{{control::ScanPhase::approach, 0.0}};
+  g_interrupts.store(0);
+  std::signal(SIGINT, on_scan_signal);
+  std::signal(SIGTERM, on_scan_signal);
+  const bool tty = isatty(STDERR_FILENO) != 0;
+  std::fprintf(stderr, "scan: %s, %.0f s, task %s over %.1f mm (%zu waypoints), motion compensation %s\n",
+               world.motion().describe().c_str(), o.seconds, task == control::ScanTask::hold ? "hold" : "sweep",
+               m_to_mm(plan_length), plan.size(), o.no_mc ? "off" : "on");
+  int interrupts_seen = 0;
+  bool finished = false;
+
+  for (std::int64_t t_ns = 0; t_ns < end_ns && !finished; t_ns += servo_ns) {
+    const double t = static_cast<double>(t_ns) * 1e-9;
+    // Interrupts: the first retreats, the second stops at once.
+    const int n_int = g_interrupts.load();
+    if (n_int > interrupts_seen) {
+      interrupts_seen = n_int;
+      if (n_int == 1) {
+        std::fprintf(stderr, "\nscan: interrupted: retreating (Ctrl-C again stops the arm at once)\n");
+        sequence.stop(t, "interrupted by the user");
+      } else {
+        fault = "interrupted twice: stopped at once";
+        break;
+      }
+    }
+    // Camera: deliver the pair whose latency has passed (probe loop), then expose the next.
+    if (static_cast<std::int64_t>(next_delivery) * camera_ns + latency_ns <= t_ns && next_delivery < next_exposure) {
+      Exposure& ex = exposures[next_delivery % 2];
+      newest_delivered = static_cast<int>(next_delivery % 2);
+      ++next_delivery;
+      ++probe_cycles;
+      const auto a = std::chrono::steady_clock::now();
+      cv::Mat grey;
+      cv::cvtColor(ex.pair.left, grey, cv::COLOR_BGR2GRAY);
+      const control::MarkerEstimate me = marker.update(view_of(grey), ex.t_ns);
+      t_marker.add(wall_ms(a));
+      // The ultrasound frame of this exposure (the probe where it truly was).
+      const auto au = std::chrono::steady_clock::now();
+      const Pose T_T_P = ex.C_T_T_true.inverse() * ex.C_T_M_true * probe.M_T_P;
+      const auto contact = us.render(T_T_P, static_cast<std::uint64_t>(ex.t_ns / camera_ns), us_frame);
+      t_us.add(wall_ms(au));
+      const std::optional<Pose> B_T_E_capture = history.at(ex.t_ns);
+      const double cycle_ms = wall_ms(a);
+      if (cycle_ms > 1e-6 * static_cast<double>(rates::kProbe.period_ns)) ++overruns;
+      if (!me.found || !B_T_E_capture) {
+        ++marker_misses;
+        if (command.phase == control::ScanPhase::retreat) {
+          // Without the marker, retreat along the probe's axis in the base frame.
+          const Pose B_T_P = goal * he.solution.E_T_M * probe.M_T_P;
+          goal.translation() -= B_T_P.linear().col(2) * (0.010 * 1e-9 * static_cast<double>(camera_ns));
+        }
+      } else {
+        const bool in_task = command.phase == control::ScanPhase::task;
+        const control::Waypoint wp =
+            in_task ? control::plan_target(plan, task, command.task_time_s, speed_mps) : plan.front();
+        const Pose T = o.no_mc || !T_now_init ? Pose::Identity() : *T_now_init;
+        const Pose C_T_P_now = me.C_T_M * probe.M_T_P;
+        Pose C_T_P_star = pbvs.desired_contact(wp, T, C_T_P_now);
+        C_T_P_star = C_T_P_star * make_pose(Mat3::Identity(), Vec3(0.0, 0.0, -command.lift_m));
+        const control::PbvsOutput out = pbvs.step(me.C_T_M, *B_T_E_capture, C_T_P_star, goal, 1e-9 * camera_ns);
+        goal = out.B_T_E_goal;
+        const control::ScanPhase before = sequence.phase();
+        const Status s = sequence.update(t, out.error_mm, out.error_deg, contact.in_contact, command);
+        if (!s.is_ok()) std::fprintf(stderr, "\nscan: %s: retreating\n", std::string(s.reason()).c_str());
+        if (sequence.phase() != before) timeline.emplace_back(sequence.phase(), t);
+        // Errors from the first contact to the retreat, against the truth.
+        if (in_task) {
+          const auto ve = pose_error(ex.C_T_M_true, out.C_T_M_star);
+          vs_mm.add(m_to_mm(ve.translation_m));
+          vs_deg.add(rad_to_deg(ve.rotation_rad));
+          // Placement: the desired pose from the tissue's true motion.
+          const Pose T_true = ex.C_T_T_true * C_T_T0.inverse();
+          const Pose C_T_P_true_star = pbvs.desired_contact(wp, T_true, ex.C_T_M_true * probe.M_T_P);
+          const auto pe = pose_error(ex.C_T_M_true * probe.M_T_P, C_T_P_true_star);
+          place_mm.add(m_to_mm(pe.translation_m));
+          place_deg.add(rad_to_deg(pe.rotation_rad));
+          ++us_frames;
+          us_contact_frames += contact.in_contact ? 1 : 0;
+          // Stability while one point is held: hold from the task start; sweep once at the end.
+          const bool holding = task == control::ScanTask::hold || command.task_time_s * speed_mps >= plan_length;
+          if (holding) {
+            if (hold_since_s < 0.0) hold_since_s = t;
+            if (!have_us_reference && contact.in_contact) {
+              us_reference = us_frame.clone();
+              have_us_reference = true;
+            }
+            if (have_us_reference) ncc.add(kernels::image_ncc(us_frame.cview(), us_reference.cview()));
+          }
+        }
+      }
+      if (!o.out.empty() && probe_cycles % 25 == 1) {
+        // Once a second: the left view with the plan (green) and the marker estimate, and the
+        // ultrasound frame.
+        cv::Mat view = ex.pair.left.clone();
+        const Pose T = o.no_mc || !T_now_init ? Pose::Identity() : *T_now_init;
+        for (std::size_t i = 0; i < plan.size(); ++i) {
+          const Vec3 p = T * plan[i].p_C0;
+          cv::circle(view,
+                     {static_cast<int>(
+                          std::lround(static_cast<double>(cam.f_px) * p.x() / p.z() + static_cast<double>(cam.cx))),
+                      static_cast<int>(
+                          std::lround(static_cast<double>(cam.f_px) * p.y() / p.z() + static_cast<double>(cam.cy)))},
+                     2, cv::Scalar(0, 255, 0), cv::FILLED);
+        }
+        char line[160];
+        std::snprintf(line, sizeof line, "t %.1f s  %s  marker %s", t, control::to_string(command.phase),
+                      me.found ? "found" : me.reason.c_str());
+        cv::putText(view, line, {10, 22}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 2);
+        char name[64];
+        std::snprintf(name, sizeof name, "scan_%04lld.png", probe_cycles / 25);
+        io::write_image((std::filesystem::path(o.out) / name).string(), view);
+        std::snprintf(name, sizeof name, "us_%04lld.png", probe_cycles / 25);
+        io::write_image((std::filesystem::path(o.out) / name).string(),
+                        cv::Mat(us_frame.height(), us_frame.width(), CV_8UC1, us_frame.data(),
+                                static_cast<std::size_t>(us_frame.view().stride_bytes())));
+      }
+      if (command.phase == control::ScanPhase::done) finished = true;
+      if (tty && probe_cycles % 5 == 0) {
+        const int bar = static_cast<int>(30.0 * t / o.seconds);
+        std::fprintf(stderr, "\rscan: [%-30s] %5.1f/%.0f s  %-8s",
+                     std::string(static_cast<std::size_t>(bar), '#').c_str(), t, o.seconds,
+                     control::to_string(command.phase));
+      } else if (!tty && probe_cycles % 125 == 0) {
+        std::fprintf(stderr, "scan: %.0f/%.0f s, %s\n", t, o.seconds, control::to_string(command.phase));
+      }
+      if (o.realtime) {
+        std::this_thread::sleep_until(wall0 + std::chrono::nanoseconds(t_ns));
+      }
+    }
+    if (static_cast<std::int64_t>(next_exposure) * camera_ns <= t_ns) {
+      Exposure& ex = exposures[next_exposure % 2];
+      ex.t_ns = static_cast<std::int64_t>(next_exposure) * camera_ns;
+      const double te = 1e-9 * static_cast<double>(ex.t_ns);
+      world.render(te, next_exposure, ex.pair);
+      ex.C_T_M_true = world.marker_pose(te);
+      ex.C_T_T_true = world.tissue_pose(te);
+      ex.valid = true;
+      if (newest_delivered == static_cast<int>(next_exposure % 2)) newest_delivered = -1;
+      ++next_exposure;
+    }
+    // Tissue loop: the newest delivered pair.
+    if (t_ns >= next_tissue_ns) {
+      next_tissue_ns += tissue_ns;
+      if (newest_delivered >= 0) {
+        const Exposure& ex = exposures[static_cast<std::size_t>(newest_delivered)];
+        ++tissue_cycles;
+        const auto a = std::chrono::steady_clock::now();
+        reconstruct(ex.pair);
+        const auto b = std::chrono::steady_clock::now();
+        const control::TissueEstimate e = tissue.update(view_of(ex.pair.left), cloud.cview());
+        t_track.add(wall_ms(b));
+        if (wall_ms(a) > 1e-6 * static_cast<double>(tissue_ns)) ++overruns;
+        if (e.T_now_init) T_now_init = e.T_now_init;
+        if (e.T_now_init && sequence.contact_time_s() >= 0.0 && command.phase == control::ScanPhase::task) {
+          const auto pe = pose_error(ex.C_T_T_true * C_T_T0.inverse(), *e.T_now_init);
+          trk_mm.add(m_to_mm(pe.translation_m));
+          trk_deg.add(rad_to_deg(pe.rotation_rad));
+        }
+      }
+    }
+    // Servo loop.
+    const auto a = std::chrono::steady_clock::now();
+    hal::mock::read_joints(plant, aq, aqd);
+    servo.measure(aq, aqd);
+    history.push(t_ns, servo.measured_cp());
+    if (!servo.servo_cp(goal, 0.0).is_ok()) ++refused;
+    const Status sc = servo.compute(effort);
+    const double sms = wall_ms(a);
+    t_servo.add(sms);
+    if (sms > 1e-6 * static_cast<double>(servo_ns)) ++overruns;
+    ++servo_cycles;
+    if (sc.code() == StatusCode::deactivate) {
+      fault = "servo fault: " + std::string(sc.reason());
+      break;
+    }
+    hal::mock::drive_efforts(plant, effort);
+    plant.advance(servo_ns);
+  }
+  // Amplifiers off, whatever happened.
+  for (int i = 0; i < 7; ++i) plant.drive(plant.board_of(i), i < 4 ? i : i - 4, {false, 0.0});
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  if (tty) std::fputc('\n', stderr);
+  const double sim_s = static_cast<double>(servo_cycles) * servo_dt;
+  const double wall_s = wall_ms(wall0) * 1e-3;
+  const bool interrupted = interrupts_seen > 0;
+  const std::string stop = !fault.empty() ? fault : sequence.stop_reason();
+
+  const nlohmann::json result = {
+      {"hal", o.hal},
+      {"motion", hal::to_string(cfg.motion.kind)},
+      {"axis", o.axis},
+      {"task", task == control::ScanTask::hold ? "hold" : "sweep"},
+      {"motion_compensation", !o.no_mc},
+      {"seed", o.seed},
+      {"tracking", {{"translation_error_mm", mean_std(trk_mm)}, {"rotation_error_deg", mean_std(trk_deg)}}},
+      {"servoing", {{"translation_error_mm", mean_std(vs_mm)}, {"rotation_error_deg", mean_std(vs_deg)}}},
+      {"placement", {{"translation_error_mm", mean_std(place_mm)}, {"rotation_error_deg", mean_std(place_deg)}}},
+      {"ultrasound",
+       {{"ncc_mean", num(ncc.mean())},
+        {"ncc_frames", ncc.v.size()},
+        {"contact_fraction",
+         num(us_frames > 0 ? static_cast<double>(us_contact_frames) / static_cast<double>(us_frames) : std::nan(""))}}},
+      {"loops",
+       {{"servo_hz", sim_s > 0 ? static_cast<double>(servo_cycles) / sim_s : 0.0},
+        {"probe_hz", sim_s > 0 ? static_cast<double>(probe_cycles) / sim_s : 0.0},
+        {"tissue_hz", sim_s > 0 ? static_cast<double>(tissue_cycles) / sim_s : 0.0},
+        {"overruns", overruns},
+        {"marker_misses", marker_misses},
+        {"refused_goals", refused}}},
+      {"timing_ms",
+       {{"reconstruction", num(t_recon.median())},
+        {"tracking", num(t_track.median())},
+        {"marker", num(t_marker.median())},
+        {"servo_cycle", num(t_servo.median())},
+        {"ultrasound_sim", num(t_us.median())}}},
+      {"hand_eye",
+       {{"rotation_error_deg", rad_to_deg(he.E_T_M.rotation_rad)},
+        {"translation_error_mm", m_to_mm(he.E_T_M.translation_m)}}},
+      {"contact_time_s", num(sequence.contact_time_s())},
+      {"phase", control::to_string(command.phase)},
+      {"stop_reason", stop},
+      {"interrupted", interrupted},
+      {"sim_seconds", sim_s},
+      {"wall_seconds", wall_s},
+      {"cpu_target", kernels::active_target()}};
+  if (!o.json.empty()) {
+    std::ofstream f(o.json);
+    f << result.dump(2) << '\n';
+    f.flush();
+    if (!f) throw io::InputError("scan: cannot write '" + o.json + "' (directory missing or disk full?)");
+  }
+  // The results table.
+  std::printf("tissue-scan scan: %s, %s, %.0f s, seed %llu, task %s, motion compensation %s\n", o.hal.c_str(),
+              world.motion().describe().c_str(), o.seconds, static_cast<unsigned long long>(o.seed),
+              task == control::ScanTask::hold ? "hold" : "sweep", o.no_mc ? "off" : "on");
+  std::printf("  phases:");
+  for (std::size_t i = 0; i < timeline.size(); ++i)
+    std::printf(" %s %.1f s%s", control::to_string(timeline[i].first), timeline[i].second,
+                i + 1 < timeline.size() ? "," : "\n");
+  std::printf("  %-34s %8s %8s   %s\n", "from the first contact on", "mean", "std", "target (paper)");
+  auto row = [](const char* name, const Stats& s, const char* target) {
+    std::printf("  %-34s %8.3f %8.3f   %s\n", name, s.mean(), s.stdev(), target);
+  };
+  row("tissue tracking translation mm", trk_mm, "< 0.35 (0.711)");
+  row("tissue tracking rotation deg", trk_deg, "< 0.7  (1.383)");
+  row("visual servoing translation mm", vs_mm, "< 0.4  (0.754)");
+  row("visual servoing rotation deg", vs_deg, "< 0.35 (0.620)");
+  row("probe placement translation mm", place_mm, "(servoing + tracking)");
+  row("probe placement rotation deg", place_deg, "");
+  std::printf("  %-34s %8.3f %8s   %s\n", "ultrasound NCC while holding", ncc.mean(), "", ">= 0.85, >= no-mc + 0.3");
+  std::printf("  %-34s %8.3f\n", "ultrasound contact fraction",
+              us_frames > 0 ? static_cast<double>(us_contact_frames) / static_cast<double>(us_frames) : std::nan(""));
+  std::printf("  loops: servo %.0f Hz, probe %.1f Hz, tissue %.1f Hz; overruns %lld, marker misses %lld\n",
+              sim_s > 0 ? static_cast<double>(servo_cycles) / sim_s : 0.0,
+              sim_s > 0 ? static_cast<double>(probe_cycles) / sim_s : 0.0,
+              sim_s > 0 ? static_cast<double>(tissue_cycles) / sim_s : 0.0, overruns, marker_misses);
+  std::printf(
+      "  median ms per call: reconstruction %.1f, tracking %.1f, marker %.2f, servo cycle %.3f, ultrasound %.2f\n",
+      t_recon.median(), t_track.median(), t_marker.median(), t_servo.median(), t_us.median());
+  std::printf("  %.1f s simulated in %.1f s wall, SIMD target %s%s%s\n", sim_s, wall_s,
+              kernels::active_target().c_str(), stop.empty() ? "" : "; stopped: ", stop.c_str());
+  if (!o.json.empty()) std::printf("  written: %s\n", o.json.c_str());
+  std::fflush(stdout);
+  if (!fault.empty()) {
+    std::fprintf(stderr, "scan: %s (amplifiers off)\n", fault.c_str());
+    return interrupted ? 130 : kExitFailure;
+  }
+  if (interrupted) return 130;
+  if (sequence.contact_time_s() < 0.0) {
+    std::fprintf(stderr, "scan: the probe never reached contact: %s\n",
+                 stop.empty() ? "the run ended first (longer --seconds?)" : stop.c_str());
+    return kExitFailure;
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+Subcommand scan_subcommand() {
+  return {"scan", "The autonomous ultrasound scan under tissue motion (bench world by default)",
+          [](CLI::App& sub) -> Action {
+            auto o = std::make_shared<ScanOptions>();
+            sub.add_option("--hal", o->hal, "mock (the bench world) | qla (the dVRK boards)")
+                ->check(CLI::IsMember({"mock", "qla"}))
+                ->capture_default_str();
+            sub.add_option("--motion", o->motion, "static | profile1 | profile2 | profile3 | free-form | in-hand")
+                ->check(parses_as("MOTION", hal::parse_motion_kind))
+                ->capture_default_str();
+            sub.add_option("--axis", o->axis, "Axis of the profiles")
+                ->check(CLI::IsMember({"x", "y", "z"}))
+                ->capture_default_str();
+            sub.add_option("--seconds", o->seconds, "Duration of the scan (simulated)")
+                ->check(CLI::Range(1.0, 3600.0))
+                ->capture_default_str();
+            sub.add_option("--seed", o->seed, "Seed of the motion, the arm's model errors and the sensors")
+                ->capture_default_str();
+            sub.add_option("--texture", o->texture, "Phantom texture image (default: the in-vivo frame)");
+            sub.add_option("--task", o->task, "hold (one point) | sweep (along the plan at its speed)")
+                ->check(CLI::IsMember({"hold", "sweep"}))
+                ->capture_default_str()
+                ->each([o](const std::string&) { o->task_given = true; });
+            sub.add_option("--plan", o->plan, "Plan file from `tissue-scan plan` (default: a 20 mm line, 3 mm/s)");
+            sub.add_flag("--no-mc", o->no_mc, "Motion compensation off: the tissue transform frozen at identity");
+            sub.add_flag("--realtime", o->realtime, "Pace the simulation to the wall clock");
+            sub.add_option("--json", o->json, "Write the results as one JSON object to this file");
+            sub.add_option("-o,--output", o->out,
+                           "Also write, once a second, the left view with the plan and the ultrasound frame here");
+            return [o] { return run_scan(*o); };
+          }};
+}
+
+}  // namespace ts::app

@@ -1,0 +1,101 @@
+#include "sim_arm.hpp"
+
+#include <opencv2/imgproc.hpp>
+#include <optional>
+#include <string>
+
+#include "ts/control/marker_tracker.hpp"
+#include "ts/io/errors.hpp"
+
+namespace ts::app {
+
+Pose marker_T_tip(const hal::mock::ProbeModel& probe) {
+  const Vec3 z = -probe.shaft_direction_M.normalized();
+  const Vec3 x = Vec3::UnitZ().cross(z).normalized();
+  Mat3 R;
+  R.col(0) = x;
+  R.col(1) = z.cross(x);
+  R.col(2) = z;
+  return make_pose(R, probe.shaft_origin_M);
+}
+
+Pose MockArm::true_forward(const control::JointVector& q) const {
+  control::JointVector qt = q;
+  for (std::size_t i = 0; i < qt.size(); ++i) qt[i] += offset[i];
+  return kin.forward(qt);
+}
+
+MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, bool model_errors) {
+  MockArm arm;
+  // Seeded model errors of the true arm (SplitMix64, identical everywhere).
+  std::uint64_t state = seed * 0x2545F4914F6CDD1DULL + 7;
+  auto uniform = [&state]() {
+    std::uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    z ^= z >> 31;
+    return 2.0 * (static_cast<double>(z >> 11) * 0x1.0p-53) - 1.0;
+  };
+  for (std::size_t i = 0; i < arm.offset.size() && model_errors; ++i)
+    arm.offset[i] = i == 2 ? mm_to_m(1.0) * uniform() : deg_to_rad(0.5) * uniform();
+  arm.E_T_M = marker_T_tip(cfg.probe).inverse();
+  arm.C_T_B = cfg.C_T_M * arm.E_T_M.inverse() * arm.true_forward(arm.centre).inverse();
+  return arm;
+}
+
+MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors) {
+  hal::mock::BenchConfig cfg;
+  cfg.motion = {hal::MotionKind::still, hal::Axis::x, seed};
+  cfg.seed = seed;
+  hal::mock::BenchWorld world(cfg);
+  const MockArm arm = make_mock_arm(cfg, seed, model_errors);
+  const control::PsmKinematics& kin = arm.kin;
+  const control::JointVector centre = arm.centre;
+  control::JointVector q = centre;
+  world.set_probe_source([&](double) { return arm.marker_in_camera(q); });
+  control::MarkerTracker tracker(cfg.rig.camera);
+  hal::mock::RenderedPair pair;
+  cv::Mat grey;
+  std::uint64_t frame = 0;
+  control::HandEyeCollectionParams params;
+  params.poses = poses;
+  params.max_targets = 4 * poses + 20;
+  params.seed = seed;
+  const auto targets = control::hand_eye_targets(centre, kin, params);
+  MockHandEye r;
+  r.collection = control::collect_hand_eye(
+      targets, kin, poses,
+      [&](const control::JointVector& target, control::JointVector& measured) {
+        if (!kin.check_limits(target).is_ok()) return false;
+        q = target;
+        measured = target;
+        return true;
+      },
+      [&]() -> std::optional<Pose> {
+        const double t = 0.04 * static_cast<double>(frame);
+        world.render(t, frame, pair);
+        cv::cvtColor(pair.left, grey, cv::COLOR_BGR2GRAY);
+        const auto e = tracker.update(
+            ImageView<const std::uint8_t>(grey.data, grey.cols, grey.rows, static_cast<std::ptrdiff_t>(grey.step), 1),
+            static_cast<std::int64_t>(frame) * 40'000'000);
+        ++frame;
+        if (!e.found) return std::nullopt;
+        return e.C_T_M;
+      });
+  if (static_cast<int>(r.collection.samples.size()) < poses) {
+    throw io::InputError("calibrate hand-eye: the marker was seen at only " +
+                         std::to_string(r.collection.samples.size()) + " of " + std::to_string(r.collection.visited) +
+                         " arm poses (wanted " + std::to_string(poses) +
+                         "): reduce --poses or check that the probe is in view");
+  }
+  try {
+    r.solution = control::solve_hand_eye_shah(r.collection.samples);
+  } catch (const std::invalid_argument& e) {
+    throw io::InputError(std::string("calibrate hand-eye: ") + e.what());
+  }
+  r.C_T_B = pose_error(arm.C_T_B, r.solution.C_T_B);
+  r.E_T_M = pose_error(arm.E_T_M, r.solution.E_T_M);
+  return r;
+}
+
+}  // namespace ts::app

@@ -1,0 +1,46 @@
+// The simulated arm of the bench world, shared by `calibrate hand-eye --hal mock` and `scan --hal
+// mock`: where the PSM base is in the camera (C_T_B), how the probe's marker sits on the tool tip
+// (E_T_M), and the arm's true kinematics, which carry seeded model errors the controller is not told
+// (joint offsets up to +-0.5 deg, insertion offset up to +-1 mm; the controller uses the nominal
+// kinematics). The bench world renders the probe at C_T_M = C_T_B * B_T_E_true(q) * E_T_M.
+#pragma once
+
+#include <cstdint>
+
+#include "ts/control/hand_eye.hpp"
+#include "ts/control/psm_kinematics.hpp"
+#include "ts/hal/mock/bench_world.hpp"
+
+namespace ts::app {
+
+/// The tool tip frame E in the probe's marker frame M: at the grasp point (the probe's back end),
+/// z into the probe along the shaft (the tool points at what it holds), x across it.
+[[nodiscard]] Pose marker_T_tip(const hal::mock::ProbeModel& probe);
+
+struct MockArm {
+  control::PsmKinematics kin;  ///< nominal: what the controller knows
+  control::JointVector offset{};
+  control::JointVector centre{0.0, 0.0, 0.12, 0.0, 0.0, 0.0};  ///< where the marker is at cfg.C_T_M
+  Pose E_T_M = Pose::Identity();
+  Pose C_T_B = Pose::Identity();
+  /// B_T_E of the real arm at joints q.
+  [[nodiscard]] Pose true_forward(const control::JointVector& q) const;
+  /// C_T_M of the real arm at joints q.
+  [[nodiscard]] Pose marker_in_camera(const control::JointVector& q) const { return C_T_B * true_forward(q) * E_T_M; }
+};
+
+/// The arm of seed `seed` (SplitMix64 model errors, identical everywhere), placed so that at
+/// `centre` the marker is at cfg.C_T_M.
+[[nodiscard]] MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, bool model_errors);
+
+struct MockHandEye {
+  control::HandEyeResult solution;
+  control::HandEyeCollection collection;
+  PoseError C_T_B, E_T_M;  ///< against the simulator's truth
+};
+/// Hand-eye calibration on a still bench world of `seed`: the arm visits the collection targets
+/// (reaching each exactly: the plant is not in this loop), the marker tracker watches the rendered
+/// probe, Shah's method solves. Throws io::InputError when too few poses show the marker.
+[[nodiscard]] MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors);
+
+}  // namespace ts::app
