@@ -354,10 +354,12 @@ int run_scan(const ScanOptions& o) {
           const auto ve = pose_error(ex.C_T_M_true, out.C_T_M_star);
           vs_mm.add(m_to_mm(ve.translation_m));
           vs_deg.add(rad_to_deg(ve.rotation_rad));
-          // Placement: the desired pose from the tissue's true motion.
+          // Placement: the desired pose from the tissue's true motion (same lift and press).
           const Pose T_true = ex.C_T_T_true * C_T_T0.inverse();
-          const Pose C_T_P_true_star = pbvs.desired_contact(wp, T_true, ex.C_T_M_true * probe.M_T_P);
-          const auto pe = pose_error(ex.C_T_M_true * probe.M_T_P, C_T_P_true_star);
+          const Pose C_T_P_true_star = pbvs.desired_contact(wp, T_true, ex.C_T_M_true * probe.M_T_P) *
+                                       make_pose(Mat3::Identity(), Vec3(0.0, 0.0, -command.lift_m));
+          const auto pe = pose_error(ex.C_T_M_true,
+                                     pbvs.step(ex.C_T_M_true, *B_T_E_capture, C_T_P_true_star, goal, 0.04).C_T_M_star);
           place_mm.add(m_to_mm(pe.translation_m));
           place_deg.add(rad_to_deg(pe.rotation_rad));
           ++us_frames;

@@ -182,10 +182,11 @@ MarkerTracker::MarkerTracker(const kernels::RectifiedCamera& camera, MarkerTrack
   if (!(camera.f_px > 0.0f)) throw std::invalid_argument("MarkerTracker: the camera's focal length must be > 0");
   if (p_.search_margin_px < 0 || p_.min_hole_area_px < 1 || p_.max_hole_area_px <= p_.min_hole_area_px ||
       !(p_.min_fill_ratio > 0.0 && p_.min_fill_ratio < 1.0) || !(p_.max_area_ratio > 1.0) ||
-      !(p_.max_reprojection_px > 0.0) || !(p_.layout.spacing_m > 0.0)) {
+      !(p_.max_reprojection_px > 0.0) || !(p_.layout.spacing_m > 0.0) || p_.min_partial_circles < 6) {
     throw std::invalid_argument(
         "MarkerTracker: search_margin_px >= 0, 1 <= min_hole_area_px < max_hole_area_px, min_fill_ratio in (0, 1), "
-        "max_area_ratio > 1, max_reprojection_px > 0 and a positive circle spacing are required");
+        "max_area_ratio > 1, max_reprojection_px > 0, a positive circle spacing and min_partial_circles >= 6 are "
+        "required");
   }
 }
 
@@ -288,6 +289,8 @@ bool MarkerTracker::detect(ImageView<const std::uint8_t> gray, int x0, int y0, i
     ++groups;
   }
   out.reason = "no group of 21 circle-like dark blobs on white (marker hidden, partly hidden or out of view)";
+  int largest_partial = -1;
+  std::size_t largest_size = 0;
   for (int gi = 0; gi < groups; ++gi) {
     std::vector<cv::Point2d> centres;
     for (std::size_t k = 0; k < nb; ++k) {
@@ -295,6 +298,7 @@ bool MarkerTracker::detect(ImageView<const std::uint8_t> gray, int x0, int y0, i
     }
     if (centres.size() < static_cast<std::size_t>(KeyDot::kCircles)) {
       if (centres.size() >= 12) out.reason = "only " + std::to_string(centres.size()) + " of the 21 circles found";
+      if (centres.size() > largest_size) largest_size = centres.size(), largest_partial = gi;
       continue;
     }
     // Extra blobs (dark tissue spots beside the plate): beyond 2, drop the most isolated; then
@@ -346,7 +350,110 @@ bool MarkerTracker::detect(ImageView<const std::uint8_t> gray, int x0, int y0, i
     have_last_ = true;
     return true;
   }
+  if (have_last_ && largest_partial >= 0 && static_cast<int>(largest_size) >= p_.min_partial_circles &&
+      p_.min_partial_circles < KeyDot::kCircles) {
+    std::vector<cv::Point2d> centres;
+    for (std::size_t k = 0; k < nb; ++k) {
+      if (group[k] == largest_partial) centres.push_back(blobs[k].centre);
+    }
+    const PlateFit f = fit_partial(centres);
+    if (!f.ok) {
+      out.reason += "; tracking the visible ones: " + f.reason;
+      return false;
+    }
+    out.found = true;
+    out.reason.clear();
+    out.C_T_M = f.C_T_M;
+    out.reprojection_rms_px = f.rms;
+    out.circles_used = f.used;
+    for (std::size_t k = 0; k < f.img.size(); ++k) {
+      out.centres[k] = {static_cast<float>(f.img[k].x), static_cast<float>(f.img[k].y)};
+    }
+    last_ = out.C_T_M;
+    return true;
+  }
   return false;
+}
+
+MarkerTracker::PlateFit MarkerTracker::fit_partial(const std::vector<cv::Point2d>& centres) const {
+  PlateFit f;
+  const cv::Matx33d K = camera_matrix(cam_);
+  std::vector<cv::Point3d> model;
+  for (int i = 0; i < KeyDot::kRows; ++i) {
+    for (int j = 0; j < KeyDot::kCols; ++j) {
+      const Vec3 q = p_.layout.circle(i, j);
+      model.emplace_back(q.x(), q.y(), q.z());
+    }
+  }
+  cv::Matx33d R0;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) R0(r, c) = last_.linear()(r, c);
+  cv::Mat rvec,
+      tvec = (cv::Mat_<double>(3, 1) << last_.translation().x(), last_.translation().y(), last_.translation().z());
+  cv::Rodrigues(R0, rvec);
+  std::vector<cv::Point2d> proj;
+  cv::projectPoints(model, rvec, tvec, K, cv::noArray(), proj);
+  double spacing = 1e300;
+  for (std::size_t a = 0; a < proj.size(); ++a)
+    for (std::size_t b = a + 1; b < proj.size(); ++b) spacing = std::min(spacing, cv::norm(proj[a] - proj[b]));
+  const double gate = spacing / 3.0;
+  // Nearest projected circle per centre, unique both ways.
+  std::vector<int> owner(proj.size(), -1);
+  std::vector<double> best(proj.size(), gate);
+  for (std::size_t c = 0; c < centres.size(); ++c) {
+    std::size_t nearest = 0;
+    double d = 1e300;
+    for (std::size_t k = 0; k < proj.size(); ++k) {
+      const double dk = cv::norm(centres[c] - proj[k]);
+      if (dk < d) d = dk, nearest = k;
+    }
+    if (d < best[nearest]) best[nearest] = d, owner[nearest] = static_cast<int>(c);
+  }
+  std::vector<cv::Point3d> obj;
+  std::vector<cv::Point2d> img;
+  std::array<int, KeyDot::kRows> per_row{};
+  for (std::size_t k = 0; k < proj.size(); ++k) {
+    if (owner[k] < 0) continue;
+    obj.push_back(model[k]);
+    img.push_back(centres[static_cast<std::size_t>(owner[k])]);
+    ++per_row[k / KeyDot::kCols];
+  }
+  const int rows_seen = (per_row[0] > 0) + (per_row[1] > 0) + (per_row[2] > 0);
+  if (static_cast<int>(img.size()) < p_.min_partial_circles || rows_seen < 2) {
+    f.reason = std::to_string(img.size()) + " circles match the last pose's projection on " +
+               std::to_string(rows_seen) + " rows (need " + std::to_string(p_.min_partial_circles) + " on 2)";
+    return f;
+  }
+  cv::solvePnP(obj, img, K, cv::noArray(), rvec, tvec, true, cv::SOLVEPNP_ITERATIVE);
+  cv::solvePnPRefineLM(obj, img, K, cv::noArray(), rvec, tvec);
+  cv::projectPoints(obj, rvec, tvec, K, cv::noArray(), proj);
+  double se = 0.0;
+  for (std::size_t k = 0; k < proj.size(); ++k) {
+    const cv::Point2d d = proj[k] - img[k];
+    se += d.dot(d);
+  }
+  f.rms = std::sqrt(se / static_cast<double>(proj.size()));
+  f.used = static_cast<int>(img.size());
+  cv::Matx33d Rcv;
+  cv::Rodrigues(rvec, Rcv);
+  Mat3 R;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) R(r, c) = Rcv(r, c);
+  const Vec3 t(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
+  if (!(f.rms <= p_.max_reprojection_px) || !R.allFinite() || !t.allFinite()) {
+    f.reason = "the pose's reprojection error is " + std::to_string(f.rms) + " px (limit " +
+               std::to_string(p_.max_reprojection_px) + ")";
+    return f;
+  }
+  if (!(R.col(2).dot(-t) > 0.0)) {
+    f.reason = "the plate faces away from the camera";
+    return f;
+  }
+  // Every circle's image position under the new pose (the hidden ones projected).
+  cv::projectPoints(model, rvec, tvec, K, cv::noArray(), f.img);
+  f.ok = true;
+  f.C_T_M = make_pose(R, t);
+  return f;
 }
 
 MarkerTracker::PlateFit MarkerTracker::fit_plate(const std::vector<cv::Point2d>& centres) const {

@@ -129,30 +129,50 @@ TEST_CASE("MarkerTracker: tracks in a window around the last pose; noise keeps i
   CHECK(windowed == 24);
 }
 
-TEST_CASE("MarkerTracker: a partly hidden or absent marker is lost with a reason, never a throw", "[control][marker]") {
+TEST_CASE("MarkerTracker: a partly hidden marker is tracked from the last pose, never found cold",
+          "[control][marker]") {
   hal::mock::BenchWorld world(config(hal::mock::default_camera_T_marker()));
   hal::mock::RenderedPair pair;
   world.render(0.0, 0, pair);
   MarkerTracker tracker(world.config().rig.camera);
   cv::Mat g = grey_of(pair.left);
   REQUIRE(tracker.update(view(g), 0).found);
-  // Cover a third of the plate with tissue-grey: 21 circles are no longer there.
+  // Cover the plate's right third with tissue-grey: 21 circles are no longer there.
   const auto& cam = world.config().rig.camera;
   const cv::Point2d q = project(cam, world.marker_pose(0.0) * KeyDot().circle(1, 5));
   const int u = static_cast<int>(q.x), v = static_cast<int>(q.y);
   cv::rectangle(g, cv::Rect(u - 15, v - 40, 80, 80), cv::Scalar(100), cv::FILLED);
+  // Tracking: the visible circles, labelled by the last pose, give the pose.
   auto e = tracker.update(view(g), 1);
+  INFO(e.reason);
+  REQUIRE(e.found);
+  CHECK(e.circles_used >= 12);
+  CHECK(e.circles_used < 21);
+  const auto err = pose_error(world.marker_pose(0.0), e.C_T_M);
+  CHECK(err.translation_m < 0.2e-3);
+  CHECK(err.rotation_rad < deg_to_rad(0.5));
+  // From a cold start the same image is refused (a partial plate is ambiguous without a prior).
+  MarkerTracker cold(cam);
+  e = cold.update(view(g), 2);
+  CHECK_FALSE(e.found);
+  CHECK_THAT(e.reason, Catch::Contains("of the 21 circles"));
+  // Most of the plate hidden: too few circles even while tracking.
+  cv::Mat g3 = grey_of(pair.left);
+  const cv::Point2d q3 = project(cam, world.marker_pose(0.0) * KeyDot().circle(1, 2));
+  cv::rectangle(g3, cv::Rect(static_cast<int>(q3.x) - 30, static_cast<int>(q3.y) - 60, 400, 140), cv::Scalar(100),
+                cv::FILLED);
+  e = tracker.update(view(g3), 3);
   CHECK_FALSE(e.found);
   CHECK_FALSE(e.reason.empty());
   // Nothing but tissue, and an empty view.
-  e = tracker.update(view(cv::Mat(576, 720, CV_8UC1, cv::Scalar(90))), 2);
+  e = tracker.update(view(cv::Mat(576, 720, CV_8UC1, cv::Scalar(90))), 4);
   CHECK_FALSE(e.found);
-  e = tracker.update(ImageView<const std::uint8_t>(), 3);
+  e = tracker.update(ImageView<const std::uint8_t>(), 5);
   CHECK_FALSE(e.found);
   CHECK_THAT(e.reason, Catch::Contains("empty"));
   // Found again from a full search.
   const cv::Mat g2 = grey_of(pair.left);
-  e = tracker.update(view(g2), 4);
+  e = tracker.update(view(g2), 6);
   CHECK(e.found);
   CHECK_FALSE(e.windowed);
 }

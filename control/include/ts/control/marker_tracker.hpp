@@ -20,7 +20,11 @@
 //   5. pose: IPPE (planar PnP) refined by Levenberg-Marquardt; circles reprojecting worse than
 //      max(0.5 px, 4 x the median) (a centre pulled by the dark shaft or edge next to it; at most 4)
 //      are left out and the pose solved again; rejected when the RMS reprojection error exceeds
-//      max_reprojection_px or the plate faces away.
+//      max_reprojection_px or the plate faces away;
+//   6. partly hidden while tracking: with no group of 21 but one of min_partial_circles or more,
+//      each centre takes the label of the nearest circle projected with the last pose (gated at a
+//      third of the projected spacing, unique), and the pose is solved from the last one
+//      (circles_used < 21). Never from a cold start: a partial plate is ambiguous without a prior.
 // Every estimate carries the image's capture timestamp (the arm pose that goes with it must be
 // taken from the servo loop's history at that time, control/pose_history.hpp). update() never
 // throws for image content: a hidden, partly hidden or absent marker gives found = false with a
@@ -58,6 +62,10 @@ struct MarkerTrackerParams {
   double max_area_ratio = 2.5;
   /// Reject a pose whose RMS reprojection error exceeds this (pixels).
   double max_reprojection_px = 1.5;
+  /// While tracking (a pose from the previous frame), a plate partly hidden (by the image border,
+  /// the tissue, an instrument) is still estimated from this many circles or more, labelled by the
+  /// previous pose's projection; 21 disables it.
+  int min_partial_circles = 12;
 };
 
 struct MarkerEstimate {
@@ -97,6 +105,10 @@ class MarkerTracker {
   bool detect(ImageView<const std::uint8_t> gray, int x0, int y0, int w, int h, MarkerEstimate& out);
   /// Labels 21 centres, solves and checks the pose.
   [[nodiscard]] PlateFit fit_plate(const std::vector<cv::Point2d>& centres) const;
+  /// Tracking a partly hidden plate: labels each centre by the nearest circle projected with the
+  /// last pose (within a third of the projected circle spacing, one centre per circle), solves from
+  /// the last pose and checks as fit_plate does. Needs min_partial_circles on at least 2 rows.
+  [[nodiscard]] PlateFit fit_partial(const std::vector<cv::Point2d>& centres) const;
 
   kernels::RectifiedCamera cam_;
   MarkerTrackerParams p_;
