@@ -72,6 +72,7 @@ struct ScanOptions {
   std::string plan;
   bool no_mc = false;
   bool realtime = false;
+  bool no_predict = false;
   std::string json;
   std::string out;
 };
@@ -261,6 +262,10 @@ int run_scan(const ScanOptions& o) {
   double plan_length = 0.0;
   for (std::size_t i = 1; i < plan.size(); ++i) plan_length += (plan[i].p_C0 - plan[i - 1].p_C0).norm();
   std::optional<Pose> T_now_init = Pose::Identity();
+  // The last two tissue estimates and their images' capture times, to bring the transform to the
+  // time of each (newer) marker image.
+  Pose T_prev = Pose::Identity();
+  std::int64_t T_prev_ns = -1, T_now_ns = 0;
   {
     const auto e = tissue.init(view_of(exposures[0].pair.left), cloud.cview());
     if (!e.T_now_init)
@@ -339,25 +344,35 @@ int run_scan(const ScanOptions& o) {
         const bool in_task = command.phase == control::ScanPhase::task;
         const control::Waypoint wp =
             in_task ? control::plan_target(plan, task, command.task_time_s, speed_mps) : plan.front();
-        const Pose T = o.no_mc || !T_now_init ? Pose::Identity() : *T_now_init;
+        // The tissue transform at time `when`: the newest estimate, or (default) brought there at
+        // constant velocity from the last two.
+        auto tissue_at = [&](std::int64_t when) {
+          if (o.no_mc || !T_now_init) return Pose::Identity();
+          if (o.no_predict || T_prev_ns < 0) return *T_now_init;
+          return control::extrapolate(T_prev, T_prev_ns, *T_now_init, T_now_ns, when);
+        };
         const Pose C_T_P_now = me.C_T_M * probe.M_T_P;
-        Pose C_T_P_star = pbvs.desired_contact(wp, T, C_T_P_now);
-        C_T_P_star = C_T_P_star * make_pose(Mat3::Identity(), Vec3(0.0, 0.0, -command.lift_m));
+        const Pose lift = make_pose(Mat3::Identity(), Vec3(0.0, 0.0, -command.lift_m));
+        // The goal is for now (eq. 4 places the marker through B_T_C, which does not move): the
+        // desired contact where the tissue is now. The error of eq. 2 is at the image's time.
+        const Pose C_T_P_star = pbvs.desired_contact(wp, tissue_at(t_ns), C_T_P_now) * lift;
         const control::PbvsOutput out = pbvs.step(me.C_T_M, *B_T_E_capture, C_T_P_star, goal, 1e-9 * camera_ns);
+        const control::PbvsOutput at_capture =
+            pbvs.step(me.C_T_M, *B_T_E_capture, pbvs.desired_contact(wp, tissue_at(ex.t_ns), C_T_P_now) * lift, goal,
+                      1e-9 * camera_ns);
         goal = out.B_T_E_goal;
         const control::ScanPhase before = sequence.phase();
-        const Status s = sequence.update(t, out.error_mm, out.error_deg, contact.in_contact, command);
+        const Status s = sequence.update(t, at_capture.error_mm, at_capture.error_deg, contact.in_contact, command);
         if (!s.is_ok()) std::fprintf(stderr, "\nscan: %s: retreating\n", std::string(s.reason()).c_str());
         if (sequence.phase() != before) timeline.emplace_back(sequence.phase(), t);
         // Errors from the first contact to the retreat, against the truth.
         if (in_task) {
-          const auto ve = pose_error(ex.C_T_M_true, out.C_T_M_star);
+          const auto ve = pose_error(ex.C_T_M_true, at_capture.C_T_M_star);
           vs_mm.add(m_to_mm(ve.translation_m));
           vs_deg.add(rad_to_deg(ve.rotation_rad));
           // Placement: the desired pose from the tissue's true motion (same lift and press).
           const Pose T_true = ex.C_T_T_true * C_T_T0.inverse();
-          const Pose C_T_P_true_star = pbvs.desired_contact(wp, T_true, ex.C_T_M_true * probe.M_T_P) *
-                                       make_pose(Mat3::Identity(), Vec3(0.0, 0.0, -command.lift_m));
+          const Pose C_T_P_true_star = pbvs.desired_contact(wp, T_true, ex.C_T_M_true * probe.M_T_P) * lift;
           const auto pe = pose_error(ex.C_T_M_true,
                                      pbvs.step(ex.C_T_M_true, *B_T_E_capture, C_T_P_true_star, goal, 0.04).C_T_M_star);
           place_mm.add(m_to_mm(pe.translation_m));
@@ -438,7 +453,13 @@ int run_scan(const ScanOptions& o) {
         const control::TissueEstimate e = tissue.update(view_of(ex.pair.left), cloud.cview());
         t_track.add(wall_ms(b));
         if (wall_ms(a) > 1e-6 * static_cast<double>(tissue_ns)) ++overruns;
-        if (e.T_now_init) T_now_init = e.T_now_init;
+        if (e.T_now_init) {
+          if (T_now_init) T_prev = *T_now_init, T_prev_ns = T_now_ns;
+          T_now_init = e.T_now_init;
+          T_now_ns = ex.t_ns;
+        } else {
+          T_prev_ns = -1;  // no velocity across a gap
+        }
         if (e.T_now_init && sequence.contact_time_s() >= 0.0 && command.phase == control::ScanPhase::task) {
           const auto pe = pose_error(ex.C_T_T_true * C_T_T0.inverse(), *e.T_now_init);
           trk_mm.add(m_to_mm(pe.translation_m));
@@ -480,6 +501,7 @@ int run_scan(const ScanOptions& o) {
       {"axis", o.axis},
       {"task", task == control::ScanTask::hold ? "hold" : "sweep"},
       {"motion_compensation", !o.no_mc},
+      {"tissue_prediction", !o.no_mc && !o.no_predict},
       {"seed", o.seed},
       {"tracking", {{"translation_error_mm", mean_std(trk_mm)}, {"rotation_error_deg", mean_std(trk_deg)}}},
       {"servoing", {{"translation_error_mm", mean_std(vs_mm)}, {"rotation_error_deg", mean_std(vs_deg)}}},
@@ -591,6 +613,9 @@ Subcommand scan_subcommand() {
             sub.add_option("--plan", o->plan, "Plan file from `tissue-scan plan` (default: a 20 mm line, 3 mm/s)");
             sub.add_flag("--no-mc", o->no_mc, "Motion compensation off: the tissue transform frozen at identity");
             sub.add_flag("--realtime", o->realtime, "Pace the simulation to the wall clock");
+            sub.add_flag("--no-predict", o->no_predict,
+                         "Use the newest tissue transform as it is (the paper's zero-order hold) instead of bringing "
+                         "it to the marker image's time at constant velocity");
             sub.add_option("--json", o->json, "Write the results as one JSON object to this file");
             sub.add_option("-o,--output", o->out,
                            "Also write, once a second, the left view with the plan and the ultrasound frame here");

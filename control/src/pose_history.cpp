@@ -1,5 +1,7 @@
 #include "ts/control/pose_history.hpp"
 
+#include <algorithm>
+
 namespace ts::control {
 
 bool PoseHistory::push(std::int64_t t_ns, const Pose& B_T_E) noexcept {
@@ -87,6 +89,23 @@ std::optional<Pose> PoseHistory::at(std::int64_t t_ns, std::int64_t max_ahead_ns
   T.linear() = lo.r.normalized().slerp(a, hi.r.normalized()).toRotationMatrix();
   T.translation() = (1.0 - a) * lo.p + a * hi.p;
   return T;
+}
+
+Pose extrapolate(const Pose& a, std::int64_t ta_ns, const Pose& b, std::int64_t tb_ns, std::int64_t t_ns,
+                 double max_ratio) noexcept {
+  if (ta_ns >= tb_ns) return b;
+  const double ratio =
+      std::clamp(static_cast<double>(t_ns - tb_ns) / static_cast<double>(tb_ns - ta_ns), 0.0, std::max(0.0, max_ratio));
+  // The motion from a to b in the poses' common frame: b = D a.
+  const Pose D = b * a.inverse();
+  const Eigen::AngleAxisd aa(D.linear());
+  const Mat3 R = Eigen::AngleAxisd(ratio * aa.angle(), aa.axis()).toRotationMatrix();
+  // D^ratio applied to b, to first order in D's rotation (a few degrees between tracker frames):
+  // the rotation scaled about its axis, the translation scaled linearly.
+  Pose out;
+  out.linear() = R * b.linear();
+  out.translation() = R * b.translation() + ratio * D.translation();
+  return out;
 }
 
 }  // namespace ts::control

@@ -63,3 +63,24 @@ TEST_CASE("PoseHistory: a reader beside the writer never sees a torn sample", "[
   writer.join();
   CHECK(checked == 20000);
 }
+
+TEST_CASE("extrapolate: constant velocity from two poses, clamped", "[control][pose_history]") {
+  using ts::control::extrapolate;
+  const ts::Pose a = ts::make_pose(ts::Vec3::UnitZ(), ts::deg_to_rad(10.0), ts::Vec3(0.010, 0.0, 0.060));
+  // b: 2 mm further along x and 1 degree more about z, 100 ms later.
+  const ts::Pose D = ts::make_pose(ts::Vec3::UnitZ(), ts::deg_to_rad(1.0), ts::Vec3(0.002, 0.0, 0.0));
+  const ts::Pose b = D * a;
+  // 50 ms after b: half of D again.
+  const ts::Pose half = ts::make_pose(ts::Vec3::UnitZ(), ts::deg_to_rad(0.5), ts::Vec3(0.001, 0.0, 0.0));
+  const auto e = ts::pose_error(half * b, extrapolate(a, 0, b, 100'000'000, 150'000'000));
+  CHECK(e.translation_m < 1e-6);
+  CHECK(e.rotation_rad < 1e-9);
+  // At b's time, or before it: b. Far ahead: clamped at 1.5 x D.
+  CHECK(ts::pose_error(b, extrapolate(a, 0, b, 100'000'000, 100'000'000)).translation_m < 1e-12);
+  CHECK(ts::pose_error(b, extrapolate(a, 0, b, 100'000'000, 20'000'000)).translation_m < 1e-12);
+  const ts::Pose far = extrapolate(a, 0, b, 100'000'000, 10'000'000'000);
+  const ts::Pose one_half = ts::make_pose(ts::Vec3::UnitZ(), ts::deg_to_rad(1.5), ts::Vec3(0.003, 0.0, 0.0));
+  CHECK(ts::pose_error(one_half * b, far).rotation_rad < 1e-9);
+  // Degenerate times: b.
+  CHECK(ts::pose_error(b, extrapolate(a, 5, b, 5, 100)).translation_m < 1e-12);
+}

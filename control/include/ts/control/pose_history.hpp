@@ -54,4 +54,12 @@ class PoseHistory {
   std::int64_t last_t_ns_ = 0;           // writer only
 };
 
+/// The pose at t_ns extrapolated at constant velocity from two estimates (a at ta_ns, b at tb_ns,
+/// ta < tb): b moved on by the fraction (t - tb) / (tb - ta) of the motion a -> b (rotation about
+/// the same axis, in the frame the poses are expressed in). The fraction is clamped to
+/// [0, max_ratio] so that a stale pair never throws the pose far; b itself when ta >= tb.
+/// Used to bring the 10 Hz tissue transform to the time of a newer marker image.
+[[nodiscard]] Pose extrapolate(const Pose& a, std::int64_t ta_ns, const Pose& b, std::int64_t tb_ns, std::int64_t t_ns,
+                               double max_ratio = 1.5) noexcept;
+
 }  // namespace ts::control
