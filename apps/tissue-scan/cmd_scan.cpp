@@ -344,22 +344,26 @@ int run_scan(const ScanOptions& o) {
         const bool in_task = command.phase == control::ScanPhase::task;
         const control::Waypoint wp =
             in_task ? control::plan_target(plan, task, command.task_time_s, speed_mps) : plan.front();
-        // The tissue transform at time `when`: the newest estimate, or (default) brought there at
-        // constant velocity from the last two.
-        auto tissue_at = [&](std::int64_t when) {
-          if (o.no_mc || !T_now_init) return Pose::Identity();
-          if (o.no_predict || T_prev_ns < 0) return *T_now_init;
-          return control::extrapolate(T_prev, T_prev_ns, *T_now_init, T_now_ns, when);
-        };
+        // The desired contact frame for the tissue at time `when`: turned by the newest tissue
+        // estimate, and (default) its position brought to `when` at constant velocity from the
+        // last two estimates (the rotation is not extrapolated: two noisy 10 Hz rotations make a
+        // poor angular velocity, and the few degrees of tissue rotation change slowly).
         const Pose C_T_P_now = me.C_T_M * probe.M_T_P;
         const Pose lift = make_pose(Mat3::Identity(), Vec3(0.0, 0.0, -command.lift_m));
+        auto desired_at = [&](std::int64_t when) {
+          const Pose T_new = o.no_mc || !T_now_init ? Pose::Identity() : *T_now_init;
+          Pose d = pbvs.desired_contact(wp, T_new, C_T_P_now);
+          if (!o.no_mc && !o.no_predict && T_now_init && T_prev_ns >= 0) {
+            d.translation() = control::extrapolate(T_prev, T_prev_ns, *T_now_init, T_now_ns, when) * wp.p_C0;
+          }
+          return d * lift;
+        };
         // The goal is for now (eq. 4 places the marker through B_T_C, which does not move): the
         // desired contact where the tissue is now. The error of eq. 2 is at the image's time.
-        const Pose C_T_P_star = pbvs.desired_contact(wp, tissue_at(t_ns), C_T_P_now) * lift;
+        const Pose C_T_P_star = desired_at(t_ns);
         const control::PbvsOutput out = pbvs.step(me.C_T_M, *B_T_E_capture, C_T_P_star, goal, 1e-9 * camera_ns);
         const control::PbvsOutput at_capture =
-            pbvs.step(me.C_T_M, *B_T_E_capture, pbvs.desired_contact(wp, tissue_at(ex.t_ns), C_T_P_now) * lift, goal,
-                      1e-9 * camera_ns);
+            pbvs.step(me.C_T_M, *B_T_E_capture, desired_at(ex.t_ns), goal, 1e-9 * camera_ns);
         goal = out.B_T_E_goal;
         const control::ScanPhase before = sequence.phase();
         const Status s = sequence.update(t, at_capture.error_mm, at_capture.error_deg, contact.in_contact, command);
@@ -392,9 +396,16 @@ int run_scan(const ScanOptions& o) {
         }
       }
       if (!o.out.empty() && probe_cycles % 25 == 1) {
-        // Once a second: the left view with the plan (green) and the marker estimate, and the
-        // ultrasound frame.
+        // Once a second: the left view with the tracker's ROIs (active blue, stopped red,
+        // re-initialised green), the plan moved with the tissue (green dots) and the marker's
+        // state, and the ultrasound frame.
         cv::Mat view = ex.pair.left.clone();
+        for (const auto& r : tissue.rois()) {
+          const cv::Scalar colour = r.state == control::RoiState::active    ? cv::Scalar(255, 80, 0)
+                                    : r.state == control::RoiState::stopped ? cv::Scalar(0, 0, 255)
+                                                                            : cv::Scalar(0, 220, 0);
+          cv::rectangle(view, cv::Rect2f(r.box.x, r.box.y, r.box.w, r.box.h), colour, 1);
+        }
         const Pose T = o.no_mc || !T_now_init ? Pose::Identity() : *T_now_init;
         for (std::size_t i = 0; i < plan.size(); ++i) {
           const Vec3 p = T * plan[i].p_C0;
@@ -413,9 +424,15 @@ int run_scan(const ScanOptions& o) {
         std::snprintf(name, sizeof name, "scan_%04lld.png", probe_cycles / 25);
         io::write_image((std::filesystem::path(o.out) / name).string(), view);
         std::snprintf(name, sizeof name, "us_%04lld.png", probe_cycles / 25);
-        io::write_image((std::filesystem::path(o.out) / name).string(),
-                        cv::Mat(us_frame.height(), us_frame.width(), CV_8UC1, us_frame.data(),
-                                static_cast<std::size_t>(us_frame.view().stride_bytes())));
+        // Square pixels for viewing (the frame is 0.2 mm laterally by 0.1 mm axially).
+        cv::Mat us_view;
+        cv::resize(cv::Mat(us_frame.height(), us_frame.width(), CV_8UC1, us_frame.data(),
+                           static_cast<std::size_t>(us_frame.view().stride_bytes())),
+                   us_view,
+                   cv::Size(static_cast<int>(std::lround(us.params().width_m / us.params().axial_spacing_m)),
+                            us_frame.height()),
+                   0, 0, cv::INTER_LINEAR);
+        io::write_image((std::filesystem::path(o.out) / name).string(), us_view);
       }
       if (command.phase == control::ScanPhase::done) finished = true;
       if (tty && probe_cycles % 5 == 0) {
@@ -614,8 +631,8 @@ Subcommand scan_subcommand() {
             sub.add_flag("--no-mc", o->no_mc, "Motion compensation off: the tissue transform frozen at identity");
             sub.add_flag("--realtime", o->realtime, "Pace the simulation to the wall clock");
             sub.add_flag("--no-predict", o->no_predict,
-                         "Use the newest tissue transform as it is (the paper's zero-order hold) instead of bringing "
-                         "it to the marker image's time at constant velocity");
+                         "Use the newest tissue transform as it is (the paper's zero-order hold) instead of moving "
+                         "the plan point on to the current time at constant velocity");
             sub.add_option("--json", o->json, "Write the results as one JSON object to this file");
             sub.add_option("-o,--output", o->out,
                            "Also write, once a second, the left view with the plan and the ultrasound frame here");

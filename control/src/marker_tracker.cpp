@@ -426,6 +426,28 @@ MarkerTracker::PlateFit MarkerTracker::fit_partial(const std::vector<cv::Point2d
   }
   cv::solvePnP(obj, img, K, cv::noArray(), rvec, tvec, true, cv::SOLVEPNP_ITERATIVE);
   cv::solvePnPRefineLM(obj, img, K, cv::noArray(), rvec, tvec);
+  // The same robust pass as for the whole plate: centres next to what hides the rest (the shaft,
+  // the tissue's edge) are pulled; up to 4 reprojecting worse than max(0.5 px, 4 x the median) go.
+  cv::projectPoints(obj, rvec, tvec, K, cv::noArray(), proj);
+  {
+    std::vector<double> res(proj.size());
+    for (std::size_t k = 0; k < proj.size(); ++k) res[k] = cv::norm(proj[k] - img[k]);
+    std::vector<double> sorted = res;
+    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
+    const double cut = std::max(0.5, 4.0 * sorted[sorted.size() / 2]);
+    std::vector<cv::Point3d> obj_in;
+    std::vector<cv::Point2d> img_in;
+    for (std::size_t k = 0; k < res.size(); ++k) {
+      if (res[k] <= cut) obj_in.push_back(obj[k]), img_in.push_back(img[k]);
+    }
+    if (img_in.size() < res.size() && img_in.size() + 4 >= res.size() &&
+        static_cast<int>(img_in.size()) >= p_.min_partial_circles) {
+      obj = std::move(obj_in);
+      img = std::move(img_in);
+      cv::solvePnP(obj, img, K, cv::noArray(), rvec, tvec, true, cv::SOLVEPNP_ITERATIVE);
+      cv::solvePnPRefineLM(obj, img, K, cv::noArray(), rvec, tvec);
+    }
+  }
   cv::projectPoints(obj, rvec, tvec, K, cv::noArray(), proj);
   double se = 0.0;
   for (std::size_t k = 0; k < proj.size(); ++k) {

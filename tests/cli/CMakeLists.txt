@@ -128,3 +128,9 @@ ts_cli_test(scan_unknown_task 2 ARGS scan --task dance STDERR "dance")
 ts_cli_test(scan_qla 1 ARGS scan --hal qla STDERR "no board answers because the qla backend")
 ts_cli_test(scan_bad_texture 1 ARGS scan --texture /nonexistent/phantom.png STDERR "/nonexistent/phantom.png")
 ts_cli_test(scan_bad_plan 1 ARGS scan --plan /nonexistent/plan.yaml STDERR "/nonexistent/plan.yaml")
+# A short hold on the bench world: contact is reached and the results file carries the contract's
+# fields (the figures themselves are measured by the scan, not asserted here).
+set(TS_SCAN_JSON ${CMAKE_CURRENT_BINARY_DIR}/scan_short.json)
+ts_cli_test(scan_short_hold 0 ARGS scan --motion profile1 --task hold --seconds 7 --seed 2 --json ${TS_SCAN_JSON}
+            STDOUT "visual servoing translation mm" FILE ${TS_SCAN_JSON}
+            FILE_REGEX "\"contact_time_s\": [0-9.]+,.*\"cpu_target\":.*\"loops\": {.*\"overruns\":.*\"probe_hz\":.*\"servo_hz\":.*\"tissue_hz\":.*\"seed\": 2,.*\"servoing\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+,.*\"translation_error_mm\": {.*\"sim_seconds\":.*\"timing_ms\": {.*\"marker\":.*\"reconstruction\":.*\"servo_cycle\":.*\"tracking\":.*\"tracking\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+.*\"ultrasound\": {.*\"contact_fraction\": [0-9.]+,.*\"ncc_mean\": [0-9.]+.*\"wall_seconds\":")
