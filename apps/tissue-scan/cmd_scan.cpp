@@ -58,6 +58,11 @@ namespace ts::app {
 namespace {
 
 std::atomic<int> g_interrupts{0};
+
+/// Faster than this between two tissue estimates is a wrong registration: the bench world's
+/// fastest motion is 6 mm/s (free-form) and in-hand turns of 10 degrees take seconds.
+constexpr double kMaxTissueSpeed_mps = 0.015;
+constexpr double kMaxTissueTurn_rps = deg_to_rad(20.0);
 extern "C" void on_scan_signal(int /*sig*/) { g_interrupts.fetch_add(1); }
 
 struct ScanOptions {
@@ -171,16 +176,10 @@ int run_scan(const ScanOptions& o) {
     spacing_m = mm_to_m(pf.spacing_mm);
   }
 
-  // Start-up 1: the hand-eye calibration of this arm (the probe picked up, its marker watched).
-  std::fprintf(stderr, "scan: start-up: hand-eye calibration on the mock (15 poses)\n");
-  const MockHandEye he = run_mock_hand_eye(o.seed, 15, true);
-  std::fprintf(stderr, "scan: hand-eye E_T_M error %.3f deg / %.3f mm against the truth\n",
-               rad_to_deg(he.E_T_M.rotation_rad), m_to_mm(he.E_T_M.translation_m));
   const MockArm arm = make_mock_arm(cfg, o.seed, true);
   const control::ProbeGeometry probe = control::plate_probe_geometry(cfg.probe.marker, cfg.probe.body_height_m);
-  control::PbvsController pbvs(he.solution.E_T_M, probe);
 
-  // Start-up 2: the arm. The plant starts where the probe was picked up (the marker at cfg.C_T_M).
+  // Start-up: the arm. The plant starts where the probe was picked up (the marker at cfg.C_T_M).
   hal::mock::ActuatorPlant plant(6, 7, o.seed);
   {
     const auto a = arm.kin.joint_to_actuator(
@@ -256,8 +255,7 @@ int run_scan(const ScanOptions& o) {
     plan = control::build_scan_plan(polyline, cloud.cview(), normals.cview(), cam, pp);
   } catch (const std::invalid_argument& e) {
     throw io::InputError(std::string("scan: the plan") + (o.plan.empty() ? "" : " '" + o.plan + "'") +
-                         " does not lie on the reconstructed tissue: " + e.what() +
-                         "; draw it on the tissue, away from the probe and the image border");
+                         " does not lie on the reconstructed tissue: " + e.what());
   }
   double plan_length = 0.0;
   for (std::size_t i = 1; i < plan.size(); ++i) plan_length += (plan[i].p_C0 - plan[i - 1].p_C0).norm();
@@ -272,6 +270,14 @@ int run_scan(const ScanOptions& o) {
       throw io::InputError("scan: the tissue tracker could not start on the reference frame: " + e.reason);
   }
 
+  // Start-up: the hand-eye calibration of this arm, the probe picked up and its marker watched (once
+  // the plan is known to be good).
+  std::fprintf(stderr, "scan: start-up: hand-eye calibration on the mock (15 poses)\n");
+  const MockHandEye he = run_mock_hand_eye(o.seed, 15, true);
+  std::fprintf(stderr, "scan: hand-eye E_T_M error %.3f deg / %.3f mm against the truth\n",
+               rad_to_deg(he.E_T_M.rotation_rad), m_to_mm(he.E_T_M.translation_m));
+  control::PbvsController pbvs(he.solution.E_T_M, probe);
+
   // The run.
   const double retreat_s = 2.5;
   control::ScanSequence sequence(std::max(0.0, o.seconds - retreat_s));
@@ -284,7 +290,7 @@ int run_scan(const ScanOptions& o) {
   std::int64_t next_tissue_ns = tissue_ns;
   int newest_delivered = -1;
   long long servo_cycles = 0, probe_cycles = 0, tissue_cycles = 0, overruns = 0, marker_misses = 0, refused = 0;
-  long long us_frames = 0, us_contact_frames = 0;
+  long long us_frames = 0, us_contact_frames = 0, tissue_rejected = 0;
   Stats trk_mm, trk_deg, vs_mm, vs_deg, place_mm, place_deg, ncc;
   bool have_us_reference = false;
   double hold_since_s = -1.0;  // the task holds one point from here on (hold: the task start)
@@ -309,6 +315,7 @@ int run_scan(const ScanOptions& o) {
       if (n_int == 1) {
         std::fprintf(stderr, "\nscan: interrupted: retreating (Ctrl-C again stops the arm at once)\n");
         sequence.stop(t, "interrupted by the user");
+        timeline.emplace_back(sequence.phase(), t);
       } else {
         fault = "interrupted twice: stopped at once";
         break;
@@ -470,12 +477,32 @@ int run_scan(const ScanOptions& o) {
         const control::TissueEstimate e = tissue.update(view_of(ex.pair.left), cloud.cview());
         t_track.add(wall_ms(b));
         if (wall_ms(a) > 1e-6 * static_cast<double>(tissue_ns)) ++overruns;
+        // Plausibility gate: the tissue moves at most kMaxTissueSpeed / kMaxTissueTurn from the last
+        // accepted estimate; a larger jump is a wrong registration, not motion.
+        bool accepted = false;
         if (e.T_now_init) {
+          const double dt_s = std::max(0.1, 1e-9 * static_cast<double>(ex.t_ns - T_now_ns));
+          const auto jump = pose_error(T_now_init ? *T_now_init : Pose::Identity(), *e.T_now_init);
+          accepted = jump.translation_m <= kMaxTissueSpeed_mps * dt_s && jump.rotation_rad <= kMaxTissueTurn_rps * dt_s;
+          if (!accepted) ++tissue_rejected;
+        }
+        if (accepted) {
           if (T_now_init) T_prev = *T_now_init, T_prev_ns = T_now_ns;
           T_now_init = e.T_now_init;
           T_now_ns = ex.t_ns;
         } else {
           T_prev_ns = -1;  // no velocity across a gap
+          if (!o.no_mc && ex.t_ns - T_now_ns > rates::kTissueLostRetract_ns &&
+              (command.phase == control::ScanPhase::approach || command.phase == control::ScanPhase::contact ||
+               command.phase == control::ScanPhase::task)) {
+            char why[200];
+            std::snprintf(why, sizeof why, "tissue tracking lost: no plausible tissue pose for %.1f s (%s)",
+                          1e-9 * static_cast<double>(ex.t_ns - T_now_ns),
+                          e.T_now_init ? "the estimates jump" : e.reason.c_str());
+            std::fprintf(stderr, "\nscan: %s: retreating\n", why);
+            sequence.stop(t, why);
+            timeline.emplace_back(sequence.phase(), t);
+          }
         }
         if (e.T_now_init && sequence.contact_time_s() >= 0.0 && command.phase == control::ScanPhase::task) {
           const auto pe = pose_error(ex.C_T_T_true * C_T_T0.inverse(), *e.T_now_init);
@@ -534,6 +561,7 @@ int run_scan(const ScanOptions& o) {
         {"tissue_hz", sim_s > 0 ? static_cast<double>(tissue_cycles) / sim_s : 0.0},
         {"overruns", overruns},
         {"marker_misses", marker_misses},
+        {"tissue_rejected", tissue_rejected},
         {"refused_goals", refused}}},
       {"timing_ms",
        {{"reconstruction", num(t_recon.median())},
@@ -578,10 +606,12 @@ int run_scan(const ScanOptions& o) {
   std::printf("  %-34s %8.3f %8s   %s\n", "ultrasound NCC while holding", ncc.mean(), "", ">= 0.85, >= no-mc + 0.3");
   std::printf("  %-34s %8.3f\n", "ultrasound contact fraction",
               us_frames > 0 ? static_cast<double>(us_contact_frames) / static_cast<double>(us_frames) : std::nan(""));
-  std::printf("  loops: servo %.0f Hz, probe %.1f Hz, tissue %.1f Hz; overruns %lld, marker misses %lld\n",
-              sim_s > 0 ? static_cast<double>(servo_cycles) / sim_s : 0.0,
-              sim_s > 0 ? static_cast<double>(probe_cycles) / sim_s : 0.0,
-              sim_s > 0 ? static_cast<double>(tissue_cycles) / sim_s : 0.0, overruns, marker_misses);
+  std::printf(
+      "  loops: servo %.0f Hz, probe %.1f Hz, tissue %.1f Hz; overruns %lld, marker misses %lld, "
+      "tissue estimates rejected %lld\n",
+      sim_s > 0 ? static_cast<double>(servo_cycles) / sim_s : 0.0,
+      sim_s > 0 ? static_cast<double>(probe_cycles) / sim_s : 0.0,
+      sim_s > 0 ? static_cast<double>(tissue_cycles) / sim_s : 0.0, overruns, marker_misses, tissue_rejected);
   std::printf(
       "  median ms per call: reconstruction %.1f, tracking %.1f, marker %.2f, servo cycle %.3f, ultrasound %.2f\n",
       t_recon.median(), t_track.median(), t_marker.median(), t_servo.median(), t_us.median());
@@ -594,6 +624,10 @@ int run_scan(const ScanOptions& o) {
     return interrupted ? 130 : kExitFailure;
   }
   if (interrupted) return 130;
+  if (!stop.empty()) {
+    std::fprintf(stderr, "scan: stopped early: %s\n", stop.c_str());
+    return kExitFailure;
+  }
   if (sequence.contact_time_s() < 0.0) {
     std::fprintf(stderr, "scan: the probe never reached contact: %s\n",
                  stop.empty() ? "the run ended first (longer --seconds?)" : stop.c_str());

@@ -134,3 +134,5 @@ set(TS_SCAN_JSON ${CMAKE_CURRENT_BINARY_DIR}/scan_short.json)
 ts_cli_test(scan_short_hold 0 ARGS scan --motion profile1 --task hold --seconds 7 --seed 2 --json ${TS_SCAN_JSON}
             STDOUT "visual servoing translation mm" FILE ${TS_SCAN_JSON}
             FILE_REGEX "\"contact_time_s\": [0-9.]+,.*\"cpu_target\":.*\"loops\": {.*\"overruns\":.*\"probe_hz\":.*\"servo_hz\":.*\"tissue_hz\":.*\"seed\": 2,.*\"servoing\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+,.*\"translation_error_mm\": {.*\"sim_seconds\":.*\"timing_ms\": {.*\"marker\":.*\"reconstruction\":.*\"servo_cycle\":.*\"tracking\":.*\"tracking\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+.*\"ultrasound\": {.*\"contact_fraction\": [0-9.]+,.*\"ncc_mean\": [0-9.]+.*\"wall_seconds\":")
+ts_cli_test(scan_plan_outside 1 ARGS scan --plan ${TS_CLI_DATA}/plan_outside.yaml
+            STDERR "plan_outside.yaml' does not lie on the reconstructed tissue: scan plan: point 1")
