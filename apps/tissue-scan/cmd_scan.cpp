@@ -291,7 +291,7 @@ int run_scan(const ScanOptions& o) {
   int newest_delivered = -1;
   long long servo_cycles = 0, probe_cycles = 0, tissue_cycles = 0, overruns = 0, marker_misses = 0, refused = 0;
   long long us_frames = 0, us_contact_frames = 0, tissue_rejected = 0;
-  Stats trk_mm, trk_deg, vs_mm, vs_deg, place_mm, place_deg, ncc;
+  Stats trk_mm, trk_deg, trk_cam_mm, vs_mm, vs_deg, place_mm, place_deg, ncc;
   bool have_us_reference = false;
   double hold_since_s = -1.0;  // the task holds one point from here on (hold: the task start)
   std::string fault;
@@ -505,9 +505,15 @@ int run_scan(const ScanOptions& o) {
           }
         }
         if (e.T_now_init && sequence.contact_time_s() >= 0.0 && command.phase == control::ScanPhase::task) {
-          const auto pe = pose_error(ex.C_T_T_true * C_T_T0.inverse(), *e.T_now_init);
+          // The tissue's pose relative to its initial pose, in the tissue's frame (T0_T_T(t) =
+          // C_T_T0^-1 T C_T_T0): its translation error is the error at the tissue's origin. The
+          // same transform compared in the camera frame puts the error at the camera's centre,
+          // 60-70 mm away, where every 0.1 degree adds 0.1 mm; reported too, as `_camera_origin`.
+          const Pose T_true = ex.C_T_T_true * C_T_T0.inverse();
+          const auto pe = pose_error(C_T_T0.inverse() * T_true * C_T_T0, C_T_T0.inverse() * *e.T_now_init * C_T_T0);
           trk_mm.add(m_to_mm(pe.translation_m));
           trk_deg.add(rad_to_deg(pe.rotation_rad));
+          trk_cam_mm.add(m_to_mm(pose_error(T_true, *e.T_now_init).translation_m));
         }
       }
     }
@@ -547,7 +553,10 @@ int run_scan(const ScanOptions& o) {
       {"motion_compensation", !o.no_mc},
       {"tissue_prediction", !o.no_mc && !o.no_predict},
       {"seed", o.seed},
-      {"tracking", {{"translation_error_mm", mean_std(trk_mm)}, {"rotation_error_deg", mean_std(trk_deg)}}},
+      {"tracking",
+       {{"translation_error_mm", mean_std(trk_mm)},
+        {"rotation_error_deg", mean_std(trk_deg)},
+        {"translation_error_camera_origin_mm", mean_std(trk_cam_mm)}}},
       {"servoing", {{"translation_error_mm", mean_std(vs_mm)}, {"rotation_error_deg", mean_std(vs_deg)}}},
       {"placement", {{"translation_error_mm", mean_std(place_mm)}, {"rotation_error_deg", mean_std(place_deg)}}},
       {"ultrasound",
@@ -599,6 +608,7 @@ int run_scan(const ScanOptions& o) {
   };
   row("tissue tracking translation mm", trk_mm, "< 0.35 (0.711)");
   row("tissue tracking rotation deg", trk_deg, "< 0.7  (1.383)");
+  row("  (translation at the camera mm)", trk_cam_mm, "");
   row("visual servoing translation mm", vs_mm, "< 0.4  (0.754)");
   row("visual servoing rotation deg", vs_deg, "< 0.35 (0.620)");
   row("probe placement translation mm", place_mm, "(servoing + tracking)");
