@@ -123,7 +123,6 @@ struct Exposure {
   std::int64_t t_ns = 0;
   Pose C_T_M_true = Pose::Identity();
   Pose C_T_T_true = Pose::Identity();
-  bool valid = false;
 };
 
 /// The built-in plan: a 20 mm line across the middle of the tissue in the reference image (the
@@ -234,6 +233,7 @@ int run_scan(const ScanOptions& o) {
 
   // The reference frame (t = 0): the plan lifted onto the reconstructed surface; the tracker starts.
   std::array<Exposure, 2> exposures;
+  cv::Mat grey;  // the probe loop's grey left image, reused
   const Pose C_T_T0 = world.tissue_pose(0.0);
   // The reference frame is taken before the probe is brought into view (as the operator would draw
   // the plan on it): the plan and the tracker's ROIs on unoccluded tissue.
@@ -245,7 +245,6 @@ int run_scan(const ScanOptions& o) {
   exposures[0].t_ns = 0;
   exposures[0].C_T_M_true = world.marker_pose(0.0);
   exposures[0].C_T_T_true = C_T_T0;
-  exposures[0].valid = true;
   reconstruct(exposures[0].pair);
   kernels::normals(cloud.cview(), 2, normals.view());
   std::vector<control::Waypoint> plan;
@@ -293,7 +292,6 @@ int run_scan(const ScanOptions& o) {
   long long us_frames = 0, us_contact_frames = 0, tissue_rejected = 0;
   Stats trk_mm, trk_deg, trk_cam_mm, vs_mm, vs_deg, place_mm, place_deg, ncc;
   bool have_us_reference = false;
-  double hold_since_s = -1.0;  // the task holds one point from here on (hold: the task start)
   std::string fault;
   std::vector<std::pair<control::ScanPhase, double>> timeline{{control::ScanPhase::approach, 0.0}};
   g_interrupts.store(0);
@@ -328,7 +326,6 @@ int run_scan(const ScanOptions& o) {
       ++next_delivery;
       ++probe_cycles;
       const auto a = std::chrono::steady_clock::now();
-      cv::Mat grey;
       cv::cvtColor(ex.pair.left, grey, cv::COLOR_BGR2GRAY);
       const control::MarkerEstimate me = marker.update(view_of(grey), ex.t_ns);
       t_marker.add(wall_ms(a));
@@ -393,7 +390,6 @@ int run_scan(const ScanOptions& o) {
           // Stability while one point is held: hold from the task start; sweep once at the end.
           const bool holding = task == control::ScanTask::hold || command.task_time_s * speed_mps >= plan_length;
           if (holding) {
-            if (hold_since_s < 0.0) hold_since_s = t;
             if (!have_us_reference && contact.in_contact) {
               us_reference = us_frame.clone();
               have_us_reference = true;
@@ -461,7 +457,6 @@ int run_scan(const ScanOptions& o) {
       world.render(te, next_exposure, ex.pair);
       ex.C_T_M_true = world.marker_pose(te);
       ex.C_T_T_true = world.tissue_pose(te);
-      ex.valid = true;
       if (newest_delivered == static_cast<int>(next_exposure % 2)) newest_delivered = -1;
       ++next_exposure;
     }
@@ -544,6 +539,11 @@ int run_scan(const ScanOptions& o) {
   const double wall_s = wall_ms(wall0) * 1e-3;
   const bool interrupted = interrupts_seen > 0;
   const std::string stop = !fault.empty() ? fault : sequence.stop_reason();
+  auto per_second = [&](long long n) { return sim_s > 0 ? static_cast<double>(n) / sim_s : 0.0; };
+  const double servo_hz = per_second(servo_cycles), probe_hz = per_second(probe_cycles),
+               tissue_hz = per_second(tissue_cycles);
+  const double contact_fraction =
+      us_frames > 0 ? static_cast<double>(us_contact_frames) / static_cast<double>(us_frames) : std::nan("");
 
   const nlohmann::json result = {
       {"hal", o.hal},
@@ -560,14 +560,11 @@ int run_scan(const ScanOptions& o) {
       {"servoing", {{"translation_error_mm", mean_std(vs_mm)}, {"rotation_error_deg", mean_std(vs_deg)}}},
       {"placement", {{"translation_error_mm", mean_std(place_mm)}, {"rotation_error_deg", mean_std(place_deg)}}},
       {"ultrasound",
-       {{"ncc_mean", num(ncc.mean())},
-        {"ncc_frames", ncc.v.size()},
-        {"contact_fraction",
-         num(us_frames > 0 ? static_cast<double>(us_contact_frames) / static_cast<double>(us_frames) : std::nan(""))}}},
+       {{"ncc_mean", num(ncc.mean())}, {"ncc_frames", ncc.v.size()}, {"contact_fraction", num(contact_fraction)}}},
       {"loops",
-       {{"servo_hz", sim_s > 0 ? static_cast<double>(servo_cycles) / sim_s : 0.0},
-        {"probe_hz", sim_s > 0 ? static_cast<double>(probe_cycles) / sim_s : 0.0},
-        {"tissue_hz", sim_s > 0 ? static_cast<double>(tissue_cycles) / sim_s : 0.0},
+       {{"servo_hz", servo_hz},
+        {"probe_hz", probe_hz},
+        {"tissue_hz", tissue_hz},
         {"overruns", overruns},
         {"marker_misses", marker_misses},
         {"tissue_rejected", tissue_rejected},
@@ -614,14 +611,11 @@ int run_scan(const ScanOptions& o) {
   row("probe placement translation mm", place_mm, "(servoing + tracking)");
   row("probe placement rotation deg", place_deg, "");
   std::printf("  %-34s %8.3f %8s   %s\n", "ultrasound NCC while holding", ncc.mean(), "", ">= 0.85, >= no-mc + 0.3");
-  std::printf("  %-34s %8.3f\n", "ultrasound contact fraction",
-              us_frames > 0 ? static_cast<double>(us_contact_frames) / static_cast<double>(us_frames) : std::nan(""));
+  std::printf("  %-34s %8.3f\n", "ultrasound contact fraction", contact_fraction);
   std::printf(
       "  loops: servo %.0f Hz, probe %.1f Hz, tissue %.1f Hz; overruns %lld, marker misses %lld, "
       "tissue estimates rejected %lld\n",
-      sim_s > 0 ? static_cast<double>(servo_cycles) / sim_s : 0.0,
-      sim_s > 0 ? static_cast<double>(probe_cycles) / sim_s : 0.0,
-      sim_s > 0 ? static_cast<double>(tissue_cycles) / sim_s : 0.0, overruns, marker_misses, tissue_rejected);
+      servo_hz, probe_hz, tissue_hz, overruns, marker_misses, tissue_rejected);
   std::printf(
       "  median ms per call: reconstruction %.1f, tracking %.1f, marker %.2f, servo cycle %.3f, ultrasound %.2f\n",
       t_recon.median(), t_track.median(), t_marker.median(), t_servo.median(), t_us.median());

@@ -375,6 +375,58 @@ bool MarkerTracker::detect(ImageView<const std::uint8_t> gray, int x0, int y0, i
   return false;
 }
 
+bool MarkerTracker::solve_checked(std::vector<cv::Point3d> obj, std::vector<cv::Point2d> img, cv::Mat& rvec,
+                                  cv::Mat& tvec, int min_kept, PlateFit& f) const {
+  const cv::Matx33d K = camera_matrix(cam_);
+  // One robust pass: a centre pulled by a dark neighbour (the shaft, the plate's edge, what hides
+  // the rest) reprojects far worse than the others; up to 4 reprojecting worse than
+  // max(0.5 px, 4 x the median) are left out (keeping at least min_kept) and the pose solved again.
+  std::vector<cv::Point2d> proj;
+  cv::projectPoints(obj, rvec, tvec, K, cv::noArray(), proj);
+  std::vector<double> res(proj.size());
+  for (std::size_t k = 0; k < proj.size(); ++k) res[k] = cv::norm(proj[k] - img[k]);
+  std::vector<double> sorted = res;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
+  const double cut = std::max(0.5, 4.0 * sorted[sorted.size() / 2]);
+  std::vector<cv::Point3d> obj_in;
+  std::vector<cv::Point2d> img_in;
+  for (std::size_t k = 0; k < res.size(); ++k) {
+    if (res[k] <= cut) obj_in.push_back(obj[k]), img_in.push_back(img[k]);
+  }
+  if (img_in.size() < res.size() && img_in.size() + 4 >= res.size() && static_cast<int>(img_in.size()) >= min_kept) {
+    obj = std::move(obj_in);
+    img = std::move(img_in);
+    cv::solvePnP(obj, img, K, cv::noArray(), rvec, tvec, true, cv::SOLVEPNP_ITERATIVE);
+    cv::solvePnPRefineLM(obj, img, K, cv::noArray(), rvec, tvec);
+  }
+  f.used = static_cast<int>(img.size());
+  cv::projectPoints(obj, rvec, tvec, K, cv::noArray(), proj);
+  double se = 0.0;
+  for (std::size_t k = 0; k < proj.size(); ++k) {
+    const cv::Point2d d = proj[k] - img[k];
+    se += d.dot(d);
+  }
+  f.rms = std::sqrt(se / static_cast<double>(proj.size()));
+  cv::Matx33d Rcv;
+  cv::Rodrigues(rvec, Rcv);
+  Mat3 R;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) R(r, c) = Rcv(r, c);
+  const Vec3 t(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
+  if (!(f.rms <= p_.max_reprojection_px) || !R.allFinite() || !t.allFinite()) {
+    f.reason = "the pose's reprojection error is " + std::to_string(f.rms) + " px (limit " +
+               std::to_string(p_.max_reprojection_px) + ")";
+    return false;
+  }
+  if (!(R.col(2).dot(-t) > 0.0)) {
+    f.reason = "the plate faces away from the camera";
+    return false;
+  }
+  f.ok = true;
+  f.C_T_M = make_pose(R, t);
+  return true;
+}
+
 MarkerTracker::PlateFit MarkerTracker::fit_partial(const std::vector<cv::Point2d>& centres) const {
   PlateFit f;
   const cv::Matx33d K = camera_matrix(cam_);
@@ -426,55 +478,9 @@ MarkerTracker::PlateFit MarkerTracker::fit_partial(const std::vector<cv::Point2d
   }
   cv::solvePnP(obj, img, K, cv::noArray(), rvec, tvec, true, cv::SOLVEPNP_ITERATIVE);
   cv::solvePnPRefineLM(obj, img, K, cv::noArray(), rvec, tvec);
-  // The same robust pass as for the whole plate: centres next to what hides the rest (the shaft,
-  // the tissue's edge) are pulled; up to 4 reprojecting worse than max(0.5 px, 4 x the median) go.
-  cv::projectPoints(obj, rvec, tvec, K, cv::noArray(), proj);
-  {
-    std::vector<double> res(proj.size());
-    for (std::size_t k = 0; k < proj.size(); ++k) res[k] = cv::norm(proj[k] - img[k]);
-    std::vector<double> sorted = res;
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
-    const double cut = std::max(0.5, 4.0 * sorted[sorted.size() / 2]);
-    std::vector<cv::Point3d> obj_in;
-    std::vector<cv::Point2d> img_in;
-    for (std::size_t k = 0; k < res.size(); ++k) {
-      if (res[k] <= cut) obj_in.push_back(obj[k]), img_in.push_back(img[k]);
-    }
-    if (img_in.size() < res.size() && img_in.size() + 4 >= res.size() &&
-        static_cast<int>(img_in.size()) >= p_.min_partial_circles) {
-      obj = std::move(obj_in);
-      img = std::move(img_in);
-      cv::solvePnP(obj, img, K, cv::noArray(), rvec, tvec, true, cv::SOLVEPNP_ITERATIVE);
-      cv::solvePnPRefineLM(obj, img, K, cv::noArray(), rvec, tvec);
-    }
-  }
-  cv::projectPoints(obj, rvec, tvec, K, cv::noArray(), proj);
-  double se = 0.0;
-  for (std::size_t k = 0; k < proj.size(); ++k) {
-    const cv::Point2d d = proj[k] - img[k];
-    se += d.dot(d);
-  }
-  f.rms = std::sqrt(se / static_cast<double>(proj.size()));
-  f.used = static_cast<int>(img.size());
-  cv::Matx33d Rcv;
-  cv::Rodrigues(rvec, Rcv);
-  Mat3 R;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) R(r, c) = Rcv(r, c);
-  const Vec3 t(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
-  if (!(f.rms <= p_.max_reprojection_px) || !R.allFinite() || !t.allFinite()) {
-    f.reason = "the pose's reprojection error is " + std::to_string(f.rms) + " px (limit " +
-               std::to_string(p_.max_reprojection_px) + ")";
-    return f;
-  }
-  if (!(R.col(2).dot(-t) > 0.0)) {
-    f.reason = "the plate faces away from the camera";
-    return f;
-  }
+  if (!solve_checked(obj, img, rvec, tvec, p_.min_partial_circles, f)) return f;
   // Every circle's image position under the new pose (the hidden ones projected).
   cv::projectPoints(model, rvec, tvec, K, cv::noArray(), f.img);
-  f.ok = true;
-  f.C_T_M = make_pose(R, t);
   return f;
 }
 
@@ -500,52 +506,7 @@ MarkerTracker::PlateFit MarkerTracker::fit_plate(const std::vector<cv::Point2d>&
     return f;
   }
   cv::solvePnPRefineLM(obj, f.img, K, cv::noArray(), rvec, tvec);
-  // One robust pass: a centre pulled by a dark neighbour (the shaft, the plate's edge) reprojects
-  // far worse than the others; up to 4 such circles are left out and the pose solved again.
-  std::vector<cv::Point2d> proj;
-  cv::projectPoints(obj, rvec, tvec, K, cv::noArray(), proj);
-  std::vector<double> res(proj.size());
-  for (std::size_t k = 0; k < proj.size(); ++k) res[k] = cv::norm(proj[k] - f.img[k]);
-  std::vector<double> sorted = res;
-  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
-  const double cut = std::max(0.5, 4.0 * sorted[sorted.size() / 2]);
-  std::vector<cv::Point3d> obj_in;
-  std::vector<cv::Point2d> img_in;
-  for (std::size_t k = 0; k < res.size(); ++k) {
-    if (res[k] <= cut) obj_in.push_back(obj[k]), img_in.push_back(f.img[k]);
-  }
-  if (img_in.size() < res.size() && img_in.size() + 4 >= res.size()) {
-    cv::solvePnP(obj_in, img_in, K, cv::noArray(), rvec, tvec, true, cv::SOLVEPNP_ITERATIVE);
-    cv::solvePnPRefineLM(obj_in, img_in, K, cv::noArray(), rvec, tvec);
-  } else {
-    obj_in = obj;
-    img_in = f.img;
-  }
-  f.used = static_cast<int>(img_in.size());
-  cv::projectPoints(obj_in, rvec, tvec, K, cv::noArray(), proj);
-  double se = 0.0;
-  for (std::size_t k = 0; k < proj.size(); ++k) {
-    const cv::Point2d d = proj[k] - img_in[k];
-    se += d.dot(d);
-  }
-  f.rms = std::sqrt(se / static_cast<double>(proj.size()));
-  cv::Matx33d Rcv;
-  cv::Rodrigues(rvec, Rcv);
-  Mat3 R;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) R(r, c) = Rcv(r, c);
-  const Vec3 t(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
-  if (!(f.rms <= p_.max_reprojection_px) || !R.allFinite() || !t.allFinite()) {
-    f.reason = "the pose's reprojection error is " + std::to_string(f.rms) + " px (limit " +
-               std::to_string(p_.max_reprojection_px) + ")";
-    return f;
-  }
-  if (!(R.col(2).dot(-t) > 0.0)) {
-    f.reason = "the plate faces away from the camera";
-    return f;
-  }
-  f.ok = true;
-  f.C_T_M = make_pose(R, t);
+  solve_checked(obj, f.img, rvec, tvec, 0, f);
   return f;
 }
 

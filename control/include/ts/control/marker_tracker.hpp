@@ -109,6 +109,10 @@ class MarkerTracker {
   /// last pose (within a third of the projected circle spacing, one centre per circle), solves from
   /// the last pose and checks as fit_plate does. Needs min_partial_circles on at least 2 rows.
   [[nodiscard]] PlateFit fit_partial(const std::vector<cv::Point2d>& centres) const;
+  /// From a solved pose (rvec, tvec) of the correspondences: the robust pass, the RMS and the
+  /// checks; fills f (ok, C_T_M, rms, used, reason). f.img is left as it is.
+  bool solve_checked(std::vector<cv::Point3d> obj, std::vector<cv::Point2d> img, cv::Mat& rvec, cv::Mat& tvec,
+                     int min_kept, PlateFit& f) const;
 
   kernels::RectifiedCamera cam_;
   MarkerTrackerParams p_;
