@@ -34,11 +34,11 @@ ts_add_test_suite(test_io
   SOURCES io/test_io_basics.cpp io/test_image_files.cpp io/test_calibration.cpp io/test_can.cpp io/test_canopen.cpp io/test_csv.cpp io/test_hand_eye_file.cpp io/test_plan_file.cpp
   LIBS ts_io)
 ts_add_test_suite(test_hal
-  SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp hal/test_motion.cpp hal/mock/test_actuator_plant.cpp hal/mock/test_bench_world.cpp hal/mock/test_ultrasound_sim.cpp
+  SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp hal/test_motion.cpp hal/mock/test_actuator_plant.cpp hal/mock/test_bench_world.cpp hal/mock/test_ultrasound_sim.cpp hal/mock/test_mock_arm_io.cpp
           hal/canopen/test_sdo_client.cpp hal/canopen/test_stage.cpp
   LIBS ts_hal ts_hal_mock ts_hal_canopen)
 ts_add_test_suite(test_control
-  SOURCES control/test_executive.cpp control/test_joint_pid.cpp control/test_psm_kinematics.cpp control/test_psm_servo.cpp control/test_vision_supervisor.cpp control/test_tissue_tracker.cpp control/test_marker_tracker.cpp control/test_hand_eye.cpp control/test_pose_history.cpp control/test_servoing.cpp control/test_scan_sequence.cpp
+  SOURCES control/test_executive.cpp control/test_joint_pid.cpp control/test_psm_kinematics.cpp control/test_psm_servo.cpp control/test_vision_supervisor.cpp control/test_tissue_tracker.cpp control/test_marker_tracker.cpp control/test_hand_eye.cpp control/test_pose_history.cpp control/test_servoing.cpp control/test_scan_sequence.cpp control/test_psm_arm.cpp
   LIBS ts_control ts_hal_mock)
 
 add_subdirectory(cli)

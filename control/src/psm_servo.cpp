@@ -40,12 +40,22 @@ void PsmServo::reset() noexcept {
   j[6] = jaw_;
   previous_actuator_setpoint_ = kin_.joint_to_actuator(j);
   cartesian_setpoint_ = tip_;
+  cartesian_stale_ = false;
   pid_.reset();
+  setpoint_v_.fill(0.0);
   have_setpoint_ = true;
   faulted_ = false;
 }
 
 Status PsmServo::servo_jp(const JointVector& goal, double jaw) noexcept {
+  const Status s = set_joint_goal(goal, jaw);
+  if (s.is_ok()) {
+    cartesian_stale_ = true;  // a joint move: servo_cp starts again from the joint setpoint
+  }
+  return s;
+}
+
+Status PsmServo::set_joint_goal(const JointVector& goal, double jaw) noexcept {
   if (const Status s = kin_.check_limits(goal); !s) {
     return s;
   }
@@ -70,6 +80,10 @@ Status PsmServo::servo_cp(const Pose& goal, double jaw) noexcept {
   if (const Status s = kin_.inverse(goal, setpoint_, q_goal); !s) {
     return s;
   }
+  if (cartesian_stale_) {
+    cartesian_setpoint_ = kin_.forward(setpoint_);
+    cartesian_stale_ = false;
+  }
   // Move the Cartesian setpoint towards the goal within the speed limits.
   Pose next = cartesian_setpoint_;
   const Vec3 d = goal.translation() - cartesian_setpoint_.translation();
@@ -84,7 +98,7 @@ Status PsmServo::servo_cp(const Pose& goal, double jaw) noexcept {
       return s;
     }
   }
-  if (const Status s = servo_jp(q, jaw); !s) {
+  if (const Status s = set_joint_goal(q, jaw); !s) {
     return s;
   }
   cartesian_setpoint_ = next;
@@ -96,12 +110,26 @@ Status PsmServo::compute(std::array<double, 7>& actuator_effort) noexcept {
     actuator_effort.fill(0.0);
     return Status::deactivate("PSM servo: faulted; reset() after the cause is cleared");
   }
-  // Move the setpoint towards the goal within the joint velocity limits.
+  // Move the setpoint towards the goal within the joint velocity (and acceleration) limits.
+  const auto advance = [&](std::size_t i, double goal, double& sp) {
+    const double e = goal - sp;
+    if (amax_[i] <= 0.0) {
+      const double step = vmax_[i] * period_s_;
+      sp += std::clamp(e, -step, step);
+      return;
+    }
+    double v_want = std::copysign(std::min(vmax_[i], std::sqrt(2.0 * amax_[i] * std::abs(e))), e);
+    if (std::abs(v_want) * period_s_ > std::abs(e)) {
+      v_want = e / period_s_;
+    }
+    const double dv = amax_[i] * period_s_;
+    setpoint_v_[i] += std::clamp(v_want - setpoint_v_[i], -dv, dv);
+    sp += setpoint_v_[i] * period_s_;
+  };
   for (std::size_t i = 0; i < 6; ++i) {
-    const double step = vmax_[i] * period_s_;
-    setpoint_[i] += std::clamp(goal_[i] - setpoint_[i], -step, step);
+    advance(i, goal_[i], setpoint_[i]);
   }
-  setpoint_jaw_ += std::clamp(goal_jaw_ - setpoint_jaw_, -vmax_[6] * period_s_, vmax_[6] * period_s_);
+  advance(6, goal_jaw_, setpoint_jaw_);
   std::array<double, 7> j{};
   std::copy(setpoint_.begin(), setpoint_.end(), j.begin());
   j[6] = setpoint_jaw_;

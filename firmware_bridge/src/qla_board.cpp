@@ -45,7 +45,7 @@ std::int64_t QlaBoard::mv_good_since(std::int64_t now_ns) const noexcept {
 bool QlaBoard::amp_on(int axis, std::int64_t now_ns) const noexcept {
   const Axis& a = axes_[static_cast<std::size_t>(axis)];
   const std::int64_t since = mv_good_since(now_ns);
-  return a.enable_requested && !a.safety_trip && !watchdog_expired_ && since >= 0 &&
+  return a.enable_requested && !a.safety_trip && !a.amp_fault && !watchdog_expired_ && since >= 0 &&
          now_ns - since >= timing_.amp_holdoff_ns;
 }
 

@@ -51,12 +51,20 @@ class PsmServo {
   [[nodiscard]] Status compute(std::array<double, 7>& actuator_effort) noexcept;
   /// Leaves the fault state; the setpoint becomes the measured position.
   void reset() noexcept;
+  /// Joint setpoint acceleration limits (6 joints + jaw; rad/s^2 or m/s^2; 0 = none, the default):
+  /// the setpoint then approaches its goal with a velocity that rises and falls within them
+  /// (v <= sqrt(2 a |e|)), so a step in the goal does not ask for an infinite acceleration.
+  void set_acceleration_limits(const std::array<double, 7>& limits) noexcept { amax_ = limits; }
 
  private:
+  [[nodiscard]] Status set_joint_goal(const JointVector& goal, double jaw) noexcept;
+
   PsmKinematics kin_;
   JointPid<7> pid_;
   double period_s_;
   std::array<double, 7> vmax_;
+  std::array<double, 7> amax_{};
+  std::array<double, 7> setpoint_v_{};
   std::array<double, 7> actuator_q_{}, actuator_qd_{};
   JointVector joints_{};
   double jaw_ = 0.0;
@@ -67,6 +75,7 @@ class PsmServo {
   CartesianLimits limits_;
   Pose cartesian_setpoint_ = Pose::Identity();
   bool have_setpoint_ = false;
+  bool cartesian_stale_ = false;  ///< servo_jp moved the joints: the Cartesian setpoint restarts there
   bool faulted_ = false;
 };
 

@@ -77,6 +77,12 @@ class QlaBoard {
     watchdog_armed_ = true;
   }
 
+  /// Bench fault: the amplifier of `axis` stops driving (an amplifier fault: its on bit drops while
+  /// the enable stays requested, as a real QLA shows it) until cleared.
+  void set_amplifier_fault(int axis, bool fault) noexcept {
+    axes_[static_cast<std::size_t>(axis & 3)].amp_fault = fault;
+  }
+
   [[nodiscard]] std::uint32_t status(std::int64_t now_ns) const noexcept;
   [[nodiscard]] bool amp_on(int axis, std::int64_t now_ns) const noexcept;
   [[nodiscard]] double commanded_current_A(int axis) const noexcept;
@@ -89,6 +95,7 @@ class QlaBoard {
     std::uint16_t dac_bits = qla::dac::kZeroCurrent;
     bool enable_requested = false;
     bool safety_trip = false;
+    bool amp_fault = false;
     std::int64_t mismatch_since_ns = -1;
     std::int64_t encoder_offset = 0;  ///< board count = plant count + offset
     bool encoder_overflow = false;

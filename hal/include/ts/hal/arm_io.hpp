@@ -31,6 +31,7 @@
 
 #include "ts/core/rates.hpp"
 #include "ts/core/status.hpp"
+#include "ts/firmware_bridge/block_layout.hpp"
 #include "ts/firmware_bridge/qla_registers.hpp"
 #include "ts/hal/lifecycle.hpp"
 
@@ -80,6 +81,10 @@ struct BoardCommand {
   std::uint8_t amp_enable = 0;
   Switch board_power = Switch::keep;
   Switch safety_relay = Switch::keep;
+  /// Encoder preloads for the axes in `preload_mask` (bit 0 = axis 1): the board's counter is set to
+  /// these signed counts ([-2^23, 2^23)), as the dVRK does from the potentiometers at start-up.
+  std::uint8_t preload_mask = 0;
+  std::array<std::int32_t, kAxesPerBoard> preload_counts{};
 };
 
 /// One write to every board of the arm. Preallocated by the caller.
@@ -108,5 +113,12 @@ class ArmIO : public Device {
   /// Sends `cmd` (board order as in ArmIOConfig::board_ids); refreshes the boards' watchdog.
   [[nodiscard]] virtual Status write(const ArmCommand& cmd) noexcept = 0;
 };
+
+/// Board feedback from a decoded real-time block (the same for every backend); `valid`, the id and
+/// the host receive time are the caller's.
+void to_feedback(const fw::ReadBlock& block, BoardFeedback& out) noexcept;
+/// The real-time block write for a command: DAC quads with their valid bits, and the status-register
+/// word (masked fields) for power, relay and amplifier enables, 0 when none is asked for.
+[[nodiscard]] fw::WriteBlock to_write_block(const BoardCommand& cmd) noexcept;
 
 }  // namespace ts::hal

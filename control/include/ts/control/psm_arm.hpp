@@ -1,0 +1,198 @@
+// PsmArm: one Classic PSM driven through hal::ArmIO (the FPGA1394/QLA boards, bits in and bits
+// out), as the dVRK's IO and arm layers do it: conversions, start-up, the servo (PsmServo) and the
+// safety checks of every cycle, and the fault reaction.
+//
+// One servo cycle = cycle(now): read the boards -> convert (encoder counts -> actuator positions,
+// velocity words -> velocities, pot ADC -> pot positions) -> checks -> the state's work -> efforts
+// -> motor currents -> DAC words -> write the boards (which refreshes their watchdog). Nothing
+// allocates, locks or logs inside cycle(); the ring log is preallocated.
+//
+// States (CRTK operating_state in brackets):
+//   disabled  [DISABLED]  amplifiers off; enable() starts the start-up;
+//   powering  [DISABLED, busy]  safety relay and board power on; waits for motor voltage good on every
+//             board (power_timeout_ns), then preloads the encoders from the potentiometers and checks
+//             that both agree;
+//   enabling  [ENABLED, busy]   amplifiers on while the servo holds the measured position; waits for
+//             every used amplifier to report on (amp_timeout_ns);
+//   homing    [ENABLED, busy]   servo_jp to `home_jp` within the velocity/acceleration limits;
+//   engaging  [ENABLED, busy]   tool engage: roll and wrist through the tool's engage range and back;
+//   ready     [ENABLED, homed]  servo_jp / servo_cp / hold accepted; servo_cp only with the tool
+//             inserted past the cannula (insertion >= cannula_depth_m);
+//   fault     [FAULT]   amplifiers off, board power off, motion cancelled; fault_reason() says why;
+//             the ring log holds the cycles up to the fault. reset_fault() -> disabled.
+//
+// Checks every cycle (any failure -> fault, with the reason naming the board / actuator / value):
+//   stale data: a board read that fails is extrapolated from the last velocity for up to
+//   max_stale_reads cycles; the next failure faults. The same for writes;
+//   board status once powered: watchdog expired, motor power lost, current safety trip, an enabled
+//   amplifier that is off (amplifier fault), encoder overflow;
+//   pot / encoder disagreement beyond the tolerance for longer than its latency;
+//   actuator position beyond its soft limit + limit_margin; velocity beyond velocity_fault_factor x
+//   the joint velocity limit; an encoder step between two cycles no motion within the limits can
+//   make (a glitch);
+//   the servo's own: PID tracking error, non-finite values (PsmServo).
+// Commands that would be unsafe are refused (error), and the arm holds: a non-finite or
+// out-of-limits goal, servo_cp with the tool inside the cannula, any motion outside ready.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+
+#include "ts/control/psm_servo.hpp"
+#include "ts/hal/arm_io.hpp"
+
+namespace ts::control {
+
+/// One actuator's IO configuration (the dVRK sawRobotIO1394 fields, dvrk_protocol.md section 6).
+struct ActuatorIO {
+  const char* name = "";
+  int board = 0;                  ///< index into ArmIOConfig::board_ids
+  int axis = 0;                   ///< 0..3 on that board
+  double bits_to_position = 0.0;  ///< encoder.bits_to_position: rad (or m) per count, signed
+  double current_to_bits_scale = 0.0, current_to_bits_offset = 32768.0;  ///< drive.current_to_bits
+  double bits_to_current_scale = 0.0, bits_to_current_offset = 0.0;      ///< drive.bits_to_current
+  double effort_to_current = 0.0;                                        ///< A per Nm (or N)
+  double maximum_current = 0.0;                                          ///< A
+  double pot_bits_to_voltage = 4.5 / 65536.0;
+  double pot_voltage_to_position_scale = 0.0, pot_voltage_to_position_offset = 0.0;  ///< the arm's .cal
+  double pot_tolerance = 0.0;                                                        ///< rad or m
+  std::int64_t pot_latency_ns = 0;                                                   ///< disagreement allowed this long
+  double soft_min = 0.0, soft_max = 0.0;                                             ///< actuator soft limits
+};
+
+/// The Classic PSM's IO configuration: the dVRK generator's constants (drive directions, counts
+/// per turn, gear ratios, Kt, maximum currents, soft limits, pot tolerances) and the bench PSM's
+/// potentiometer calibration. A lab's own files replace it (io issue).
+[[nodiscard]] const std::array<ActuatorIO, 7>& classic_psm_io() noexcept;
+
+enum class ArmState : std::uint8_t { disabled, powering, enabling, homing, engaging, ready, fault };
+[[nodiscard]] const char* to_string(ArmState s) noexcept;
+/// CRTK operating_state: "DISABLED", "ENABLED" or "FAULT".
+[[nodiscard]] const char* crtk_operating_state(ArmState s) noexcept;
+
+struct PsmArmConfig {
+  std::array<ActuatorIO, 7> io = classic_psm_io();
+  std::array<std::uint8_t, hal::kMaxBoardsPerArm> board_ids{6, 7};
+  JointVector home_jp{0.0, 0.0, 0.0, 0.0, 0.0, 0.0};  ///< the dVRK's zero position
+  bool engage_tool = true;
+  double engage_roll_rad = 260.0 * kPi / 180.0;  ///< Cadiere forceps: roll +-260 deg, wrist +-10 deg
+  double engage_wrist_rad = 10.0 * kPi / 180.0;
+  double goal_tolerance_rad = 3.0 * kPi / 180.0;  ///< dVRK PSM goal tolerance
+  double goal_tolerance_m = 0.001;
+  double cannula_depth_m = 0.025;                 ///< servo_cp refused at smaller insertions
+  std::int64_t power_timeout_ns = 3'000'000'000;  ///< dVRK TimeToPower
+  std::int64_t amp_timeout_ns = 500'000'000;
+  std::int64_t move_timeout_ns = 10'000'000'000;  ///< each homing / engage leg
+  int max_stale_reads = rates::kMaxStaleReads;
+  double limit_margin_rad = 2.0 * kPi / 180.0;
+  double limit_margin_m = 0.002;
+  double velocity_fault_factor = 2.0;
+  /// Setpoint acceleration limits of the moves the arm makes itself (homing, tool engage): the dVRK
+  /// trajectory limits (yaw/pitch 90 deg/s^2, insertion 0.2 m/s^2, wrist 720 deg/s^2).
+  std::array<double, 7> trajectory_acceleration{90 * kPi / 180,  90 * kPi / 180, 0.2, 720 * kPi / 180, 720 * kPi / 180,
+                                                720 * kPi / 180, 720 * kPi / 180};
+  /// Setpoint acceleration limits of servo_jp / servo_cp (CRTK servo: direct, no trajectory): ten
+  /// times the trajectory limits, far above what visual servoing asks for, so that a goal step never
+  /// asks the joints for an unbounded acceleration.
+  double servo_acceleration_factor = 10.0;
+};
+
+/// One servo cycle as the ring log keeps it (actuator space).
+struct ArmCycleRecord {
+  std::int64_t t_ns = 0;
+  ArmState state = ArmState::disabled;
+  std::uint8_t fresh = 0;  ///< bit per board: fresh data this cycle
+  std::array<float, 7> q{}, qd{}, pot{}, setpoint{}, effort{};
+  std::array<std::uint32_t, hal::kMaxBoardsPerArm> status{};
+};
+
+class PsmArm {
+ public:
+  static constexpr int kLogCycles = 1500;  ///< one second at the servo rate
+
+  /// `io` must be configured (inactive or active); the arm activates it on enable().
+  PsmArm(hal::ArmIO& io, PsmKinematics kinematics, double period_s, PsmArmConfig config = {},
+         CartesianLimits limits = {});
+
+  /// disabled -> powering (then enabling, homing, engaging, ready by itself). error when faulted
+  /// (reset_fault() first) or when the IO refuses to activate.
+  [[nodiscard]] Status enable() noexcept;
+  /// Any state -> disabled: amplifiers and board power off, motion cancelled.
+  void disable() noexcept;
+  /// fault -> disabled.
+  void reset_fault() noexcept;
+
+  /// One servo cycle at clock time now_ns. ok, error (a refused command or a stale read being
+  /// bridged), or deactivate when this cycle faulted the arm (fault_reason() says why).
+  [[nodiscard]] Status cycle(std::int64_t now_ns) noexcept;
+
+  /// Joint goal (held until changed); ready only.
+  [[nodiscard]] Status servo_jp(const JointVector& goal, double jaw = 0.0) noexcept;
+  /// Tip goal B_T_tip, re-applied every cycle until changed; ready and past the cannula only.
+  [[nodiscard]] Status servo_cp(const Pose& goal, double jaw = 0.0) noexcept;
+  /// Holds the current setpoint.
+  void hold() noexcept;
+
+  [[nodiscard]] ArmState state() const noexcept { return state_; }
+  [[nodiscard]] const char* operating_state() const noexcept { return crtk_operating_state(state_); }
+  [[nodiscard]] bool is_homed() const noexcept { return state_ == ArmState::ready; }
+  [[nodiscard]] bool is_busy() const noexcept {
+    return state_ == ArmState::powering || state_ == ArmState::enabling || state_ == ArmState::homing ||
+           state_ == ArmState::engaging;
+  }
+  [[nodiscard]] std::string_view fault_reason() const noexcept { return fault_.reason(); }
+  [[nodiscard]] std::int64_t fault_time_ns() const noexcept { return fault_time_ns_; }
+
+  [[nodiscard]] const std::array<double, 7>& measured_actuators() const noexcept { return q_; }
+  [[nodiscard]] const JointVector& measured_jp() const noexcept { return servo_.measured_jp(); }
+  [[nodiscard]] const Pose& measured_cp() const noexcept { return servo_.measured_cp(); }
+  [[nodiscard]] const JointVector& setpoint_jp() const noexcept { return servo_.setpoint_jp(); }
+  [[nodiscard]] const PsmKinematics& kinematics() const noexcept { return kin_; }
+  [[nodiscard]] std::uint64_t stale_reads() const noexcept { return stale_reads_total_; }
+
+  /// The ring log, oldest first (at most kLogCycles), as CSV; not for the servo thread. Returns
+  /// false with `error` set when the file cannot be written.
+  [[nodiscard]] bool write_log_csv(const std::string& path, std::string& error) const;
+
+ private:
+  enum class Goal : std::uint8_t { hold, jp, cp };
+  void enter(ArmState s, std::int64_t now) noexcept;
+  void become_ready(std::int64_t now) noexcept;
+  void fault(std::int64_t now, const Status& why) noexcept;
+  void convert(const hal::ArmFeedback& fb) noexcept;
+  [[nodiscard]] Status check(std::int64_t now) noexcept;
+  [[nodiscard]] Status run_state(std::int64_t now) noexcept;
+  [[nodiscard]] bool reached(const JointVector& target) const noexcept;
+  void command_safe() noexcept;  ///< amplifiers off, zero current, board power off
+  void command_efforts() noexcept;
+  void record(std::int64_t now) noexcept;
+
+  hal::ArmIO& io_;
+  PsmKinematics kin_;
+  double period_s_;
+  PsmArmConfig c_;
+  PsmServo servo_;
+  ArmState state_ = ArmState::disabled;
+  std::int64_t state_since_ns_ = 0;
+  Status fault_ = Status::ok();
+  std::int64_t fault_time_ns_ = -1;
+
+  hal::ArmFeedback fb_{};
+  hal::ArmCommand cmd_{};
+  std::array<double, 7> q_{}, qd_{}, pot_{}, q_prev_{}, effort_{};
+  std::array<std::int64_t, 7> pot_bad_since_{};
+  bool have_measure_ = false, preloaded_ = false, preload_sent_ = false, amps_requested_ = false;
+  int stale_ = 0, write_failures_ = 0;
+  std::uint64_t stale_reads_total_ = 0;
+  Goal goal_kind_ = Goal::hold;
+  JointVector goal_jp_{};
+  double goal_jaw_ = 0.0;
+  Pose goal_cp_ = Pose::Identity();
+  int engage_leg_ = 0;
+
+  std::array<ArmCycleRecord, kLogCycles> log_{};
+  std::size_t log_next_ = 0, log_count_ = 0;
+};
+
+}  // namespace ts::control

@@ -1,0 +1,298 @@
+// PsmArm on the bench: the actuator plant behind the mock boards (bits in, bits out), start-up,
+// joint and Cartesian tracking, and every scripted fault ending in the documented safe state.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <string>
+
+#include "ts/control/psm_arm.hpp"
+#include "ts/hal/mock/actuator_plant.hpp"
+#include "ts/hal/mock/mock_arm_io.hpp"
+
+namespace {
+
+using namespace ts;
+using control::ArmState;
+using hal::mock::ArmFault;
+using hal::mock::ArmFaultKind;
+namespace qla = fw::qla;
+
+constexpr double kPeriod_s = 1.0 / 1500.0;
+constexpr std::int64_t kPeriod = 666'667;
+constexpr double kDeg = 3.141592653589793 / 180.0;
+
+/// A joint held in place whatever the motor does (a jammed joint): for the tracking-error fault.
+class JammedPlant final : public fw::Plant {
+ public:
+  explicit JammedPlant(hal::mock::ActuatorPlant& p) : p_(p) {}
+  int jammed = -1;
+  double at = 0.0;
+  void drive(std::uint8_t id, int axis, const fw::MotorDrive& d) noexcept override { p_.drive(id, axis, d); }
+  void advance(std::int64_t dt) noexcept override {
+    p_.advance(dt);
+    if (jammed >= 0) {
+      p_.set_position(jammed, at);
+    }
+  }
+  [[nodiscard]] fw::MotorSense sense(std::uint8_t id, int axis) const noexcept override { return p_.sense(id, axis); }
+
+ private:
+  hal::mock::ActuatorPlant& p_;
+};
+
+struct Bench {
+  hal::VirtualClock clock;
+  hal::mock::ActuatorPlant actuators{6, 7, 5};
+  JammedPlant plant{actuators};
+  hal::mock::MockArmIO io{plant, clock};
+  control::PsmArm arm;
+
+  Bench() : arm(io, control::PsmKinematics{}, kPeriod_s) {
+    actuators.set_position(0, 12 * kDeg);  // somewhere off home: the preload must find it
+    actuators.set_position(1, -7 * kDeg);
+    actuators.set_position(2, 0.004);
+    REQUIRE(io.configure({}).is_ok());
+  }
+  Status step() {
+    const Status s = arm.cycle(clock.now_ns());
+    plant.advance(kPeriod);
+    clock.advance_ns(kPeriod);
+    return s;
+  }
+  /// Cycles until the arm is ready (or faulted), at most `seconds`.
+  void start(double seconds = 15.0) {
+    REQUIRE(arm.enable().is_ok());
+    for (int i = 0; i < static_cast<int>(seconds * 1500) && arm.state() != ArmState::ready; ++i) {
+      (void)step();
+      REQUIRE(arm.state() != ArmState::fault);
+    }
+    REQUIRE(arm.state() == ArmState::ready);
+  }
+  void run(double seconds) {
+    for (int i = 0; i < static_cast<int>(seconds * 1500) && arm.state() != ArmState::fault; ++i) {
+      (void)step();
+    }
+  }
+  /// The documented safe state: fault, every amplifier off and board power off at the boards.
+  /// (`reachable` false: the boards no longer get our writes; their watchdog turned the amplifiers off.)
+  void check_safe(bool reachable = true) {
+    REQUIRE(arm.state() == ArmState::fault);
+    CHECK(std::string(arm.operating_state()) == "FAULT");
+    run(0.01);
+    for (int b = 0; b < io.board_count(); ++b) {
+      const std::uint32_t s = io.board(b).status(clock.now_ns());
+      CHECK(qla::status::amps_on(s) == 0);
+      if (reachable) {
+        CHECK((s & qla::status::kBoardPowerEnable) == 0);
+      }
+    }
+  }
+  void insert_to(double insertion) {
+    control::JointVector q = arm.measured_jp();
+    q = {0, 0, insertion, 0, 0, 0};
+    REQUIRE(arm.servo_jp(q).is_ok());
+    run(1.5);
+    REQUIRE(arm.measured_jp()[2] == Approx(insertion).margin(0.5e-3));
+  }
+};
+
+}  // namespace
+
+TEST_CASE("PsmArm starts up through the boards: power, preload from the pots, amplifiers, homing, engage",
+          "[control][arm]") {
+  Bench b;
+  REQUIRE(b.arm.enable().is_ok());
+  std::vector<ArmState> seen{b.arm.state()};
+  for (int i = 0; i < 15 * 1500 && b.arm.state() != ArmState::ready; ++i) {
+    REQUIRE(b.step().code() != StatusCode::deactivate);
+    if (b.arm.state() != seen.back()) {
+      seen.push_back(b.arm.state());
+      if (b.arm.state() == ArmState::enabling) {
+        // Preloaded from the potentiometers: the encoders now read the true positions (pot noise).
+        CHECK(b.arm.measured_actuators()[0] == Approx(12 * kDeg).margin(0.2 * kDeg));
+        CHECK(b.arm.measured_actuators()[1] == Approx(-7 * kDeg).margin(0.2 * kDeg));
+        CHECK(b.arm.measured_actuators()[2] == Approx(0.004).margin(0.3e-3));
+      }
+    }
+  }
+  CHECK(seen == std::vector<ArmState>{ArmState::powering, ArmState::enabling, ArmState::homing, ArmState::engaging,
+                                      ArmState::ready});
+  CHECK(b.arm.is_homed());
+  CHECK(std::string(b.arm.operating_state()) == "ENABLED");
+  for (int i = 0; i < 6; ++i) {
+    CHECK(b.arm.measured_jp()[static_cast<std::size_t>(i)] == Approx(0.0).margin(i == 2 ? 1e-3 : 3 * kDeg));
+  }
+  CHECK(qla::status::amps_on(b.io.board(0).status(b.clock.now_ns())) == 0xF);
+  b.arm.disable();
+  CHECK(b.arm.state() == ArmState::disabled);
+  CHECK(qla::status::amps_on(b.io.board(0).status(b.clock.now_ns())) == 0);
+}
+
+TEST_CASE("PsmArm refuses Cartesian motion inside the cannula and unsafe goals, and holds", "[control][arm]") {
+  Bench b;
+  const control::JointVector nan_goal{std::numeric_limits<double>::quiet_NaN(), 0, 0.1, 0, 0, 0};
+  CHECK_THAT(std::string(b.arm.servo_jp({0, 0, 0.1, 0, 0, 0}).reason()), Catch::Contains("not ready"));
+  b.start();
+  const Pose inside = b.arm.measured_cp();
+  const Status s = b.arm.servo_cp(inside);
+  CHECK_THAT(std::string(s.reason()), Catch::Contains("inside the cannula"));
+  b.insert_to(0.10);
+  const control::JointVector before = b.arm.setpoint_jp();
+  CHECK_FALSE(b.arm.servo_jp(nan_goal).is_ok());
+  Pose bad = b.arm.measured_cp();
+  bad.translation().x() = std::numeric_limits<double>::infinity();
+  CHECK_FALSE(b.arm.servo_cp(bad).is_ok());
+  b.run(0.1);
+  CHECK(b.arm.state() == ArmState::ready);
+  CHECK(b.arm.setpoint_jp() == before);
+}
+
+TEST_CASE("PsmArm joint step and Cartesian sine tracking on the mock plant", "[control][arm]") {
+  Bench b;
+  b.start();
+  b.insert_to(0.10);
+  // A 5 mm insertion step through servo_jp: settles within 0.2 s, overshoot under 10 %.
+  const double start = b.arm.measured_jp()[2];
+  REQUIRE(b.arm.servo_jp({0, 0, start + 0.005, 0, 0, 0}).is_ok());
+  double peak = 0.0, settled_at = -1.0;
+  for (int i = 0; i < 600; ++i) {
+    (void)b.step();
+    const double moved = b.arm.measured_jp()[2] - start;
+    peak = std::max(peak, moved);
+    if (std::abs(moved - 0.005) > 0.00025) {
+      settled_at = -1.0;
+    } else if (settled_at < 0) {
+      settled_at = i * kPeriod_s;
+    }
+  }
+  CHECK(settled_at >= 0.0);
+  CHECK(settled_at < 0.2);
+  CHECK(peak < 0.0055);
+  // 1.5 sin(2 pi t / 3) mm along x of the base frame through servo_cp: lag error under 0.3 mm.
+  const Pose centre = b.arm.measured_cp();
+  double worst = 0.0;
+  for (int i = 0; i < 6 * 1500; ++i) {
+    const double t = i * kPeriod_s;
+    Pose goal = centre;
+    goal.translation().x() += 0.0015 * std::sin(2 * 3.141592653589793 * t / 3.0);
+    REQUIRE(b.arm.servo_cp(goal).is_ok());
+    const Status s = b.step();
+    INFO(s.reason());
+    REQUIRE(s.is_ok());
+    if (t > 1.0) {
+      worst = std::max(worst, (b.arm.measured_cp().translation() - goal.translation()).norm());
+    }
+  }
+  CHECK(worst < 0.3e-3);
+}
+
+TEST_CASE("PsmArm: each scripted fault ends in the safe state with its reason", "[control][arm]") {
+  Bench b;
+  const std::int64_t t_fault = 12'000'000'000;  // after start-up (about 8 s) and the insertion
+  const auto start_then_wait = [&] {
+    b.start();
+    b.insert_to(0.08);
+    REQUIRE(b.clock.now_ns() < t_fault);
+    while (b.clock.now_ns() < t_fault && b.arm.state() == ArmState::ready) {
+      (void)b.step();
+    }
+  };
+  SECTION("a few lost reads are bridged; more are a fault") {
+    b.io.schedule({ArmFaultKind::read_failure, t_fault, 3 * kPeriod, 0});
+    b.io.schedule({ArmFaultKind::read_failure, t_fault + 1'000'000'000, 0, 1});
+    start_then_wait();
+    b.run(0.5);
+    CHECK(b.arm.state() == ArmState::ready);
+    CHECK(b.arm.stale_reads() == 3);
+    b.run(1.0);
+    CHECK_THAT(std::string(b.arm.fault_reason()), Catch::Contains("no fresh data") && Catch::Contains("board 7"));
+    CHECK(b.arm.fault_time_ns() - (t_fault + 1'000'000'000) <= 7 * kPeriod);
+    b.check_safe();
+  }
+  SECTION("board link lost") {
+    b.io.schedule({ArmFaultKind::link_lost, t_fault});
+    start_then_wait();
+    b.run(0.1);
+    CHECK_THAT(std::string(b.arm.fault_reason()), Catch::Contains("link"));
+    REQUIRE(b.arm.state() == ArmState::fault);
+  }
+  SECTION("writes failing") {
+    b.io.schedule({ArmFaultKind::write_failure, t_fault, 0, 0});
+    start_then_wait();
+    b.run(0.1);
+    CHECK_THAT(std::string(b.arm.fault_reason()), Catch::Contains("writes to the boards failed"));
+    REQUIRE(b.arm.state() == ArmState::fault);
+  }
+  SECTION("writes lost on the way: the board watchdog trips") {
+    b.io.schedule({ArmFaultKind::watchdog_starve, t_fault, 0, 1});
+    start_then_wait();
+    b.run(0.1);
+    CHECK_THAT(std::string(b.arm.fault_reason()), Catch::Contains("board 7: watchdog expired"));
+    CHECK(b.arm.fault_time_ns() - t_fault < 40'000'000);
+    b.check_safe(false);
+  }
+  SECTION("amplifier fault") {
+    b.io.schedule({ArmFaultKind::amplifier_fault, t_fault, 0, 0, 1});
+    start_then_wait();
+    b.run(0.1);
+    CHECK_THAT(std::string(b.arm.fault_reason()), Catch::Contains("outer_pitch") && Catch::Contains("amplifier"));
+    b.check_safe();
+  }
+  SECTION("encoder glitch") {
+    b.io.schedule({ArmFaultKind::encoder_glitch, t_fault, 0, 0, 0, 3000});
+    start_then_wait();
+    b.run(0.1);
+    CHECK_THAT(std::string(b.arm.fault_reason()), Catch::Contains("encoder glitch"));
+    b.check_safe();
+  }
+  SECTION("pot / encoder disagreement") {
+    b.io.schedule({ArmFaultKind::pot_offset, t_fault, 0, 0, 2, 0.2});  // 12 mm on insertion
+    start_then_wait();
+    b.run(0.1);
+    CHECK_THAT(std::string(b.arm.fault_reason()),
+               Catch::Contains("insertion: potentiometer") && Catch::Contains("disagree"));
+    CHECK(b.arm.fault_time_ns() - t_fault > 10'000'000);  // the tolerance's latency
+    b.check_safe();
+  }
+  SECTION("stale (frozen) encoder while moving") {
+    b.io.schedule({ArmFaultKind::encoder_freeze, t_fault, 0, 0, 0});
+    start_then_wait();
+    REQUIRE(b.arm.servo_jp({20 * kDeg, 0, 0.08, 0, 0, 0}).is_ok());
+    b.run(1.0);
+    CHECK_THAT(std::string(b.arm.fault_reason()), Catch::Contains("outer_yaw: potentiometer"));
+    b.check_safe();
+  }
+  SECTION("tracking error: a jammed joint") {
+    start_then_wait();
+    b.plant.jammed = 2;
+    b.plant.at = b.actuators.position(2);
+    REQUIRE(b.arm.servo_jp({0, 0, 0.16, 0, 0, 0}).is_ok());
+    b.run(1.0);
+    CHECK_THAT(std::string(b.arm.fault_reason()), Catch::Contains("tracking"));
+    b.check_safe();
+    // The ring log holds the last second up to the fault.
+    const auto path = std::filesystem::temp_directory_path() / "ts_test_arm_fault_log.csv";
+    std::string error;
+    REQUIRE(b.arm.write_log_csv(path.string(), error));
+    std::ifstream f(path);
+    std::string line, last;
+    int lines = 0;
+    std::getline(f, line);
+    CHECK_THAT(line, Catch::StartsWith("t_s,state,fresh,q_outer_yaw"));
+    while (std::getline(f, line)) {
+      ++lines;
+      last = line;
+    }
+    CHECK(lines == control::PsmArm::kLogCycles);
+    CHECK_THAT(last, Catch::Contains(",ready,"));
+    std::filesystem::remove(path);
+    // Reset, enable again: the arm starts up once the cause is gone.
+    b.plant.jammed = -1;
+    CHECK_FALSE(b.arm.enable().is_ok());
+    b.arm.reset_fault();
+    b.start();
+  }
+}
