@@ -2,8 +2,9 @@
 // the bench world (--hal mock) in virtual time.
 //
 // Wiring, per the paper's three loops:
-//   servo  1.5 kHz  actuator encoders -> PsmServo (servo_cp towards the visual servo's goal, the
-//                   dVRK PID) -> motor efforts -> the PSM actuator plant; B_T_E into PoseHistory
+//   servo  1.5 kHz  control::PsmArm over hal::ArmIO (the mock boards in front of the actuator plant):
+//                   encoder / pot words -> checks -> servo_cp towards the visual servo's goal, the
+//                   dVRK PID -> DAC words -> the plant; B_T_E into PoseHistory
 //   probe  25 Hz    each stereo pair, 40 ms after its exposure: MarkerTracker -> PbvsController
 //                   (eq. 4, B_T_E at the capture time) -> the servo's goal; the ultrasound frame
 //   tissue 10 Hz    the newest delivered pair: ELAS -> point cloud -> TissueTracker -> the plan's
@@ -36,13 +37,14 @@
 #include "ts/control/joint_pid.hpp"
 #include "ts/control/marker_tracker.hpp"
 #include "ts/control/pose_history.hpp"
-#include "ts/control/psm_servo.hpp"
+#include "ts/control/psm_arm.hpp"
 #include "ts/control/scan_sequence.hpp"
 #include "ts/control/servoing.hpp"
 #include "ts/control/tissue_tracker.hpp"
 #include "ts/core/rates.hpp"
 #include "ts/hal/mock/actuator_plant.hpp"
 #include "ts/hal/mock/bench_world.hpp"
+#include "ts/hal/mock/mock_arm_io.hpp"
 #include "ts/hal/mock/ultrasound_sim.hpp"
 #include "ts/hal/motion.hpp"
 #include "ts/io/errors.hpp"
@@ -178,7 +180,12 @@ int run_scan(const ScanOptions& o) {
   const MockArm arm = make_mock_arm(cfg, o.seed, true);
   const control::ProbeGeometry probe = control::plate_probe_geometry(cfg.probe.marker, cfg.probe.body_height_m);
 
-  // Start-up: the arm. The plant starts where the probe was picked up (the marker at cfg.C_T_M).
+  // Start-up: the arm, driven through the boards (MockArmIO: the register-level QLA model in front
+  // of the actuator plant, bits in and bits out). The plant starts where the probe was picked up (the
+  // marker at cfg.C_T_M); the arm powers up, preloads its encoders from the potentiometers, enables
+  // the amplifiers and "homes" to that pose (the tool is engaged already: it holds the probe, so the
+  // engage sweep is skipped). The start-up runs in the second before the scan's t = 0.
+  // (It would be 1 s long on the real arm as well: power, the 40 ms amplifier hold-off, homing.)
   hal::mock::ActuatorPlant plant(6, 7, o.seed);
   {
     const auto a = arm.kin.joint_to_actuator(
@@ -187,16 +194,46 @@ int run_scan(const ScanOptions& o) {
   }
   const double servo_dt = 1.0 / rates::kServo.rate_hz;
   const std::int64_t servo_ns = rates::kServo.period_ns;
-  control::PsmServo servo(arm.kin, control::classic_psm_gains(), servo_dt);
-  std::array<double, 7> aq{}, aqd{}, effort{};
-  hal::mock::read_joints(plant, aq, aqd);
-  servo.measure(aq, aqd);
+  constexpr std::int64_t kStartupCycles = 1500;
+  // The arm's clock runs one start-up second ahead of the scan's (the boards count from 0).
+  const std::int64_t startup_ns = kStartupCycles * servo_ns;
+  hal::VirtualClock arm_clock(0);
+  hal::mock::MockArmIO board_io(plant, arm_clock);
+  if (Status s = board_io.configure({}); !s.is_ok()) {
+    throw io::InputError("scan: the arm's boards: " + std::string(s.reason()));
+  }
+  control::PsmArmConfig arm_config;
+  arm_config.home_jp = arm.centre;
+  arm_config.engage_tool = false;
+  control::PsmArm psm(board_io, arm.kin, servo_dt, arm_config);
+  std::string arm_log_note;
+  auto save_arm_log = [&]() {
+    if (o.out.empty()) return;
+    std::string error;
+    const std::string path = (std::filesystem::path(o.out) / "arm_log.csv").string();
+    arm_log_note = psm.write_log_csv(path, error) ? "the arm's last cycles are in " + path : error;
+  };
+  if (Status s = psm.enable(); !s.is_ok()) throw io::InputError("scan: the arm: " + std::string(s.reason()));
+  while (arm_clock.now_ns() < startup_ns) {
+    const Status s = psm.cycle(arm_clock.now_ns());
+    if (s.code() == StatusCode::deactivate) {
+      save_arm_log();
+      throw io::InputError("scan: arm start-up failed: " + std::string(s.reason()) +
+                           (arm_log_note.empty() ? "" : "; " + arm_log_note));
+    }
+    plant.advance(servo_ns);
+    arm_clock.advance_ns(servo_ns);
+  }
+  if (psm.state() != control::ArmState::ready) {
+    throw io::InputError(std::string("scan: the arm is still ") + control::to_string(psm.state()) +
+                         " after its 1 s start-up");
+  }
   {
-    // The encoders and the nominal kinematics must agree with where the plant is (within the
-    // encoders' resolution); otherwise the arm is not what the controller thinks it is.
-    const auto q = arm.kin.actuator_to_joint(aq);
+    // The encoders (preloaded from the pots) and the nominal kinematics must agree with where the
+    // plant is; otherwise the arm is not what the controller thinks it is.
+    const auto q = psm.measured_jp();
     for (std::size_t i = 0; i < 6; ++i) {
-      if (std::abs(q[i] - arm.centre[i]) > 1e-3) {
+      if (std::abs(q[i] - arm.centre[i]) > (i == 2 ? 1e-3 : deg_to_rad(1.0))) {
         throw io::InputError("scan: start-up check failed: joint " + std::to_string(i + 1) + " reads " +
                              std::to_string(q[i]) + " where it was set to " + std::to_string(arm.centre[i]));
       }
@@ -209,7 +246,7 @@ int run_scan(const ScanOptions& o) {
     return control::JointVector{j[0], j[1], j[2], j[3], j[4], j[5]};
   };
   world.set_probe_source([&](double) { return arm.marker_in_camera(true_joints()); });
-  Pose goal = servo.measured_cp();
+  Pose goal = psm.measured_cp();
   control::PoseHistory history;
 
   // Vision.
@@ -514,24 +551,26 @@ int run_scan(const ScanOptions& o) {
     }
     // Servo loop.
     const auto a = std::chrono::steady_clock::now();
-    hal::mock::read_joints(plant, aq, aqd);
-    servo.measure(aq, aqd);
-    history.push(t_ns, servo.measured_cp());
-    if (!servo.servo_cp(goal, 0.0).is_ok()) ++refused;
-    const Status sc = servo.compute(effort);
+    if (!psm.servo_cp(goal, 0.0).is_ok()) ++refused;
+    const Status sc = psm.cycle(arm_clock.now_ns());  // boards read, converted, checked, servoed, written
+    history.push(t_ns, psm.measured_cp());
     const double sms = wall_ms(a);
     t_servo.add(sms);
     if (sms > 1e-6 * static_cast<double>(servo_ns)) ++overruns;
     ++servo_cycles;
     if (sc.code() == StatusCode::deactivate) {
-      fault = "servo fault: " + std::string(sc.reason());
+      fault = "arm fault: " + std::string(sc.reason());
+      save_arm_log();
       break;
     }
-    hal::mock::drive_efforts(plant, effort);
+    if (!sc.is_ok()) ++refused;
     plant.advance(servo_ns);
+    arm_clock.advance_ns(servo_ns);
   }
-  // Amplifiers off, whatever happened.
-  for (int i = 0; i < 7; ++i) plant.drive(plant.board_of(i), i < 4 ? i : i - 4, {false, 0.0});
+  // Amplifiers and board power off, whatever happened.
+  psm.disable();
+  board_io.finalize();
+  if (!arm_log_note.empty()) std::fprintf(stderr, "scan: %s\n", arm_log_note.c_str());
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
   if (tty) std::fputc('\n', stderr);

@@ -1,6 +1,7 @@
-// `tissue-scan servo-bench`: the servo loop in real time against the mock PSM actuator plant,
-// holding a tip pose through servo_cp (inverse kinematics, coupling, the dVRK PID in actuator
-// space), and the loop's period, jitter and compute statistics.
+// `tissue-scan servo-bench`: the servo loop in real time against the mock PSM actuator plant behind
+// the mock boards (control::PsmArm over hal::mock::MockArmIO), holding a tip pose through servo_cp
+// (board words, checks, inverse kinematics, coupling, the dVRK PID in actuator space), and the
+// loop's period, jitter and compute statistics.
 #include <atomic>
 #include <cmath>
 #include <csignal>
@@ -12,8 +13,10 @@
 #include "cli.hpp"
 #include "ts/control/executive.hpp"
 #include "ts/control/joint_pid.hpp"
-#include "ts/control/psm_servo.hpp"
+#include "ts/control/psm_arm.hpp"
 #include "ts/hal/mock/actuator_plant.hpp"
+#include "ts/hal/mock/mock_arm_io.hpp"
+#include "ts/io/errors.hpp"
 #include "ts/io/json_output.hpp"
 
 namespace ts::app {
@@ -31,42 +34,58 @@ struct Options {
   double rate = rates::kServo.rate_hz;
   double seconds = 10.0;
   bool json = false;
+  double watchdog_ms = static_cast<double>(rates::kBoardWatchdog_ns) * 1e-6;
 };
 
 int run(const Options& o) {
   hal::mock::ActuatorPlant plant(6, 7, 1);
-  // Start inside the body (insertion 120 mm), tool straight: hold that tip pose through servo_cp,
-  // so each cycle runs inverse kinematics, the coupling and the actuator-space PID.
+  // Start inside the body (insertion 120 mm), tool straight. The arm runs as on the robot, through
+  // the boards (the mock boards' register model in front of the plant, on the real clock): power,
+  // encoder preload from the pots, amplifiers, homing to this pose; then it holds the tip pose
+  // through servo_cp, so each cycle converts the board words, checks, runs inverse kinematics, the
+  // coupling and the actuator-space PID, and writes the DAC words.
   const control::PsmKinematics kin;
+  const control::JointVector start_jp{0.0, 0.0, 0.12, 0.0, 0.0, 0.0};
   const auto start = kin.joint_to_actuator({0.0, 0.0, 0.12, 0.0, 0.0, 0.0, 0.0});
   for (int i = 0; i < 7; ++i) {
     plant.set_position(i, start[static_cast<std::size_t>(i)]);
   }
   const rates::RateGroup group{
       "servo", o.rate, rates::period_from_hz(o.rate), rates::kServo.priority, rates::period_from_hz(o.rate), 0};
-  control::PsmServo servo(kin, control::classic_psm_gains(), 1.0 / o.rate);
-  std::array<double, 7> aq{}, aqd{}, effort{};
-  hal::mock::read_joints(plant, aq, aqd);
-  servo.measure(aq, aqd);
-  const Pose hold = servo.measured_cp();
+  hal::RealClock clock;
+  hal::mock::MockArmIO board_io(plant, clock);
+  hal::ArmIOConfig io_config;
+  io_config.watchdog_ns = static_cast<std::int64_t>(std::llround(o.watchdog_ms * 1e6));
+  if (Status st = board_io.configure(io_config); !st.is_ok()) {
+    throw io::InputError("servo-bench: the arm's boards: " + std::string(st.reason()));
+  }
+  control::PsmArmConfig config;
+  config.home_jp = start_jp;
+  config.engage_tool = false;
+  control::PsmArm psm(board_io, kin, 1.0 / o.rate, config);
+  if (Status st = psm.enable(); !st.is_ok()) {
+    throw io::InputError("servo-bench: the arm: " + std::string(st.reason()));
+  }
+  const Pose hold = kin.forward(start_jp);
   double worst_mm = 0.0;
+  std::uint64_t ready_cycles = 0;
   char fault[Status::kReasonCapacity] = {};
   control::Executive ex;
   ex.add(group, [&](std::int64_t /*deadline*/) {
-    hal::mock::read_joints(plant, aq, aqd);
-    servo.measure(aq, aqd);
-    Status s = servo.servo_cp(hold, 0.0);
-    s.merge(servo.compute(effort));
-    if (!s.is_ok() && fault[0] == '\0') {
-      const auto r = s.reason();
+    if (psm.state() == control::ArmState::ready) {
+      (void)psm.servo_cp(hold, 0.0);
+    }
+    const Status st = psm.cycle(clock.now_ns());
+    if (st.code() == StatusCode::deactivate && fault[0] == '\0') {
+      const auto r = st.reason();
       std::snprintf(fault, sizeof fault, "%.*s", static_cast<int>(r.size()), r.data());
+      ex.stop();
     }
-    if (fault[0] != '\0') {
-      effort.fill(0.0);  // fail safe: no effort once faulted
-    }
-    hal::mock::drive_efforts(plant, effort);
     plant.advance(group.period_ns);
-    worst_mm = std::max(worst_mm, (servo.measured_cp().translation() - hold.translation()).norm() * 1e3);
+    if (psm.state() == control::ArmState::ready) {
+      ++ready_cycles;
+      worst_mm = std::max(worst_mm, (psm.measured_cp().translation() - hold.translation()).norm() * 1e3);
+    }
   });
   std::fprintf(stderr, "servo-bench: holding the mock PSM's pose at %.0f Hz for %.1f s (Ctrl-C stops)\n", o.rate,
                o.seconds);
@@ -75,6 +94,8 @@ int run(const Options& o) {
   std::signal(SIGTERM, on_servo_signal);
   const auto report = ex.run_realtime(static_cast<std::int64_t>(o.seconds * 1e9));
   g_executive.store(nullptr);
+  psm.disable();
+  board_io.finalize();
   for (const auto& n : report.notes) {
     std::fprintf(stderr, "servo-bench: %s\n", n.c_str());
   }
@@ -85,15 +106,16 @@ int run(const Options& o) {
   std::fprintf(stderr,
                "\nservo-bench: %llu cycles at %.0f Hz, %llu periods missed (%.2f %%), max burst %d\n"
                "  jitter (wake-up - deadline)  p50 %7.1f us  p99 %7.1f us  p99.9 %7.1f us  max %8.1f us\n"
-               "  cycle work (IK, PID, plant)  p50 %7.1f us  p99 %7.1f us                   max %8.1f us\n"
+               "  cycle work (boards, IK, PID) p50 %7.1f us  p99 %7.1f us                   max %8.1f us\n"
                "  period                       p50 %7.1f us  p99 %7.1f us\n"
-               "  tip hold error max %.4f mm\n",
+               "  tip hold error max %.4f mm (%llu cycles holding after the start-up)\n",
                static_cast<unsigned long long>(s.cycles), o.rate, static_cast<unsigned long long>(s.missed), missed_pct,
                s.max_burst, us(s.jitter.percentile(0.5)), us(s.jitter.percentile(0.99)), us(s.jitter.percentile(0.999)),
                us(s.jitter.max()), us(s.exec.percentile(0.5)), us(s.exec.percentile(0.99)), us(s.exec.max()),
-               us(s.period.percentile(0.5)), us(s.period.percentile(0.99)), worst_mm);
+               us(s.period.percentile(0.5)), us(s.period.percentile(0.99)), worst_mm,
+               static_cast<unsigned long long>(ready_cycles));
   if (fault[0] != '\0') {
-    std::fprintf(stderr, "servo-bench: FAULT: %s (efforts zeroed)\n", fault);
+    std::fprintf(stderr, "servo-bench: FAULT: %s (amplifiers and board power off)\n", fault);
   }
   if (o.json) {
     io::emit_json_object({{"rate_hz", o.rate},
@@ -110,6 +132,8 @@ int run(const Options& o) {
                           {"memory_locked", report.memory_locked},
                           {"pinned", report.pinned},
                           {"tip_hold_error_max_mm", worst_mm},
+                          {"arm_state", control::to_string(psm.state())},
+                          {"holding_cycles", ready_cycles},
                           {"fault", fault[0] != '\0' ? nlohmann::json(fault) : nlohmann::json(nullptr)}});
   }
   return fault[0] != '\0' ? kExitFailure : kExitOk;
@@ -127,6 +151,10 @@ Subcommand servo_bench_subcommand() {
             ->capture_default_str();
         sub.add_option("--rate", o->rate, "Servo rate in Hz")->check(CLI::Range(10.0, 10000.0))->capture_default_str();
         sub.add_option("--seconds", o->seconds, "Duration")->check(CLI::Range(0.01, 3600.0))->capture_default_str();
+        sub.add_option("--watchdog-ms", o->watchdog_ms,
+                       "Board watchdog period: the amplifiers go off when the loop stalls this long")
+            ->check(CLI::Range(1.0, 341.0))
+            ->capture_default_str();
         sub.add_flag("--json", o->json, "Print the statistics as one JSON object on stdout");
         return [o] { return run(*o); };
       }};

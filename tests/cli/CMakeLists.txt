@@ -73,8 +73,9 @@ ts_cli_test(sim_drives_unknown_interface 1 ARGS sim drives --can nosuchcan0 STDE
 ts_cli_test(sim_drives_bad_nodes 2 ARGS sim drives --can vcan0 --nodes 1,200 STDERR "node id 200 is outside 1..127")
 
 # The servo loop in real time on the mock plant (the contract's JSON fields).
-ts_cli_test(servo_bench_json 0 ARGS servo-bench --seconds 0.5 --json
-            STDOUT "^{\"cycles\":[0-9]+,\"exec_us\":{\"p50\":[0-9.]+,\"p99\":[0-9.]+},.*\"jitter_us\":{\"max\":[0-9.]+,\"p50\":[0-9.]+,\"p99\":[0-9.]+,\"p999\":[0-9.]+},\"max_burst\":0,.*\"missed\":[0-9]+,.*\"rate_hz\":1500\\.0.*}\n$"
+# (A long watchdog: the test checks the contract, not that a loaded CI machine never stalls 30 ms.)
+ts_cli_test(servo_bench_json 0 ARGS servo-bench --seconds 0.5 --watchdog-ms 300 --json
+            STDOUT "^{\"arm_state\":\"[a-z]+\",\"cycles\":[0-9]+,\"exec_us\":{\"p50\":[0-9.]+,\"p99\":[0-9.]+},.*\"jitter_us\":{\"max\":[0-9.]+,\"p50\":[0-9.]+,\"p99\":[0-9.]+,\"p999\":[0-9.]+},\"max_burst\":0,.*\"missed\":[0-9]+,.*\"rate_hz\":1500\\.0.*}\n$"
             STDERR "cycles at 1500 Hz")
 ts_cli_test(servo_bench_bad_hal 2 ARGS servo-bench --hal qla STDERR "--hal")
 
