@@ -121,6 +121,7 @@ TEST_CASE("PsmArm starts up through the boards: power, preload from the pots, am
   CHECK(seen == std::vector<ArmState>{ArmState::powering, ArmState::enabling, ArmState::homing, ArmState::engaging,
                                       ArmState::ready});
   CHECK(b.arm.is_homed());
+  CHECK(b.clock.now_ns() < 10'000'000'000);  // power, preload, amplifiers, homing and the engage sweep
   CHECK(std::string(b.arm.operating_state()) == "ENABLED");
   for (int i = 0; i < 6; ++i) {
     CHECK(b.arm.measured_jp()[static_cast<std::size_t>(i)] == Approx(0.0).margin(i == 2 ? 1e-3 : 3 * kDeg));
