@@ -35,6 +35,8 @@ struct Options {
   double seconds = 10.0;
   bool json = false;
   double watchdog_ms = static_cast<double>(rates::kBoardWatchdog_ns) * 1e-6;
+  std::vector<std::string> faults;
+  std::string out;
 };
 
 int run(const Options& o) {
@@ -56,6 +58,18 @@ int run(const Options& o) {
   hal::mock::MockArmIO board_io(plant, clock);
   hal::ArmIOConfig io_config;
   io_config.watchdog_ns = static_cast<std::int64_t>(std::llround(o.watchdog_ms * 1e6));
+  for (const std::string& spec : o.faults) {
+    hal::mock::ArmFault f;
+    std::string error;
+    if (!hal::mock::parse_arm_fault(spec, f, error)) {
+      throw io::InputError("servo-bench: --fault " + error);
+    }
+    f.start_ns += clock.now_ns();  // from the start of the run
+    board_io.schedule(f);
+  }
+  if (!o.out.empty()) {
+    ensure_output_dir(o.out);
+  }
   if (Status st = board_io.configure(io_config); !st.is_ok()) {
     throw io::InputError("servo-bench: the arm's boards: " + std::string(st.reason()));
   }
@@ -94,6 +108,12 @@ int run(const Options& o) {
   std::signal(SIGTERM, on_servo_signal);
   const auto report = ex.run_realtime(static_cast<std::int64_t>(o.seconds * 1e9));
   g_executive.store(nullptr);
+  if (!o.out.empty()) {
+    std::string error;
+    const std::string path = o.out + "/arm_log.csv";
+    std::fprintf(stderr, "servo-bench: %s\n",
+                 psm.write_log_csv(path, error) ? ("the arm's last cycles are in " + path).c_str() : error.c_str());
+  }
   psm.disable();
   board_io.finalize();
   for (const auto& n : report.notes) {
@@ -155,6 +175,16 @@ Subcommand servo_bench_subcommand() {
                        "Board watchdog period: the amplifiers go off when the loop stalls this long")
             ->check(CLI::Range(1.0, 341.0))
             ->capture_default_str();
+        sub.add_option("--fault", o->faults,
+                       "Bench fault KIND@SECONDS[:BOARD[:AXIS[:MAGNITUDE]]] (repeatable), e.g. "
+                       "watchdog_starve@1, amplifier_fault@1:0:1, pot_offset@1:0:2:0.2")
+            ->check(parses_as("FAULT", [](const std::string& v) {
+              hal::mock::ArmFault f;
+              std::string error;
+              if (!hal::mock::parse_arm_fault(v, f, error)) throw io::InputError(error);
+              return f;
+            }));
+        sub.add_option("-o,--output", o->out, "Directory for arm_log.csv (the last second of servo cycles)");
         sub.add_flag("--json", o->json, "Print the statistics as one JSON object on stdout");
         return [o] { return run(*o); };
       }};

@@ -78,6 +78,10 @@ ts_cli_test(servo_bench_json 0 ARGS servo-bench --seconds 0.5 --watchdog-ms 300 
             STDOUT "^{\"arm_state\":\"[a-z]+\",\"cycles\":[0-9]+,\"exec_us\":{\"p50\":[0-9.]+,\"p99\":[0-9.]+},.*\"jitter_us\":{\"max\":[0-9.]+,\"p50\":[0-9.]+,\"p99\":[0-9.]+,\"p999\":[0-9.]+},\"max_burst\":0,.*\"missed\":[0-9]+,.*\"rate_hz\":1500\\.0.*}\n$"
             STDERR "cycles at 1500 Hz")
 ts_cli_test(servo_bench_bad_hal 2 ARGS servo-bench --hal qla STDERR "--hal")
+# A scripted bench fault: the arm faults with its reason (amplifiers off), the JSON says so, exit 1.
+ts_cli_test(servo_bench_fault 1 ARGS servo-bench --seconds 1 --watchdog-ms 300 --fault amplifier_fault@0.5:0:1 --json
+            STDOUT "\"arm_state\":\"fault\".*\"fault\":\"[^\"]*amplifier" STDERR "FAULT: .*amplifiers and board power off")
+ts_cli_test(servo_bench_bad_fault 2 ARGS servo-bench --fault bogus@1 STDERR "unknown kind 'bogus' \\(kinds: read_failure")
 
 # track: batch MedianFlow. The same frame twice leaves a box where it was; left -> right of the
 # (unrectified) in-vivo pair moves the box at (300, 260) to about (320, 260): OpenCV's legacy

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <string>
 
 namespace ts::hal::mock {
@@ -28,6 +29,57 @@ std::string_view to_string(ArmFaultKind k) noexcept {
       return "amplifier_fault";
   }
   return "unknown";
+}
+
+bool parse_arm_fault(std::string_view spec, ArmFault& out, std::string& error) {
+  constexpr ArmFaultKind kKinds[] = {ArmFaultKind::read_failure,    ArmFaultKind::write_failure,
+                                     ArmFaultKind::link_lost,       ArmFaultKind::encoder_freeze,
+                                     ArmFaultKind::encoder_glitch,  ArmFaultKind::pot_offset,
+                                     ArmFaultKind::watchdog_starve, ArmFaultKind::amplifier_fault};
+  std::string kinds;
+  for (const ArmFaultKind k : kKinds) {
+    kinds += (kinds.empty() ? "" : ", ") + std::string(to_string(k));
+  }
+  const auto at = spec.find('@');
+  const std::string_view name = spec.substr(0, at);
+  const auto kind =
+      std::find_if(std::begin(kKinds), std::end(kKinds), [&](ArmFaultKind k) { return to_string(k) == name; });
+  if (kind == std::end(kKinds)) {
+    error = "fault '" + std::string(spec) + "': unknown kind '" + std::string(name) + "' (kinds: " + kinds + ")";
+    return false;
+  }
+  if (at == std::string_view::npos) {
+    error = "fault '" + std::string(spec) + "': give the time, as KIND@SECONDS[:BOARD[:AXIS[:MAGNITUDE]]]";
+    return false;
+  }
+  std::vector<double> v;
+  std::string rest(spec.substr(at + 1));
+  std::size_t pos = 0;
+  while (pos <= rest.size()) {
+    const std::size_t colon = std::min(rest.find(':', pos), rest.size());
+    const std::string part = rest.substr(pos, colon - pos);
+    char* end = nullptr;
+    const double x = std::strtod(part.c_str(), &end);
+    if (part.empty() || end != part.c_str() + part.size() || !std::isfinite(x)) {
+      error =
+          "fault '" + std::string(spec) + "': '" + part + "' is not a number (KIND@SECONDS[:BOARD[:AXIS[:MAGNITUDE]]])";
+      return false;
+    }
+    v.push_back(x);
+    pos = colon + 1;
+  }
+  if (v.size() > 4 || v[0] < 0.0 || (v.size() > 1 && (v[1] < 0 || v[1] > 1 || v[1] != std::floor(v[1]))) ||
+      (v.size() > 2 && (v[2] < 0 || v[2] > 3 || v[2] != std::floor(v[2])))) {
+    error = "fault '" + std::string(spec) + "': time >= 0 s, board 0 or 1, axis 0 to 3, then the magnitude";
+    return false;
+  }
+  out = ArmFault{};
+  out.kind = *kind;
+  out.start_ns = static_cast<std::int64_t>(std::llround(v[0] * 1e9));
+  out.board = v.size() > 1 ? static_cast<int>(v[1]) : 0;
+  out.axis = v.size() > 2 ? static_cast<int>(v[2]) : 0;
+  out.magnitude = v.size() > 3 ? v[3] : 0.0;
+  return true;
 }
 
 MockArmIO::MockArmIO(fw::Plant& plant, const Clock& clock, MockArmIOOptions options)

@@ -14,6 +14,7 @@
 
 #include <array>
 #include <cstdint>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -47,6 +48,11 @@ struct ArmFault {
     return now_ns >= start_ns && (duration_ns <= 0 || now_ns < start_ns + duration_ns);
   }
 };
+
+/// Parses "KIND@SECONDS[:BOARD[:AXIS[:MAGNITUDE]]]" (e.g. "amplifier_fault@2.5:0:1",
+/// "pot_offset@1:0:2:0.2"; the fault lasts to the end of the run), board and axis 0-based as in
+/// ArmFault. false with `error` naming the part that is wrong and the kinds there are.
+[[nodiscard]] bool parse_arm_fault(std::string_view spec, ArmFault& out, std::string& error);
 
 struct MockArmIOOptions {
   std::vector<std::uint8_t> boards_present{6, 7};  ///< the boards on the simulated link
