@@ -34,7 +34,7 @@ ts_add_test_suite(test_io
   SOURCES io/test_io_basics.cpp io/test_image_files.cpp io/test_calibration.cpp io/test_can.cpp io/test_canopen.cpp io/test_csv.cpp io/test_hand_eye_file.cpp io/test_plan_file.cpp
   LIBS ts_io)
 ts_add_test_suite(test_hal
-  SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp hal/test_motion.cpp hal/mock/test_actuator_plant.cpp hal/mock/test_bench_world.cpp hal/mock/test_ultrasound_sim.cpp hal/mock/test_mock_arm_io.cpp
+  SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp hal/test_motion.cpp hal/mock/test_actuator_plant.cpp hal/mock/test_bench_world.cpp hal/mock/test_ultrasound_sim.cpp hal/mock/test_mock_arm_io.cpp hal/mock/test_psm_plant.cpp
           hal/canopen/test_sdo_client.cpp hal/canopen/test_stage.cpp
   LIBS ts_hal ts_hal_mock ts_hal_canopen)
 ts_add_test_suite(test_control

@@ -4,10 +4,11 @@
 //
 // The mock: the bench world renders the probe where the simulated arm holds it, C_T_M = C_T_B *
 // B_T_E_true(q) * E_T_M, with the arm's true kinematics carrying seeded model errors the controller
-// is not told (joint offsets up to +-0.5 deg, insertion offset up to +-1 mm); the controller uses
-// the nominal kinematics. The errors reported are against the simulator's C_T_B and E_T_M.
-// Until the PSM plant behind hal::ArmIO lands (bench world II), the mock arm reaches each joint
-// target exactly; on hardware the collection needs the qla backend (not built yet).
+// is not told (joint offsets up to +-0.5 deg, insertion offset up to +-1 mm, shaft and wrist link
+// length errors); the controller uses the nominal kinematics. The errors reported are against the
+// simulator's C_T_B and E_T_M. The collection moves the mock arm's joints to each target exactly
+// (the servo loop is not in this calibration); on hardware the collection needs the qla backend
+// (not built yet).
 #include <algorithm>
 #include <cstdio>
 #include <memory>
@@ -131,7 +132,8 @@ Subcommand calibrate_subcommand() {
                 ->check(CLI::Range(1, 100))
                 ->capture_default_str();
             he->add_option("--model-errors", o->model_errors,
-                           "The mock arm's unmodelled joint offsets (+-0.5 deg, insertion +-1 mm): true or false")
+                           "The mock arm's unmodelled joint offsets (+-0.5 deg, insertion +-1 mm) and link length "
+                           "errors: true or false")
                 ->capture_default_str();
             he->add_option("-o,--output", o->out, "Write the result to this YAML file (read by the scan)");
             he->add_flag("--json", o->json, "Print one JSON object on stdout");

@@ -186,12 +186,9 @@ int run_scan(const ScanOptions& o) {
   // the amplifiers and "homes" to that pose (the tool is engaged already: it holds the probe, so the
   // engage sweep is skipped). The start-up runs in the second before the scan's t = 0.
   // (It would be 1 s long on the real arm as well: power, the 40 ms amplifier hold-off, homing.)
-  hal::mock::ActuatorPlant plant(6, 7, o.seed);
-  {
-    const auto a = arm.kin.joint_to_actuator(
-        {arm.centre[0], arm.centre[1], arm.centre[2], arm.centre[3], arm.centre[4], arm.centre[5], 0.0});
-    for (int i = 0; i < 7; ++i) plant.set_position(i, a[static_cast<std::size_t>(i)]);
-  }
+  // The plant: the actuators, the tool's coupling, the wrist's backlash and the true kinematics.
+  hal::mock::PsmPlant plant(arm.truth.model(), arm.errors, o.seed);
+  plant.place(arm.centre);
   const double servo_dt = 1.0 / rates::kServo.rate_hz;
   const std::int64_t servo_ns = rates::kServo.period_ns;
   constexpr std::int64_t kStartupCycles = 1500;
@@ -239,13 +236,7 @@ int run_scan(const ScanOptions& o) {
       }
     }
   }
-  auto true_joints = [&]() {
-    std::array<double, 7> act{};
-    for (int i = 0; i < 7; ++i) act[static_cast<std::size_t>(i)] = plant.position(i);
-    const auto j = arm.kin.actuator_to_joint(act);
-    return control::JointVector{j[0], j[1], j[2], j[3], j[4], j[5]};
-  };
-  world.set_probe_source([&](double) { return arm.marker_in_camera(true_joints()); });
+  world.set_probe_source([&](double) { return arm.C_T_B * plant.true_tip() * arm.E_T_M; });
   Pose goal = psm.measured_cp();
   control::PoseHistory history;
 

@@ -19,25 +19,18 @@ Pose marker_T_tip(const hal::mock::ProbeModel& probe) {
   return make_pose(R, probe.shaft_origin_M);
 }
 
-Pose MockArm::true_forward(const control::JointVector& q) const {
-  control::JointVector qt = q;
-  for (std::size_t i = 0; i < qt.size(); ++i) qt[i] += offset[i];
-  return kin.forward(qt);
+hal::mock::PsmArmModel model_of(const control::PsmKinematics& kin) {
+  hal::mock::PsmArmModel m;
+  m.rows = kin.rows();
+  m.tooltip_rotation = kin.tool().tooltip_rotation;
+  m.actuator_to_joint = kin.tool().actuator_to_joint;
+  return m;
 }
 
 MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, bool model_errors) {
   MockArm arm;
-  // Seeded model errors of the true arm (SplitMix64, identical everywhere).
-  std::uint64_t state = seed * 0x2545F4914F6CDD1DULL + 7;
-  auto uniform = [&state]() {
-    std::uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    z ^= z >> 31;
-    return 2.0 * (static_cast<double>(z >> 11) * 0x1.0p-53) - 1.0;
-  };
-  for (std::size_t i = 0; i < arm.offset.size() && model_errors; ++i)
-    arm.offset[i] = i == 2 ? mm_to_m(1.0) * uniform() : deg_to_rad(0.5) * uniform();
+  if (model_errors) arm.errors = hal::mock::seeded_model_errors(seed);
+  arm.truth = hal::mock::PsmTrueArm(model_of(arm.kin), arm.errors);
   arm.E_T_M = marker_T_tip(cfg.probe).inverse();
   arm.C_T_B = cfg.C_T_M * arm.E_T_M.inverse() * arm.true_forward(arm.centre).inverse();
   return arm;

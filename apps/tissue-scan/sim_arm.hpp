@@ -1,7 +1,8 @@
 // The simulated arm of the bench world, shared by `calibrate hand-eye --hal mock` and `scan --hal
 // mock`: where the PSM base is in the camera (C_T_B), how the probe's marker sits on the tool tip
-// (E_T_M), and the arm's true kinematics, which carry seeded model errors the controller is not told
-// (joint offsets up to +-0.5 deg, insertion offset up to +-1 mm; the controller uses the nominal
+// (E_T_M), and the arm's true kinematics (hal::mock::PsmTrueArm), which carry seeded model errors the
+// controller is not told (hal::mock::seeded_model_errors: joint offsets up to +-0.5 deg, insertion
+// offset up to +-1 mm, shaft and wrist link length errors; the controller uses the nominal
 // kinematics). The bench world renders the probe at C_T_M = C_T_B * B_T_E_true(q) * E_T_M.
 #pragma once
 
@@ -10,6 +11,7 @@
 #include "ts/control/hand_eye.hpp"
 #include "ts/control/psm_kinematics.hpp"
 #include "ts/hal/mock/bench_world.hpp"
+#include "ts/hal/mock/psm_plant.hpp"
 
 namespace ts::app {
 
@@ -17,14 +19,18 @@ namespace ts::app {
 /// z into the probe along the shaft (the tool points at what it holds), x across it.
 [[nodiscard]] Pose marker_T_tip(const hal::mock::ProbeModel& probe);
 
+/// The nominal PSM model of the controller's kinematics, as the bench world's plant takes it.
+[[nodiscard]] hal::mock::PsmArmModel model_of(const control::PsmKinematics& kin);
+
 struct MockArm {
   control::PsmKinematics kin;  ///< nominal: what the controller knows
-  control::JointVector offset{};
+  hal::mock::PsmModelErrors errors;
+  hal::mock::PsmTrueArm truth;                                 ///< the real arm
   control::JointVector centre{0.0, 0.0, 0.12, 0.0, 0.0, 0.0};  ///< where the marker is at cfg.C_T_M
   Pose E_T_M = Pose::Identity();
   Pose C_T_B = Pose::Identity();
   /// B_T_E of the real arm at joints q.
-  [[nodiscard]] Pose true_forward(const control::JointVector& q) const;
+  [[nodiscard]] Pose true_forward(const control::JointVector& q) const { return truth.forward(q); }
   /// C_T_M of the real arm at joints q.
   [[nodiscard]] Pose marker_in_camera(const control::JointVector& q) const { return C_T_B * true_forward(q) * E_T_M; }
 };

@@ -8,18 +8,7 @@ namespace {
 
 constexpr double kHalfPi = kPi / 2.0;
 
-Eigen::Matrix4d dh(const DhRow& r, double q) {
-  const double theta = r.prismatic ? 0.0 : r.offset + q;
-  const double d = r.prismatic ? r.d + r.offset + q : r.d;
-  const double ca = std::cos(r.alpha), sa = std::sin(r.alpha), ct = std::cos(theta), st = std::sin(theta);
-  // Rx(alpha) Tx(a) Rz(theta) Tz(d)
-  Eigen::Matrix4d T;
-  T << ct, -st, 0.0, r.a,              //
-      st * ca, ct * ca, -sa, -sa * d,  //
-      st * sa, ct * sa, ca, ca * d,    //
-      0.0, 0.0, 0.0, 1.0;
-  return T;
-}
+using kernels::geometry::dh_transform;
 
 Vec3 rotation_error(const Mat3& goal, const Mat3& current) {
   const Eigen::AngleAxisd aa(goal * current.transpose());
@@ -62,12 +51,8 @@ PsmKinematics::PsmKinematics(ToolModel tool) : tool_(std::move(tool)) {
 }
 
 Pose PsmKinematics::forward(const JointVector& q) const {
-  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
-  for (std::size_t i = 0; i < 6; ++i) {
-    T = T * dh(rows_[i], q[i]);
-  }
   Pose P;
-  P.matrix() = T;
+  P.matrix() = kernels::geometry::dh_chain(rows_.data(), q.data(), 6);
   P.linear() = P.linear() * tool_.tooltip_rotation;
   return P;
 }
@@ -76,7 +61,7 @@ Eigen::Matrix<double, 6, 6> PsmKinematics::jacobian(const JointVector& q) const 
   std::array<Eigen::Matrix4d, 6> frames;
   Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
   for (std::size_t i = 0; i < 6; ++i) {
-    T = T * dh(rows_[i], q[i]);
+    T = T * dh_transform(rows_[i], q[i]);
     frames[i] = T;
   }
   const Vec3 tip = T.block<3, 1>(0, 3);

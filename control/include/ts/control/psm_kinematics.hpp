@@ -19,14 +19,11 @@
 
 #include "ts/core/pose.hpp"
 #include "ts/core/status.hpp"
+#include "ts/kernels/geometry/modified_dh.hpp"
 
 namespace ts::control {
 
-struct DhRow {
-  double alpha = 0.0, a = 0.0, d = 0.0, offset = 0.0;
-  bool prismatic = false;
-  double q_min = 0.0, q_max = 0.0;
-};
+using DhRow = kernels::geometry::DhRow;
 
 struct ToolModel {
   std::string name;

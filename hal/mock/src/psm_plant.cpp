@@ -1,0 +1,101 @@
+#include "ts/hal/mock/psm_plant.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+namespace ts::hal::mock {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+/// SplitMix64 uniform in [-1, 1): the same sequence on every machine and build.
+class SplitMix {
+ public:
+  explicit SplitMix(std::uint64_t seed) noexcept : state_(seed * 0x2545F4914F6CDD1DULL + 7) {}
+  double symmetric() noexcept {
+    std::uint64_t z = (state_ += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    z ^= z >> 31;
+    return 2.0 * (static_cast<double>(z >> 11) * 0x1.0p-53) - 1.0;
+  }
+
+ private:
+  std::uint64_t state_;
+};
+
+}  // namespace
+
+PsmModelErrors seeded_model_errors(std::uint64_t seed) noexcept {
+  SplitMix rng(seed);
+  PsmModelErrors e;
+  for (std::size_t i = 0; i < e.joint_offset.size(); ++i) {
+    e.joint_offset[i] = i == 2 ? 1e-3 * rng.symmetric() : 0.5 * kDeg * rng.symmetric();
+  }
+  e.shaft_length_m = 0.3e-3 * rng.symmetric();
+  e.wrist_link_m = 0.1e-3 * rng.symmetric();
+  e.wrist_backlash_rad = (0.3 + 0.1 * rng.symmetric()) * kDeg;
+  return e;
+}
+
+PsmTrueArm::PsmTrueArm(const PsmArmModel& model, const PsmModelErrors& errors)
+    : model_(model), true_rows_(model.rows), errors_(errors) {
+  for (std::size_t i = 0; i < true_rows_.size(); ++i) {
+    true_rows_[i].offset += errors.joint_offset[i];
+  }
+  true_rows_[3].d += errors.shaft_length_m;
+  true_rows_[5].a += errors.wrist_link_m;
+}
+
+Pose PsmTrueArm::forward(const PsmJoints& q) const noexcept {
+  Pose P;
+  P.matrix() = kernels::geometry::dh_chain(true_rows_.data(), q.data(), 6);
+  P.linear() = P.linear() * model_.tooltip_rotation;
+  return P;
+}
+
+PsmPlant::PsmPlant(const PsmArmModel& model, const PsmModelErrors& errors, std::uint64_t seed, std::uint8_t board_a,
+                   std::uint8_t board_b)
+    : actuators_(board_a, board_b, seed), arm_(model, errors) {
+  joints_ = coupled_joints();
+}
+
+PsmJoints PsmPlant::coupled_joints() const noexcept {
+  Eigen::Vector4d discs;
+  for (int i = 0; i < 4; ++i) {
+    discs[i] = actuators_.position(3 + i);
+  }
+  const Eigen::Vector4d wrist = arm_.model().actuator_to_joint * discs;
+  return {actuators_.position(0), actuators_.position(1), actuators_.position(2), wrist[0], wrist[1], wrist[2]};
+}
+
+void PsmPlant::follow_backlash() noexcept {
+  const PsmJoints in = coupled_joints();
+  const double half = 0.5 * arm_.errors().wrist_backlash_rad;
+  for (std::size_t i = 0; i < 3; ++i) {
+    joints_[i] = in[i];
+  }
+  for (std::size_t i = 3; i < 6; ++i) {  // the cable drive takes up its play before the joint moves
+    joints_[i] = std::clamp(joints_[i], in[i] - half, in[i] + half);
+  }
+}
+
+void PsmPlant::advance(std::int64_t dt_ns) noexcept {
+  actuators_.advance(dt_ns);
+  follow_backlash();
+}
+
+void PsmPlant::place(const PsmJoints& q, double jaw) noexcept {
+  const Eigen::Vector4d wrist(q[3], q[4], q[5], jaw);
+  const Eigen::Vector4d discs = arm_.model().actuator_to_joint.inverse() * wrist;
+  for (int i = 0; i < 3; ++i) {
+    actuators_.set_position(i, q[static_cast<std::size_t>(i)]);
+  }
+  for (int i = 0; i < 4; ++i) {
+    actuators_.set_position(3 + i, discs[i]);
+  }
+  joints_ = coupled_joints();
+}
+
+}  // namespace ts::hal::mock
