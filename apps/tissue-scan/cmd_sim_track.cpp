@@ -58,23 +58,6 @@ Percentiles percentiles(std::vector<double> v) {
   return {at(0.5), at(0.95), v.back()};
 }
 
-// The instrument tip: a grey disc 40 mm from the camera crossing the image left to right during
-// the middle third of the run (centre (x, 288), radius 55 px), drawn in both views at its
-// disparity and, for exact depth, in the cloud.
-struct Occluder {
-  bool on = false;
-  int x = 0, y = 288, radius = 55, disparity = 0;
-};
-Occluder occluder_at(double t, double seconds, const kernels::RectifiedCamera& cam) {
-  Occluder o;
-  const double a = seconds / 3.0, b = 2.0 * seconds / 3.0;
-  if (t < a || t > b) return o;
-  o.on = true;
-  o.x = static_cast<int>(std::lround(100.0 + 520.0 * (t - a) / (b - a)));
-  o.disparity = static_cast<int>(std::lround(static_cast<double>(cam.f_px * cam.baseline_m) / 0.040));
-  return o;
-}
-
 void draw_overlay(cv::Mat& img, const control::TissueTracker& tracker, const control::TissueEstimate& e, double err_mm,
                   double err_deg, double t) {
   for (const auto& r : tracker.rois()) {
@@ -101,6 +84,9 @@ int run_sim_track(const SimTrackOptions& o) {
   cfg.seed = o.seed;
   ensure_output_dir(o.out);
   hal::mock::BenchWorld world(cfg);
+  // The instrument tip: a bench scene fault crossing the image during the middle third of the run,
+  // drawn in both views at its disparity and in the exact depth.
+  if (o.occlude) world.schedule({hal::mock::SceneFaultKind::instrument, o.seconds / 3.0, o.seconds / 3.0});
   const auto& cam = cfg.rig.camera;
   const int w = cfg.rig.width_px, h = cfg.rig.height_px;
   const std::string csv_path = (std::filesystem::path(o.out) / "track.csv").string();
@@ -128,11 +114,6 @@ int run_sim_track(const SimTrackOptions& o) {
   for (long long k = 0; k < frames; ++k) {
     const double t = static_cast<double>(k) / o.rate_hz;
     world.render(t, static_cast<std::uint64_t>(k), pair);
-    const Occluder occ = o.occlude ? occluder_at(t, o.seconds, cam) : Occluder{};
-    if (occ.on) {
-      cv::circle(pair.left, {occ.x, occ.y}, occ.radius, cv::Scalar(118, 122, 126), cv::FILLED);
-      cv::circle(pair.right, {occ.x - occ.disparity, occ.y}, occ.radius, cv::Scalar(118, 122, 126), cv::FILLED);
-    }
     const ImageView<const std::uint8_t> left(pair.left.data, w, h, static_cast<std::ptrdiff_t>(pair.left.step), 3);
     if (o.depth == "elas") {
       kernels::bgr_to_gray(left, gl.view());
@@ -145,18 +126,6 @@ int run_sim_track(const SimTrackOptions& o) {
       kernels::reproject(disparity.cview(), cam, cloud.view());
     } else {
       kernels::reproject(io::float_view_of(pair.disparity_left_px), cam, cloud.view());
-      if (occ.on) {
-        for (int y = std::max(occ.y - occ.radius, 0); y < std::min(occ.y + occ.radius, h); ++y) {
-          for (int x = std::max(occ.x - occ.radius, 0); x < std::min(occ.x + occ.radius, w); ++x) {
-            const int dx = x - occ.x, dy = y - occ.y;
-            if (dx * dx + dy * dy > occ.radius * occ.radius) continue;
-            const float z = 0.040f;
-            cloud.at(x, y, 0) = (static_cast<float>(x) - cam.cx) * z / cam.f_px;
-            cloud.at(x, y, 1) = (static_cast<float>(y) - cam.cy) * z / cam.f_px;
-            cloud.at(x, y, 2) = z;
-          }
-        }
-      }
     }
     const control::TissueEstimate e = k == 0 ? tracker.init(left, cloud.cview()) : tracker.update(left, cloud.cview());
     if (k == 0 && !e.T_now_init) {

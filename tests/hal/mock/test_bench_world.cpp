@@ -328,3 +328,61 @@ TEST_CASE("The SIMD rasteriser and lighting match their scalar references", "[ha
     }
   }
 }
+
+TEST_CASE("Scheduled camera faults: lost pairs leave a sequence gap, delayed pairs arrive late", "[hal][mock][bench]") {
+  hal::mock::BenchWorld world(config());
+  hal::VirtualClock clock(0);
+  hal::mock::SimStereoCamera cam(world, clock);
+  // Pairs exposed in [200, 280) ms are lost (k = 5, 6); pairs exposed in [400, 440) ms (k = 10)
+  // arrive 30 ms late.
+  cam.schedule({hal::mock::CameraFaultKind::frame_drop, 200'000'000, 80'000'000});
+  cam.schedule({hal::mock::CameraFaultKind::frame_delay, 400'000'000, 40'000'000, 30'000'000});
+  REQUIRE(cam.configure().is_ok());
+  REQUIRE(cam.activate().is_ok());
+  hal::StereoFrame f;
+  f.left.reset(720, 576, 3);
+  f.right.reset(720, 576, 3);
+  std::vector<std::uint64_t> seen;
+  std::vector<std::int64_t> arrival;
+  for (std::int64_t t = 0; t <= 600'000'000; t += 1'000'000) {  // a consumer polling every 1 ms
+    clock.sleep_until_ns(t);
+    if (cam.grab(f, 0).is_ok()) {
+      seen.push_back(f.sequence);
+      arrival.push_back(t - f.capture_ns);
+    }
+  }
+  const std::vector<std::uint64_t> expected{0, 1, 2, 3, 4, 7, 8, 9, 10, 11, 12, 13, 14};
+  CHECK(seen == expected);
+  CHECK(cam.lost() == 2);
+  CHECK(cam.dropped() == 0);
+  for (std::size_t i = 0; i < seen.size(); ++i) {
+    CHECK(arrival[i] == (seen[i] == 10 ? 70'000'000 : 40'000'000));
+  }
+}
+
+TEST_CASE("Scheduled scene faults: an instrument crosses the tissue, another hides the marker", "[hal][mock][bench]") {
+  hal::mock::BenchWorld world(config(hal::MotionKind::still));
+  world.schedule({hal::mock::SceneFaultKind::instrument, 1.0, 2.0});
+  world.schedule({hal::mock::SceneFaultKind::marker_hidden, 4.0, 1.0});
+  CHECK_THROWS_AS(world.schedule({hal::mock::SceneFaultKind::instrument, 0.0, 0.0}), std::invalid_argument);
+  const auto count = [](const cv::Mat& labels, Label l) { return cv::countNonZero(labels == static_cast<int>(l)); };
+  hal::mock::RenderedPair p;
+  world.render(0.5, 0, p);
+  CHECK(count(p.labels_left, Label::instrument) == 0);
+  const int marker_before = count(p.labels_left, Label::marker);
+  CHECK(marker_before > 500);
+  world.render(2.0, 1, p);  // halfway: the disc centred at x = 360, y = 288, 40 mm away
+  const Cam c = cam_of(world);
+  const double disparity = c.f_px * c.baseline_m / 0.040;
+  CHECK(p.labels_left.at<std::uint8_t>(288, 360) == static_cast<int>(Label::instrument));
+  CHECK(p.labels_right.at<std::uint8_t>(288, static_cast<int>(std::lround(360 - disparity))) ==
+        static_cast<int>(Label::instrument));
+  CHECK(p.depth_left_m.at<float>(288, 360) == Approx(0.040));
+  CHECK(p.disparity_left_px.at<float>(288, 360) == Approx(disparity));
+  CHECK(count(p.labels_left, Label::instrument) == Approx(3.14159 * 55 * 55).epsilon(0.05));
+  world.render(4.5, 2, p);
+  CHECK(count(p.labels_left, Label::marker) == 0);  // the plate is covered
+  CHECK(count(p.labels_left, Label::instrument) > 0);
+  world.render(5.5, 3, p);
+  CHECK(count(p.labels_left, Label::marker) == marker_before);
+}

@@ -11,6 +11,8 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <string_view>
+#include <vector>
 
 #include "ts/core/rates.hpp"
 #include "ts/hal/clock.hpp"
@@ -35,6 +37,24 @@ struct BenchConfig {
   std::int64_t camera_latency_ns = rates::kCameraLatency_ns;
 };
 
+/// Bench faults of the scene, scheduled on the world's time axis (seconds). Each is drawn into
+/// both views at its disparity, with its exact depth, normal and label (Label::instrument) in the
+/// ground truth. The instrument is flat grey (no sensor noise or blur of its own).
+enum class SceneFaultKind : std::uint8_t {
+  instrument,     ///< an instrument tip (a disc of 55 px radius, 40 mm from the camera) crosses the
+                  ///< image left to right at mid-height over the fault's duration (over the tissue)
+  marker_hidden,  ///< an instrument covers the probe's marker plate (a disc over the plate's four
+                  ///< corners, 3 mm in front of its nearest one)
+};
+[[nodiscard]] std::string_view to_string(SceneFaultKind k) noexcept;
+
+struct SceneFault {
+  SceneFaultKind kind = SceneFaultKind::instrument;
+  double start_s = 0.0;
+  double duration_s = 1.0;  ///< > 0
+  [[nodiscard]] bool active(double t_s) const noexcept { return t_s >= start_s && t_s < start_s + duration_s; }
+};
+
 class BenchWorld {
  public:
   /// Throws io::InputError when the texture cannot be read.
@@ -48,7 +68,10 @@ class BenchWorld {
   /// Where the probe is, as a function of time (set by the arm simulation).
   void set_probe_source(std::function<Pose(double t_s)> source) { probe_source_ = std::move(source); }
 
-  void render(double t_s, std::uint64_t frame, RenderedPair& out) { renderer_->render(scene(t_s), frame, out); }
+  /// Renders the scene at t_s, then the scene faults active at t_s.
+  void render(double t_s, std::uint64_t frame, RenderedPair& out);
+  /// Adds a scene fault (throws std::invalid_argument for a duration <= 0).
+  void schedule(const SceneFault& fault);
   [[nodiscard]] const BenchConfig& config() const noexcept { return config_; }
   [[nodiscard]] const Phantom& phantom() const noexcept { return *phantom_; }
   [[nodiscard]] const TissueMotion& motion() const noexcept { return motion_; }
@@ -60,6 +83,22 @@ class BenchWorld {
   std::unique_ptr<Phantom> phantom_;
   std::unique_ptr<StereoRenderer> renderer_;
   std::function<Pose(double)> probe_source_;
+  std::vector<SceneFault> faults_;
+};
+
+/// Bench faults of the endoscope's stream, scheduled on the camera's clock by exposure time.
+enum class CameraFaultKind : std::uint8_t {
+  frame_drop,   ///< pairs exposed in the window never arrive (a gap in StereoFrame::sequence)
+  frame_delay,  ///< pairs exposed in the window arrive `delay_ns` later than the usual latency
+};
+struct CameraFault {
+  CameraFaultKind kind = CameraFaultKind::frame_drop;
+  std::int64_t start_ns = 0;
+  std::int64_t duration_ns = 0;  ///< 0: until the end
+  std::int64_t delay_ns = 0;     ///< frame_delay only
+  [[nodiscard]] bool covers(std::int64_t t_ns) const noexcept {
+    return t_ns >= start_ns && (duration_ns <= 0 || t_ns < start_ns + duration_ns);
+  }
 };
 
 /// hal::StereoCamera of the bench world. grab() returns the newest pair whose delivery time
@@ -78,14 +117,18 @@ class SimStereoCamera final : public StereoCamera {
   [[nodiscard]] CameraInfo info() const override;
   [[nodiscard]] Status grab(StereoFrame& out, std::int64_t timeout_ns) noexcept override;
   [[nodiscard]] std::uint64_t dropped() const noexcept override { return dropped_; }
+  /// Pairs lost by the camera (frame_drop faults), apart from the consumer's drops.
+  [[nodiscard]] std::uint64_t lost() const noexcept { return lost_; }
+  /// Adds a stream fault (times on this camera's clock).
+  void schedule(const CameraFault& fault) { faults_.push_back(fault); }
 
   /// Ground truth of the last pair grab() delivered.
   [[nodiscard]] const RenderedPair& last_render() const noexcept { return pair_; }
   /// Exposure time (clock ns) of pair k, and the delivery time.
   [[nodiscard]] std::int64_t exposure_ns(std::uint64_t k) const noexcept;
-  [[nodiscard]] std::int64_t delivery_ns(std::uint64_t k) const noexcept {
-    return exposure_ns(k) + world_.config().camera_latency_ns;
-  }
+  [[nodiscard]] std::int64_t delivery_ns(std::uint64_t k) const noexcept;
+  /// Whether pair k is lost by a frame_drop fault.
+  [[nodiscard]] bool is_lost(std::uint64_t k) const noexcept;
 
  private:
   BenchWorld& world_;
@@ -94,6 +137,8 @@ class SimStereoCamera final : public StereoCamera {
   std::int64_t start_ns_ = 0;
   std::uint64_t next_ = 0;  ///< first pair not yet delivered
   std::uint64_t dropped_ = 0;
+  std::uint64_t lost_ = 0;
+  std::vector<CameraFault> faults_;
   RenderedPair pair_;
 };
 

@@ -90,7 +90,15 @@ struct SceneState {
 };
 
 /// Surface labels of the rendered pixels.
-enum class Label : std::uint8_t { background = 0, tissue = 1, probe = 2, marker = 3, shaft = 4, platform = 5 };
+enum class Label : std::uint8_t {
+  background = 0,
+  tissue = 1,
+  probe = 2,
+  marker = 3,
+  shaft = 4,
+  platform = 5,
+  instrument = 6,  ///< an occluding instrument (a bench fault)
+};
 
 /// The bench's default set-up: the tissue 62-72 mm in front of the camera (dome top to rim),
 /// viewed obliquely (25 degrees); the probe hovering over the tissue with its plate facing the
