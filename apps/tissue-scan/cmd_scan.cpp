@@ -82,7 +82,43 @@ struct ScanOptions {
   bool no_predict = false;
   std::string json;
   std::string out;
+  std::vector<std::string> faults;
 };
+
+/// A bench fault of the scan: a scene fault of the bench world ("marker_hidden@START:DURATION",
+/// "instrument@START:DURATION", seconds of scan time) or an arm fault of the mock boards
+/// (hal::mock::parse_arm_fault's "KIND@SECONDS[:BOARD[:AXIS[:MAGNITUDE]]]", scan time).
+struct ScanFault {
+  bool scene = false;
+  hal::mock::SceneFault scene_fault;
+  hal::mock::ArmFault arm_fault;
+};
+
+ScanFault parse_scan_fault(const std::string& spec) {
+  ScanFault f;
+  const std::string kind = spec.substr(0, spec.find('@'));
+  if (kind == "marker_hidden" || kind == "instrument") {
+    f.scene = true;
+    f.scene_fault.kind =
+        kind == "instrument" ? hal::mock::SceneFaultKind::instrument : hal::mock::SceneFaultKind::marker_hidden;
+    double start = 0.0, duration = 0.0;
+    char extra = 0;
+    if (spec.size() <= kind.size() ||
+        std::sscanf(spec.c_str() + kind.size(), "@%lf:%lf%c", &start, &duration, &extra) != 2 || !(start >= 0.0) ||
+        !(duration > 0.0)) {
+      throw io::InputError("fault '" + spec + "': a scene fault is " + kind +
+                           "@START:DURATION (seconds, start >= 0, duration > 0)");
+    }
+    f.scene_fault.start_s = start;
+    f.scene_fault.duration_s = duration;
+    return f;
+  }
+  std::string error;
+  if (!hal::mock::parse_arm_fault(spec, f.arm_fault, error)) {
+    throw io::InputError(error + "; scene faults: marker_hidden@START:DURATION, instrument@START:DURATION");
+  }
+  return f;
+}
 
 struct Stats {
   std::vector<double> v;
@@ -196,6 +232,16 @@ int run_scan(const ScanOptions& o) {
   const std::int64_t startup_ns = kStartupCycles * servo_ns;
   hal::VirtualClock arm_clock(0);
   hal::mock::MockArmIO board_io(plant, arm_clock);
+  for (const std::string& spec : o.faults) {
+    const ScanFault f = parse_scan_fault(spec);
+    if (f.scene) {
+      world.schedule(f.scene_fault);
+    } else {
+      hal::mock::ArmFault a = f.arm_fault;
+      a.start_ns += startup_ns;  // scan time -> the arm's clock
+      board_io.schedule(a);
+    }
+  }
   if (Status s = board_io.configure({}); !s.is_ok()) {
     throw io::InputError("scan: the arm's boards: " + std::string(s.reason()));
   }
@@ -316,6 +362,9 @@ int run_scan(const ScanOptions& o) {
   std::uint64_t next_exposure = 1, next_delivery = 0;
   std::int64_t next_tissue_ns = tissue_ns;
   int newest_delivered = -1;
+  bool marker_lost = false;
+  Pose seen_C_T_M = Pose::Identity();
+  std::optional<Pose> seen_B_T_E;
   long long servo_cycles = 0, probe_cycles = 0, tissue_cycles = 0, overruns = 0, marker_misses = 0, refused = 0;
   long long us_frames = 0, us_contact_frames = 0, tissue_rejected = 0;
   Stats trk_mm, trk_deg, trk_cam_mm, vs_mm, vs_deg, place_mm, place_deg, ncc;
@@ -355,14 +404,25 @@ int run_scan(const ScanOptions& o) {
       ++probe_cycles;
       const auto a = std::chrono::steady_clock::now();
       cv::cvtColor(ex.pair.left, grey, cv::COLOR_BGR2GRAY);
+      const std::optional<Pose> B_T_E_capture = history.at(ex.t_ns);
+      if (marker_lost && seen_B_T_E && B_T_E_capture) {
+        // Re-acquiring: the last marker pose seen, moved on by the arm's motion since (kinematics
+        // and the calibrated E_T_M), stands in for the tracker's last pose.
+        const Pose& E_T_M = he.solution.E_T_M;
+        marker.predict(seen_C_T_M * (*seen_B_T_E * E_T_M).inverse() * (*B_T_E_capture * E_T_M));
+      }
       const control::MarkerEstimate me = marker.update(view_of(grey), ex.t_ns);
+      marker_lost = !me.found;
+      if (me.found && B_T_E_capture) {
+        seen_C_T_M = me.C_T_M;
+        seen_B_T_E = *B_T_E_capture;
+      }
       t_marker.add(wall_ms(a));
       // The ultrasound frame of this exposure (the probe where it truly was).
       const auto au = std::chrono::steady_clock::now();
       const Pose T_T_P = ex.C_T_T_true.inverse() * ex.C_T_M_true * probe.M_T_P;
       const auto contact = us.render(T_T_P, static_cast<std::uint64_t>(ex.t_ns / camera_ns), us_frame);
       t_us.add(wall_ms(au));
-      const std::optional<Pose> B_T_E_capture = history.at(ex.t_ns);
       const double cycle_ms = wall_ms(a);
       if (cycle_ms > 1e-6 * static_cast<double>(rates::kProbe.period_ns)) ++overruns;
       if (!me.found || !B_T_E_capture) {
@@ -583,6 +643,7 @@ int run_scan(const ScanOptions& o) {
       {"motion_compensation", !o.no_mc},
       {"tissue_prediction", !o.no_mc && !o.no_predict},
       {"seed", o.seed},
+      {"faults", o.faults},
       {"tracking",
        {{"translation_error_mm", mean_std(trk_mm)},
         {"rotation_error_deg", mean_std(trk_deg)},
@@ -703,7 +764,13 @@ Subcommand scan_subcommand() {
                          "the plan point on to the current time at constant velocity");
             sub.add_option("--json", o->json, "Write the results as one JSON object to this file");
             sub.add_option("-o,--output", o->out,
-                           "Also write, once a second, the left view with the plan and the ultrasound frame here");
+                           "Also write, once a second, the left view with the plan and the ultrasound frame here "
+                           "(and arm_log.csv if the arm faults)");
+            sub.add_option("--fault", o->faults,
+                           "Bench fault (repeatable): marker_hidden@START:DURATION, instrument@START:DURATION, or an "
+                           "arm fault KIND@SECONDS[:BOARD[:AXIS[:MAGNITUDE]]] (read_failure, write_failure, "
+                           "link_lost, encoder_freeze, encoder_glitch, pot_offset, watchdog_starve, amplifier_fault)")
+                ->check(parses_as("FAULT", parse_scan_fault));
             return [o] { return run_scan(*o); };
           }};
 }

@@ -136,8 +136,15 @@ ts_cli_test(scan_bad_plan 1 ARGS scan --plan /nonexistent/plan.yaml STDERR "/non
 # A short hold on the bench world: contact is reached and the results file carries the contract's
 # fields (the figures themselves are measured by the scan, not asserted here).
 set(TS_SCAN_JSON ${CMAKE_CURRENT_BINARY_DIR}/scan_short.json)
-ts_cli_test(scan_short_hold 0 ARGS scan --motion profile1 --task hold --seconds 7 --seed 2 --json ${TS_SCAN_JSON}
+# (The marker is hidden for 0.4 s, 10 frames, at 5 s: re-acquired at once from the arm's motion, so
+# 11 misses in all, the first being the start-up's.)
+ts_cli_test(scan_short_hold 0 ARGS scan --motion profile1 --task hold --seconds 7 --seed 2 --fault marker_hidden@5:0.4
+            --json ${TS_SCAN_JSON}
             STDOUT "visual servoing translation mm" FILE ${TS_SCAN_JSON}
-            FILE_REGEX "\"contact_time_s\": [0-9.]+,.*\"cpu_target\":.*\"loops\": {.*\"overruns\":.*\"probe_hz\":.*\"servo_hz\":.*\"tissue_hz\":.*\"seed\": 2,.*\"servoing\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+,.*\"translation_error_mm\": {.*\"sim_seconds\":.*\"timing_ms\": {.*\"marker\":.*\"reconstruction\":.*\"servo_cycle\":.*\"tracking\":.*\"tracking\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+.*\"ultrasound\": {.*\"contact_fraction\": [0-9.]+,.*\"ncc_mean\": [0-9.]+.*\"wall_seconds\":")
+            FILE_REGEX "\"contact_time_s\": [0-9.]+,.*\"cpu_target\":.*\"faults\": \\[[^]]*\"marker_hidden@5:0.4\"[^]]*\\],.*\"loops\": {.*\"marker_misses\": 11,.*\"overruns\":.*\"probe_hz\":.*\"servo_hz\":.*\"tissue_hz\":.*\"seed\": 2,.*\"servoing\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+,.*\"translation_error_mm\": {.*\"sim_seconds\":.*\"timing_ms\": {.*\"marker\":.*\"reconstruction\":.*\"servo_cycle\":.*\"tracking\":.*\"tracking\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+.*\"ultrasound\": {.*\"contact_fraction\": [0-9.]+,.*\"ncc_mean\": [0-9.]+.*\"wall_seconds\":")
+# An arm fault of the mock boards during the scan: stopped with its reason, amplifiers off, exit 1.
+ts_cli_test(scan_arm_fault 1 ARGS scan --task hold --seconds 5 --fault amplifier_fault@0.5:0:1
+            STDERR "arm fault: outer_pitch \\(board 6 axis 2\\): amplifier off while enabled")
+ts_cli_test(scan_bad_fault 2 ARGS scan --fault marker_hidden@5 STDERR "marker_hidden@START:DURATION")
 ts_cli_test(scan_plan_outside 1 ARGS scan --plan ${TS_CLI_DATA}/plan_outside.yaml
             STDERR "plan_outside.yaml' does not lie on the reconstructed tissue: scan plan: point 1")

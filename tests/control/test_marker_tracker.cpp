@@ -156,6 +156,28 @@ TEST_CASE("MarkerTracker: a partly hidden marker is tracked from the last pose, 
   e = cold.update(view(g), 2);
   CHECK_FALSE(e.found);
   CHECK_THAT(e.reason, Catch::Contains("of the 21 circles"));
+  // ... unless a prediction stands in for the last pose (the last pose seen moved on by the arm's
+  // motion, say, 0.3 mm and 0.3 deg off the truth): then the visible circles are labelled by it.
+  {
+    MarkerTracker predicted(cam);
+    const Pose truth = world.marker_pose(0.0);
+    Pose guess = truth;
+    guess.translation() += Vec3(0.0002, -0.0002, 0.0001);
+    guess.linear() = guess.linear() * Eigen::AngleAxisd(deg_to_rad(0.3), Vec3(1, 1, 0).normalized()).toRotationMatrix();
+    predicted.predict(guess);
+    const auto ep = predicted.update(view(g), 2);
+    INFO(ep.reason);
+    REQUIRE(ep.found);
+    CHECK(ep.circles_used < 21);
+    CHECK(pose_error(truth, ep.C_T_M).translation_m < 0.2e-3);
+    // A prediction far off (5 mm) is refused, not mislabelled.
+    MarkerTracker wrong(cam);
+    Pose far = truth;
+    far.translation() += Vec3(0.005, 0.0, 0.0);
+    wrong.predict(far);
+    const auto ew = wrong.update(view(g), 2);
+    CHECK((!ew.found || pose_error(truth, ew.C_T_M).translation_m < 0.2e-3));
+  }
   // Most of the plate hidden: too few circles even while tracking.
   cv::Mat g3 = grey_of(pair.left);
   const cv::Point2d q3 = project(cam, world.marker_pose(0.0) * KeyDot().circle(1, 2));

@@ -90,6 +90,15 @@ class MarkerTracker {
   MarkerEstimate update(ImageView<const std::uint8_t> gray, std::int64_t capture_ns);
   /// Forgets the last pose: the next update searches the whole image.
   void reset() noexcept { have_last_ = false; }
+  /// A predicted pose for the next update, taking the place of the last one (window search and the
+  /// labelling of a partly hidden plate). For re-acquiring a marker that was lost while the probe
+  /// moved: e.g. the last pose seen, moved on by the arm's motion since (kinematics). A partial
+  /// plate is accepted only if its circles fall within a third of the spacing of the prediction's
+  /// projections, so a poor prediction is refused rather than mislabelled.
+  void predict(const Pose& C_T_M) noexcept {
+    last_ = C_T_M;
+    have_last_ = true;
+  }
 
   [[nodiscard]] const MarkerTrackerParams& params() const noexcept { return p_; }
 
