@@ -7,8 +7,9 @@
 #include <thread>
 
 #include "cli.hpp"
+#include "sim_arm.hpp"
 #include "ts/firmware_bridge/board_emulator.hpp"
-#include "ts/hal/mock/actuator_plant.hpp"
+#include "ts/hal/mock/psm_plant.hpp"
 #include "ts/io/errors.hpp"
 
 namespace ts::app {
@@ -83,12 +84,14 @@ Subcommand board_emulator_subcommand() {
               }
               const std::uint8_t board_a = cfg.boards.front();
               const std::uint8_t board_b = cfg.boards.size() > 1 ? cfg.boards[1] : static_cast<std::uint8_t>(0xFF);
-              hal::mock::ActuatorPlant plant(board_a, board_b, o->seed);
+              // The bench PSM of this seed (actuators, coupling, backlash, model errors), as in-process.
+              hal::mock::PsmPlant plant(model_of(control::PsmKinematics{}), hal::mock::seeded_model_errors(o->seed),
+                                        o->seed, board_a, board_b);
               fw::BoardEmulator emulator(cfg, plant);
               emulator.open();
               std::fprintf(stderr,
-                           "board-emulator: %zu QLA board(s) %s, firmware Rev %d (%s), on %s, %s; plant: Classic "
-                           "PSM actuators; Ctrl-C to stop\n",
+                           "board-emulator: %zu QLA board(s) %s, firmware Rev %d (%s), on %s, %s; plant: the bench "
+                           "Classic PSM (seeded model errors); Ctrl-C to stop\n",
                            cfg.boards.size(), o->boards.c_str(), cfg.firmware,
                            cfg.firmware >= 9 ? "Ethernet-only addressing" : "Ethernet/Firewire bridge",
                            emulator.local().to_string().c_str(), cfg.lockstep ? "lockstep" : "real time");

@@ -329,4 +329,78 @@ UltrasoundContact UltrasoundSimulator::render(const Pose& T_T_P, std::uint64_t f
   return c;
 }
 
+SimUltrasoundSource::SimUltrasoundSource(UltrasoundSimulator& sim, const Clock& clock,
+                                         std::function<Pose(std::int64_t t_ns)> probe_in_tissue)
+    : sim_(sim), clock_(clock), probe_in_tissue_(std::move(probe_in_tissue)) {}
+
+Status SimUltrasoundSource::configure() {
+  if (const Status s = life_.can_configure(); !s) {
+    return s;
+  }
+  if (!probe_in_tissue_ || !(sim_.params().rate_hz > 0.0)) {
+    return Status::error("simulated ultrasound: needs the probe's pose source and a positive frame rate");
+  }
+  life_.commit(LifecycleState::inactive);
+  return Status::ok();
+}
+
+Status SimUltrasoundSource::activate() {
+  if (const Status s = life_.can_activate(); !s) {
+    return s;
+  }
+  start_ns_ = clock_.now_ns();
+  next_ = dropped_ = 0;
+  life_.commit(LifecycleState::active);
+  return Status::ok();
+}
+
+Status SimUltrasoundSource::deactivate() noexcept {
+  if (const Status s = life_.can_deactivate(); !s) {
+    return s;
+  }
+  life_.commit(LifecycleState::inactive);
+  return Status::ok();
+}
+
+UltrasoundInfo SimUltrasoundSource::info() const {
+  const UltrasoundParams& p = sim_.params();
+  return {sim_.width_px(),   sim_.height_px(), p.lateral_spacing_m,
+          p.axial_spacing_m, p.rate_hz,        "bench world ultrasound (linear array, volume-sampled)"};
+}
+
+std::int64_t SimUltrasoundSource::exposure_ns(std::uint64_t k) const noexcept {
+  return start_ns_ + static_cast<std::int64_t>(std::llround(static_cast<double>(k) * 1e9 / sim_.params().rate_hz));
+}
+
+Status SimUltrasoundSource::grab(UltrasoundFrame& out, std::int64_t /*timeout_ns*/) noexcept {
+  if (life_.state() != LifecycleState::active) {
+    return Status::error("simulated ultrasound: grab() needs the source active");
+  }
+  if (out.image.width() != sim_.width_px() || out.image.height() != sim_.height_px() || out.image.channels() != 1) {
+    return Status::error("simulated ultrasound: frame buffers must be %dx%d grey", sim_.width_px(), sim_.height_px());
+  }
+  const std::int64_t now = clock_.now_ns();
+  if (exposure_ns(next_) > now) {
+    return Status::error("simulated ultrasound: no new frame");
+  }
+  std::uint64_t k = next_;
+  while (exposure_ns(k + 1) <= now) {
+    ++k;
+  }
+  dropped_ += k - next_;
+  next_ = k + 1;
+  const std::int64_t t = exposure_ns(k);
+  try {
+    contact_ = sim_.render(probe_in_tissue_(t), k, frame_);
+  } catch (const std::exception& e) {
+    return Status::deactivate("simulated ultrasound: rendering failed: %s", e.what());
+  }
+  for (int y = 0; y < frame_.height(); ++y) {
+    std::memcpy(out.image.view().row(y), frame_.cview().row(y), static_cast<std::size_t>(frame_.width()));
+  }
+  out.capture_ns = t;
+  out.sequence = k;
+  return Status::ok();
+}
+
 }  // namespace ts::hal::mock

@@ -2,7 +2,9 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <cstring>
 #include <opencv2/core.hpp>
+#include <string>
 
 #include "ts/hal/mock/ultrasound_sim.hpp"
 #include "ts/kernels/tracking/appearance.hpp"
@@ -221,4 +223,37 @@ TEST_CASE("image_ncc: definition and refusals", "[ultrasound]") {
   for (int i = 0; i < 8; ++i) flat.at(i % 4, i / 4) = 77;
   CHECK(kernels::image_ncc(a.cview(), flat.cview()) == 0.0);
   CHECK_THROWS_AS(kernels::image_ncc(a.cview(), c.cview()), std::invalid_argument);
+}
+
+TEST_CASE("ultrasound source: 25 fps frames behind hal::UltrasoundSource, stamped at exposure", "[ultrasound]") {
+  hal::VirtualClock clock(5'000'000'000);
+  UltrasoundSimulator& sim = simulator();
+  // In contact for the first 100 ms, lifted 5 mm from then on.
+  hal::mock::SimUltrasoundSource source(sim, clock, [&](std::int64_t t_ns) {
+    return probe_at(0.0, 0.0, t_ns - 5'000'000'000 < 100'000'000 ? 0.001 : -0.005);
+  });
+  hal::UltrasoundFrame f;
+  CHECK_FALSE(source.grab(f, 0).is_ok());  // not configured
+  REQUIRE(source.configure().is_ok());
+  CHECK(source.info().width_px == sim.width_px());
+  CHECK(source.info().axial_spacing_m == Approx(0.0001));
+  REQUIRE(source.activate().is_ok());
+  f.image.reset(64, 64, 1);
+  CHECK_THAT(std::string(source.grab(f, 0).reason()), Catch::Contains("frame buffers"));
+  f.image.reset(sim.width_px(), sim.height_px(), 1);
+  REQUIRE(source.grab(f, 0).is_ok());
+  CHECK(f.sequence == 0);
+  CHECK(f.capture_ns == 5'000'000'000);
+  CHECK(source.last_contact().in_contact);
+  Image<std::uint8_t> ref;
+  (void)sim.render(probe_at(0.0, 0.0, 0.001), 0, ref);
+  CHECK(std::memcmp(f.image.cview().row(200), ref.cview().row(200), static_cast<std::size_t>(ref.width())) == 0);
+  CHECK(source.grab(f, 0).code() == StatusCode::error);  // nothing new
+  clock.advance_ns(200'000'000);                         // frames 1..5 exposed: the newest is taken
+  REQUIRE(source.grab(f, 0).is_ok());
+  CHECK(f.sequence == 5);
+  CHECK(f.capture_ns == 5'200'000'000);
+  CHECK(source.dropped() == 4);
+  CHECK_FALSE(source.last_contact().in_contact);  // lifted: black
+  CHECK(cv::countNonZero(as_mat(f.image)) == 0);
 }

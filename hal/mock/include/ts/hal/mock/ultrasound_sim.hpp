@@ -28,11 +28,14 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "ts/core/image.hpp"
 #include "ts/core/pose.hpp"
+#include "ts/hal/clock.hpp"
 #include "ts/hal/mock/scene.hpp"
+#include "ts/hal/ultrasound_source.hpp"
 
 namespace ts::hal::mock {
 
@@ -109,6 +112,41 @@ class UltrasoundSimulator {
   std::vector<float> si_, sq_, ti_, tq_;
   std::vector<std::uint8_t> column_ok_;
   std::vector<float> axial_kernel_, lateral_kernel_;
+};
+
+/// hal::UltrasoundSource of the bench world: frames k exposed at k / rate_hz from activate() on
+/// `clock`, each rendered by the simulator at the probe pose that `probe_in_tissue` gives for its
+/// exposure time (T_T_P: the probe's contact frame in the tissue frame, the truth of the bench).
+/// grab() returns the newest frame whose exposure has come (the grabber's latency is not
+/// modelled) and counts the skipped ones as dropped; "no new frame" at once otherwise.
+class SimUltrasoundSource final : public UltrasoundSource {
+ public:
+  SimUltrasoundSource(UltrasoundSimulator& sim, const Clock& clock,
+                      std::function<Pose(std::int64_t t_ns)> probe_in_tissue);
+
+  [[nodiscard]] Status configure() override;
+  [[nodiscard]] Status activate() override;
+  [[nodiscard]] Status deactivate() noexcept override;
+  void finalize() noexcept override { life_.commit(LifecycleState::finalized); }
+  [[nodiscard]] LifecycleState state() const noexcept override { return life_.state(); }
+  [[nodiscard]] UltrasoundInfo info() const override;
+  [[nodiscard]] Status grab(UltrasoundFrame& out, std::int64_t timeout_ns) noexcept override;
+
+  [[nodiscard]] std::uint64_t dropped() const noexcept { return dropped_; }
+  /// Ground truth of the last frame grab() delivered.
+  [[nodiscard]] const UltrasoundContact& last_contact() const noexcept { return contact_; }
+
+ private:
+  [[nodiscard]] std::int64_t exposure_ns(std::uint64_t k) const noexcept;
+
+  UltrasoundSimulator& sim_;
+  const Clock& clock_;
+  std::function<Pose(std::int64_t)> probe_in_tissue_;
+  Lifecycle life_;
+  std::int64_t start_ns_ = 0;
+  std::uint64_t next_ = 0, dropped_ = 0;
+  Image<std::uint8_t> frame_;
+  UltrasoundContact contact_{};
 };
 
 }  // namespace ts::hal::mock
