@@ -38,6 +38,7 @@ struct CalibrateOptions {
   bool model_errors = true;
   std::string out;
   bool json = false;
+  std::string tool;
 };
 
 double median(std::vector<double> v) {
@@ -50,10 +51,11 @@ int run_calibrate(const CalibrateOptions& o) {
     throw io::InputError("calibrate hand-eye: --hal " + o.hal +
                          " needs the qla backend, which is not built yet; use --hal mock");
   }
+  const control::ToolModel tool = load_tool(o.tool);
   std::vector<MockHandEye> trials;
   for (int k = 0; k < o.trials; ++k) {
     const std::uint64_t seed = o.seed + static_cast<std::uint64_t>(k);
-    trials.push_back(run_mock_hand_eye(seed, o.poses, o.model_errors));
+    trials.push_back(run_mock_hand_eye(seed, o.poses, o.model_errors, tool));
     const auto& t = trials.back();
     std::fprintf(stderr,
                  "calibrate hand-eye: trial %d/%d (seed %llu): %zu poses (%d visited, %d without the marker), C_T_B "
@@ -135,6 +137,8 @@ Subcommand calibrate_subcommand() {
                            "The mock arm's unmodelled joint offsets (+-0.5 deg, insertion +-1 mm) and link length "
                            "errors: true or false")
                 ->capture_default_str();
+            he->add_option("--tool", o->tool,
+                           "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
             he->add_option("-o,--output", o->out, "Write the result to this YAML file (read by the scan)");
             he->add_flag("--json", o->json, "Print one JSON object on stdout");
             return [o] { return run_calibrate(*o); };

@@ -83,6 +83,7 @@ struct ScanOptions {
   std::string json;
   std::string out;
   std::vector<std::string> faults;
+  std::string tool;
 };
 
 /// A bench fault of the scan: a scene fault of the bench world ("marker_hidden@START:DURATION",
@@ -213,7 +214,8 @@ int run_scan(const ScanOptions& o) {
     spacing_m = mm_to_m(pf.spacing_mm);
   }
 
-  const MockArm arm = make_mock_arm(cfg, o.seed, true);
+  const control::ToolModel tool = load_tool(o.tool);
+  const MockArm arm = make_mock_arm(cfg, o.seed, true, tool);
   const control::ProbeGeometry probe = control::plate_probe_geometry(cfg.probe.marker, cfg.probe.body_height_m);
 
   // Start-up: the arm, driven through the boards (MockArmIO: the register-level QLA model in front
@@ -346,7 +348,7 @@ int run_scan(const ScanOptions& o) {
   // Start-up: the hand-eye calibration of this arm, the probe picked up and its marker watched (once
   // the plan is known to be good).
   std::fprintf(stderr, "scan: start-up: hand-eye calibration on the mock (15 poses)\n");
-  const MockHandEye he = run_mock_hand_eye(o.seed, 15, true);
+  const MockHandEye he = run_mock_hand_eye(o.seed, 15, true, tool);
   std::fprintf(stderr, "scan: hand-eye E_T_M error %.3f deg / %.3f mm against the truth\n",
                rad_to_deg(he.E_T_M.rotation_rad), m_to_mm(he.E_T_M.translation_m));
   control::PbvsController pbvs(he.solution.E_T_M, probe);
@@ -644,6 +646,7 @@ int run_scan(const ScanOptions& o) {
       {"tissue_prediction", !o.no_mc && !o.no_predict},
       {"seed", o.seed},
       {"faults", o.faults},
+      {"tool", tool.name},
       {"tracking",
        {{"translation_error_mm", mean_std(trk_mm)},
         {"rotation_error_deg", mean_std(trk_deg)},
@@ -766,6 +769,8 @@ Subcommand scan_subcommand() {
             sub.add_option("-o,--output", o->out,
                            "Also write, once a second, the left view with the plan and the ultrasound frame here "
                            "(and arm_log.csv if the arm faults)");
+            sub.add_option("--tool", o->tool,
+                           "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
             sub.add_option("--fault", o->faults,
                            "Bench fault (repeatable): marker_hidden@START:DURATION, instrument@START:DURATION, or an "
                            "arm fault KIND@SECONDS[:BOARD[:AXIS[:MAGNITUDE]]] (read_failure, write_failure, "

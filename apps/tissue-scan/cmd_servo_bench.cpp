@@ -11,6 +11,7 @@
 #include <string>
 
 #include "cli.hpp"
+#include "sim_arm.hpp"
 #include "ts/control/executive.hpp"
 #include "ts/control/joint_pid.hpp"
 #include "ts/control/psm_arm.hpp"
@@ -37,6 +38,7 @@ struct Options {
   double watchdog_ms = static_cast<double>(rates::kBoardWatchdog_ns) * 1e-6;
   std::vector<std::string> faults;
   std::string out;
+  std::string tool;
 };
 
 int run(const Options& o) {
@@ -46,7 +48,7 @@ int run(const Options& o) {
   // encoder preload from the pots, amplifiers, homing to this pose; then it holds the tip pose
   // through servo_cp, so each cycle converts the board words, checks, runs inverse kinematics, the
   // coupling and the actuator-space PID, and writes the DAC words.
-  const control::PsmKinematics kin;
+  const control::PsmKinematics kin(load_tool(o.tool));
   const control::JointVector start_jp{0.0, 0.0, 0.12, 0.0, 0.0, 0.0};
   const auto start = kin.joint_to_actuator({0.0, 0.0, 0.12, 0.0, 0.0, 0.0, 0.0});
   for (int i = 0; i < 7; ++i) {
@@ -184,6 +186,8 @@ Subcommand servo_bench_subcommand() {
               if (!hal::mock::parse_arm_fault(v, f, error)) throw io::InputError(error);
               return f;
             }));
+        sub.add_option("--tool", o->tool,
+                       "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
         sub.add_option("-o,--output", o->out, "Directory for arm_log.csv (the last second of servo cycles)");
         sub.add_flag("--json", o->json, "Print the statistics as one JSON object on stdout");
         return [o] { return run(*o); };

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "ts/control/marker_tracker.hpp"
+#include "ts/io/dvrk_tool.hpp"
 #include "ts/io/errors.hpp"
 
 namespace ts::app {
@@ -27,8 +28,26 @@ hal::mock::PsmArmModel model_of(const control::PsmKinematics& kin) {
   return m;
 }
 
-MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, bool model_errors) {
+control::ToolModel load_tool(const std::string& path) {
+  if (path.empty()) return control::cadiere_forceps_400049();
+  const io::DvrkToolFile f = io::read_dvrk_tool(path);
+  if (f.tooltip_offset.topRightCorner<3, 1>().norm() > 1e-12) {
+    throw io::InputError(path + ": \"tooltip-offset\" has a translation; the kinematics take a rotation only");
+  }
+  control::ToolModel t;
+  t.name = f.name;
+  t.rows = f.rows;
+  t.tooltip_rotation = f.tooltip_offset.topLeftCorner<3, 3>();
+  t.actuator_to_joint = f.actuator_to_joint;
+  t.jaw_min = f.jaw_min;
+  t.jaw_max = f.jaw_max;
+  return t;
+}
+
+MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, bool model_errors,
+                      const control::ToolModel& tool) {
   MockArm arm;
+  arm.kin = control::PsmKinematics(tool);
   if (model_errors) arm.errors = hal::mock::seeded_model_errors(seed);
   arm.truth = hal::mock::PsmTrueArm(model_of(arm.kin), arm.errors);
   arm.E_T_M = marker_T_tip(cfg.probe).inverse();
@@ -36,12 +55,12 @@ MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, boo
   return arm;
 }
 
-MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors) {
+MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, const control::ToolModel& tool) {
   hal::mock::BenchConfig cfg;
   cfg.motion = {hal::MotionKind::still, hal::Axis::x, seed};
   cfg.seed = seed;
   hal::mock::BenchWorld world(cfg);
-  const MockArm arm = make_mock_arm(cfg, seed, model_errors);
+  const MockArm arm = make_mock_arm(cfg, seed, model_errors, tool);
   const control::PsmKinematics& kin = arm.kin;
   const control::JointVector centre = arm.centre;
   control::JointVector q = centre;

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 
 #include "ts/control/hand_eye.hpp"
 #include "ts/control/psm_kinematics.hpp"
@@ -18,6 +19,11 @@ namespace ts::app {
 /// The tool tip frame E in the probe's marker frame M: at the grasp point (the probe's back end),
 /// z into the probe along the shaft (the tool points at what it holds), x across it.
 [[nodiscard]] Pose marker_T_tip(const hal::mock::ProbeModel& probe);
+
+/// The PSM's tool: a dVRK tool JSON file (io::read_dvrk_tool), or the built-in Cadiere forceps
+/// 400049 (the paper's) for an empty path. Throws io::InputError naming the file on a bad one, and
+/// for a tooltip offset with a translation (the kinematics take its rotation only).
+[[nodiscard]] control::ToolModel load_tool(const std::string& path);
 
 /// The nominal PSM model of the controller's kinematics, as the bench world's plant takes it.
 [[nodiscard]] hal::mock::PsmArmModel model_of(const control::PsmKinematics& kin);
@@ -37,7 +43,8 @@ struct MockArm {
 
 /// The arm of seed `seed` (SplitMix64 model errors, identical everywhere), placed so that at
 /// `centre` the marker is at cfg.C_T_M.
-[[nodiscard]] MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, bool model_errors);
+[[nodiscard]] MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, bool model_errors,
+                                    const control::ToolModel& tool = control::cadiere_forceps_400049());
 
 struct MockHandEye {
   control::HandEyeResult solution;
@@ -47,6 +54,7 @@ struct MockHandEye {
 /// Hand-eye calibration on a still bench world of `seed`: the arm visits the collection targets
 /// (reaching each exactly: the plant is not in this loop), the marker tracker watches the rendered
 /// probe, Shah's method solves. Throws io::InputError when too few poses show the marker.
-[[nodiscard]] MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors);
+[[nodiscard]] MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors,
+                                            const control::ToolModel& tool = control::cadiere_forceps_400049());
 
 }  // namespace ts::app

@@ -81,6 +81,12 @@ ts_cli_test(servo_bench_bad_hal 2 ARGS servo-bench --hal qla STDERR "--hal")
 # A scripted bench fault: the arm faults with its reason (amplifiers off), the JSON says so, exit 1.
 ts_cli_test(servo_bench_fault 1 ARGS servo-bench --seconds 1 --watchdog-ms 300 --fault amplifier_fault@0.5:0:1 --json
             STDOUT "\"arm_state\":\"fault\".*\"fault\":\"[^\"]*amplifier" STDERR "FAULT: .*amplifiers and board power off")
+# The tool from a dVRK tool JSON file; a file that is not one is refused naming it.
+ts_cli_test(servo_bench_tool 0 ARGS servo-bench --seconds 0.3 --watchdog-ms 300
+            --tool ${PROJECT_SOURCE_DIR}/tests/data/dvrk/CADIERE_FORCEPS_400049.json --json
+            STDOUT "\"arm_state\":\"disabled\".*\"fault\":null")
+ts_cli_test(servo_bench_bad_tool 1 ARGS servo-bench --tool ${CMAKE_CURRENT_SOURCE_DIR}/data/plan_outside.yaml
+            STDERR "plan_outside.yaml: not a dVRK tool JSON file")
 ts_cli_test(servo_bench_bad_fault 2 ARGS servo-bench --fault bogus@1 STDERR "unknown kind 'bogus' \\(kinds: read_failure")
 
 # track: batch MedianFlow. The same frame twice leaves a box where it was; left -> right of the
