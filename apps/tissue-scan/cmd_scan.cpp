@@ -227,6 +227,7 @@ int run_scan(const ScanOptions& o) {
   // The plant: the actuators, the tool's coupling, the wrist's backlash and the true kinematics.
   hal::mock::PsmPlant plant(arm.truth.model(), arm.errors, o.seed);
   plant.place(arm.centre);
+  plant.grasp(0.0);  // the probe between the jaws
   const double servo_dt = 1.0 / rates::kServo.rate_hz;
   const std::int64_t servo_ns = rates::kServo.period_ns;
   constexpr std::int64_t kStartupCycles = 1500;
@@ -250,6 +251,7 @@ int run_scan(const ScanOptions& o) {
   control::PsmArmConfig arm_config;
   arm_config.home_jp = arm.centre;
   arm_config.engage_tool = false;
+  arm_config.jaw_effort_Nm = -0.1;  // the jaw holds the probe closed by effort
   control::PsmArm psm(board_io, arm.kin, servo_dt, arm_config);
   std::string arm_log_note;
   auto save_arm_log = [&]() {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <stdexcept>
 
 namespace ts::control {
 namespace {
@@ -92,6 +93,9 @@ PsmArm::PsmArm(hal::ArmIO& io, PsmKinematics kinematics, double period_s, PsmArm
       c_(std::move(config)),
       servo_(std::move(kinematics), classic_psm_gains(), period_s, limits) {
   servo_.set_acceleration_limits(c_.trajectory_acceleration);
+  if (!std::isfinite(c_.jaw_effort_Nm) || std::abs(c_.jaw_effort_Nm) > 0.16) {
+    throw std::invalid_argument("PsmArm: jaw_effort_Nm must be within the tool's +-0.16 Nm");
+  }
   cmd_.board_count = hal::kMaxBoardsPerArm;
   for (int b = 0; b < hal::kMaxBoardsPerArm; ++b) {
     cmd_.boards[static_cast<std::size_t>(b)].board_id = c_.board_ids[static_cast<std::size_t>(b)];
@@ -123,6 +127,7 @@ Status PsmArm::enable() noexcept {
   }
   preloaded_ = preload_sent_ = amps_requested_ = false;
   servo_.set_acceleration_limits(c_.trajectory_acceleration);
+  servo_.release_jaw_effort();
   stale_ = write_failures_ = 0;
   engage_leg_ = 0;
   goal_kind_ = Goal::hold;
@@ -300,6 +305,9 @@ void PsmArm::command_efforts() noexcept {
 
 void PsmArm::become_ready(std::int64_t now) noexcept {
   enter(ArmState::ready, now);
+  if (c_.jaw_effort_Nm != 0.0) {
+    (void)servo_.servo_jaw_effort(c_.jaw_effort_Nm);  // checked when the arm was built
+  }
   std::array<double, 7> a = c_.trajectory_acceleration;
   for (double& v : a) {
     v *= c_.servo_acceleration_factor;

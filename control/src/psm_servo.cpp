@@ -105,7 +105,25 @@ Status PsmServo::servo_cp(const Pose& goal, double jaw) noexcept {
   return Status::ok();
 }
 
+Status PsmServo::servo_jaw_effort(double effort_Nm) noexcept {
+  constexpr double kJawMaxEffort = 0.16;  // the tool's ftmax for the jaw
+  if (!std::isfinite(effort_Nm) || std::abs(effort_Nm) > kJawMaxEffort) {
+    return Status::error("jaw effort %.3f Nm is outside +-%.2f Nm", effort_Nm, kJawMaxEffort);
+  }
+  jaw_effort_mode_ = true;
+  jaw_effort_ = effort_Nm;
+  return Status::ok();
+}
+
+void PsmServo::release_jaw_effort() noexcept {
+  jaw_effort_mode_ = false;
+  setpoint_jaw_ = goal_jaw_ = jaw_;
+}
+
 Status PsmServo::compute(std::array<double, 7>& actuator_effort) noexcept {
+  if (jaw_effort_mode_) {
+    setpoint_jaw_ = goal_jaw_ = jaw_;  // no position error on the jaw: its effort is given
+  }
   if (faulted_) {
     actuator_effort.fill(0.0);
     return Status::deactivate("PSM servo: faulted; reset() after the cause is cleared");
@@ -143,6 +161,18 @@ Status PsmServo::compute(std::array<double, 7>& actuator_effort) noexcept {
   if (!s.is_ok()) {
     faulted_ = true;
     actuator_effort.fill(0.0);
+    return s;
+  }
+  if (jaw_effort_mode_) {
+    // Disc efforts -> joint efforts (tau_j = A2J^-T tau_a), the jaw's replaced, and back.
+    const Eigen::Matrix4d& A2J = kin_.tool().actuator_to_joint;
+    Eigen::Vector4d ta(actuator_effort[3], actuator_effort[4], actuator_effort[5], actuator_effort[6]);
+    Eigen::Vector4d tj = A2J.transpose().partialPivLu().solve(ta);
+    tj[3] = jaw_effort_;
+    ta = A2J.transpose() * tj;
+    for (int i = 0; i < 4; ++i) {
+      actuator_effort[static_cast<std::size_t>(3 + i)] = ta[i];
+    }
   }
   return s;
 }

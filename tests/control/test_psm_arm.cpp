@@ -11,6 +11,7 @@
 #include "ts/control/psm_arm.hpp"
 #include "ts/hal/mock/actuator_plant.hpp"
 #include "ts/hal/mock/mock_arm_io.hpp"
+#include "ts/hal/mock/psm_plant.hpp"
 
 namespace {
 
@@ -296,4 +297,58 @@ TEST_CASE("PsmArm: each scripted fault ends in the safe state with its reason", 
     b.arm.reset_fault();
     b.start();
   }
+}
+
+TEST_CASE("PsmArm holds the probe in the jaws by effort while the wrist servos", "[control][arm]") {
+  const control::PsmKinematics kin;
+  hal::mock::PsmArmModel model;
+  model.rows = kin.rows();
+  model.tooltip_rotation = kin.tool().tooltip_rotation;
+  model.actuator_to_joint = kin.tool().actuator_to_joint;
+  hal::VirtualClock clock;
+  hal::mock::PsmPlant plant(model, {}, 9);
+  const control::JointVector start{0.0, 0.0, 0.10, 0.2, 0.1, -0.1};
+  plant.place(start, 0.0);
+  plant.grasp(0.0, 2.0);  // the probe between the jaws at 0 rad, 2 Nm/rad
+  hal::mock::MockArmIO io(plant, clock);
+  REQUIRE(io.configure({}).is_ok());
+  control::PsmArmConfig config;
+  config.home_jp = start;
+  config.engage_tool = false;
+  config.jaw_effort_Nm = -0.1;
+  control::PsmArm arm(io, kin, kPeriod_s, config);
+  const auto step = [&] {
+    const Status s = arm.cycle(clock.now_ns());
+    plant.advance(kPeriod);
+    clock.advance_ns(kPeriod);
+    return s;
+  };
+  REQUIRE(arm.enable().is_ok());
+  for (int i = 0; i < 3000 && arm.state() != ArmState::ready; ++i) {
+    REQUIRE(step().code() != StatusCode::deactivate);
+  }
+  REQUIRE(arm.state() == ArmState::ready);
+  CHECK(plant.grip_effort() == Approx(0.0).margin(1e-3));  // position-held at the contact so far
+  // Squeezing: the jaw closes onto the probe until it pushes back with the grip effort.
+  for (int i = 0; i < 1500; ++i) {
+    REQUIRE(step().is_ok());
+  }
+  CHECK(plant.grip_effort() == Approx(0.1).margin(0.01));
+  CHECK(plant.jaw() == Approx(-0.05).margin(0.006));
+  // The wrist keeps its position servo meanwhile: a wrist yaw step is followed, the grip held.
+  control::JointVector goal = start;
+  goal[5] += 0.2;
+  REQUIRE(arm.servo_jp(goal).is_ok());
+  for (int i = 0; i < 1500; ++i) {
+    REQUIRE(step().is_ok());
+  }
+  CHECK(arm.measured_jp()[5] == Approx(goal[5]).margin(0.01));
+  CHECK(plant.grip_effort() == Approx(0.1).margin(0.01));
+  CHECK_THROWS_AS(control::PsmArm(io, kin, kPeriod_s,
+                                  [] {
+                                    control::PsmArmConfig c;
+                                    c.jaw_effort_Nm = -0.5;
+                                    return c;
+                                  }()),
+                  std::invalid_argument);
 }

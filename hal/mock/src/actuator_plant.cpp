@@ -76,7 +76,7 @@ void ActuatorPlant::advance(std::int64_t dt_ns) noexcept {
     for (int k = 0; k < steps; ++k) {
       st.current_A += lag * (target - st.current_A);
       // Joint effort: motor torque multiplied by the gear ratio.
-      const double effort = s.drive_direction * s.torque_constant * st.current_A * s.gear_ratio;
+      const double effort = s.drive_direction * s.torque_constant * st.current_A * s.gear_ratio + st.external;
       double friction = s.viscous * st.qd;
       if (st.qd != 0.0) {
         friction += std::copysign(s.coulomb, st.qd);

@@ -81,7 +81,30 @@ void PsmPlant::follow_backlash() noexcept {
   }
 }
 
+double PsmPlant::jaw() const noexcept {
+  const Eigen::RowVector4d row = arm_.model().actuator_to_joint.row(3);
+  double j = 0.0;
+  for (int i = 0; i < 4; ++i) {
+    j += row[i] * actuators_.position(3 + i);
+  }
+  return j;
+}
+
 void PsmPlant::advance(std::int64_t dt_ns) noexcept {
+  if (grasp_) {
+    // The squeeze on the probe as a jaw effort, onto the discs through the coupling's transpose
+    // (power: tau_discs . qd_discs = tau_jaw . qd_jaw).
+    const Eigen::RowVector4d row = arm_.model().actuator_to_joint.row(3);
+    double jaw_v = 0.0;
+    for (int i = 0; i < 4; ++i) {
+      jaw_v += row[i] * actuators_.velocity(3 + i);
+    }
+    const double overlap = grasp_contact_ - jaw();
+    grip_ = overlap > 0.0 ? std::max(0.0, grasp_k_ * overlap - grasp_c_ * jaw_v) : 0.0;
+    for (int i = 0; i < 4; ++i) {
+      actuators_.set_external_effort(3 + i, row[i] * grip_);
+    }
+  }
   actuators_.advance(dt_ns);
   follow_backlash();
 }

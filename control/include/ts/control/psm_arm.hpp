@@ -17,7 +17,8 @@
 //   homing    [ENABLED, busy]   servo_jp to `home_jp` within the velocity/acceleration limits;
 //   engaging  [ENABLED, busy]   tool engage: roll and wrist through the tool's engage range and back;
 //   ready     [ENABLED, homed]  servo_jp / servo_cp / hold accepted; servo_cp only with the tool
-//             inserted past the cannula (insertion >= cannula_depth_m);
+//             inserted past the cannula (insertion >= cannula_depth_m); the jaw held closed by
+//             effort when jaw_effort_Nm is set (it holds the pick-up probe);
 //   fault     [FAULT]   amplifiers off, board power off, motion cancelled; fault_reason() says why;
 //             the ring log holds the cycles up to the fault. reset_fault() -> disabled.
 //
@@ -96,6 +97,9 @@ struct PsmArmConfig {
   /// times the trajectory limits, far above what visual servoing asks for, so that a goal step never
   /// asks the joints for an unbounded acceleration.
   double servo_acceleration_factor = 10.0;
+  /// Once ready, hold the jaw closed by effort (what holds the pick-up probe), Nm, negative closes;
+  /// 0 keeps the jaw's position servo. Within the tool's 0.16 Nm.
+  double jaw_effort_Nm = 0.0;
 };
 
 /// One servo cycle as the ring log keeps it (actuator space).
@@ -111,7 +115,8 @@ class PsmArm {
  public:
   static constexpr int kLogCycles = 1500;  ///< one second at the servo rate
 
-  /// `io` must be configured (inactive or active); the arm activates it on enable().
+  /// `io` must be configured (inactive or active); the arm activates it on enable(). Throws
+  /// std::invalid_argument for a jaw effort beyond the tool's.
   PsmArm(hal::ArmIO& io, PsmKinematics kinematics, double period_s, PsmArmConfig config = {},
          CartesianLimits limits = {});
 

@@ -55,6 +55,12 @@ class PsmServo {
   /// the setpoint then approaches its goal with a velocity that rises and falls within them
   /// (v <= sqrt(2 a |e|)), so a step in the goal does not ask for an infinite acceleration.
   void set_acceleration_limits(const std::array<double, 7>& limits) noexcept { amax_ = limits; }
+  /// The jaw in effort mode (dVRK jaw/servo_jf): the jaw joint gets `effort_Nm` (negative closes)
+  /// while the other joints keep their position servo; the discs' efforts are composed through the
+  /// coupling (tau_discs = A2J^T tau_joints). Non-finite or beyond the jaw's 0.16 Nm: error.
+  [[nodiscard]] Status servo_jaw_effort(double effort_Nm) noexcept;
+  /// Back to the jaw's position servo (holding where it is).
+  void release_jaw_effort() noexcept;
 
  private:
   [[nodiscard]] Status set_joint_goal(const JointVector& goal, double jaw) noexcept;
@@ -75,7 +81,9 @@ class PsmServo {
   CartesianLimits limits_;
   Pose cartesian_setpoint_ = Pose::Identity();
   bool have_setpoint_ = false;
-  bool cartesian_stale_ = false;  ///< servo_jp moved the joints: the Cartesian setpoint restarts there
+  bool cartesian_stale_ = false;
+  bool jaw_effort_mode_ = false;
+  double jaw_effort_ = 0.0;  ///< servo_jp moved the joints: the Cartesian setpoint restarts there
   bool faulted_ = false;
 };
 

@@ -53,6 +53,11 @@ class ActuatorPlant final : public fw::Plant {
   [[nodiscard]] double position(int actuator) const noexcept { return state_[static_cast<std::size_t>(actuator)].q; }
   [[nodiscard]] double velocity(int actuator) const noexcept { return state_[static_cast<std::size_t>(actuator)].qd; }
   void set_position(int actuator, double q) noexcept;
+  /// An effort from outside acting on actuator i (Nm or N at the joint side; e.g. a grasped object
+  /// pushing back on the jaw), held until changed.
+  void set_external_effort(int actuator, double effort) noexcept {
+    state_[static_cast<std::size_t>(actuator)].external = effort;
+  }
   /// The board id carrying actuator i (0-3 on board A, 4-6 on board B).
   [[nodiscard]] std::uint8_t board_of(int actuator) const noexcept { return actuator < 4 ? board_a_ : board_b_; }
   /// Actuator index of (board, axis), or -1 when not connected.
@@ -66,6 +71,7 @@ class ActuatorPlant final : public fw::Plant {
     fw::MotorDrive cmd{};
     double pot_noise_V = 0.0;
     double current_noise_A = 0.0;
+    double external = 0.0;
   };
   std::uint8_t board_a_;
   std::uint8_t board_b_;

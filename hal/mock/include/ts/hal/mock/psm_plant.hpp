@@ -79,6 +79,19 @@ class PsmPlant final : public fw::Plant {
     return actuators_.sense(board_id, axis);
   }
 
+  /// The probe held in the jaws: closing the jaw below `contact_rad` squeezes the probe, which
+  /// pushes back with stiffness_Nm_per_rad x the overlap (plus damping while in contact), through
+  /// the coupling onto discs 1-4. Off until called.
+  void grasp(double contact_rad, double stiffness_Nm_per_rad = 2.0, double damping_Nms_per_rad = 0.02) noexcept {
+    grasp_ = true;
+    grasp_contact_ = contact_rad;
+    grasp_k_ = stiffness_Nm_per_rad;
+    grasp_c_ = damping_Nms_per_rad;
+  }
+  /// Ground truth: the jaw angle (coupled from the discs) and the squeeze on the probe (Nm, >= 0).
+  [[nodiscard]] double jaw() const noexcept;
+  [[nodiscard]] double grip_effort() const noexcept { return grip_; }
+
   /// Puts the arm at joints q and jaw (through the inverse coupling), at rest, the backlash centred.
   void place(const PsmJoints& q, double jaw = 0.0) noexcept;
 
@@ -99,6 +112,8 @@ class PsmPlant final : public fw::Plant {
   ActuatorPlant actuators_;
   PsmTrueArm arm_;
   PsmJoints joints_{};
+  bool grasp_ = false;
+  double grasp_contact_ = 0.0, grasp_k_ = 0.0, grasp_c_ = 0.0, grip_ = 0.0;
 };
 
 }  // namespace ts::hal::mock
