@@ -109,7 +109,10 @@ TEST_CASE("The mailbox hands the latest value across threads, whole", "[control]
   std::int64_t last = 0;
   int torn = 0, reads = 0;
   Sample s{};
-  while (!done.load() || box.read(s)) {
+  // Every successful read is counted (however the two threads are scheduled: on a loaded machine
+  // the writer may finish before the first read; the final value is still there to be read).
+  for (;;) {
+    const bool finished = done.load();
     if (box.read(s)) {
       ++reads;
       for (const double v : s.a) {
@@ -117,10 +120,13 @@ TEST_CASE("The mailbox hands the latest value across threads, whole", "[control]
       }
       CHECK(s.k > last);  // never an older value, never the same one twice
       last = s.k;
+    } else if (finished) {
+      break;
     }
   }
   writer.join();
   CHECK(torn == 0);
   CHECK(reads > 0);
+  CHECK(last == 200'000);  // the newest value always arrives
   CHECK_FALSE(box.read(s));
 }
