@@ -50,6 +50,7 @@
 #include "ts/io/errors.hpp"
 #include "ts/io/image_files.hpp"
 #include "ts/io/plan_file.hpp"
+#include "ts/io/report.hpp"
 #include "ts/kernels/color.hpp"
 #include "ts/kernels/dispatch.hpp"
 #include "ts/kernels/geometry/cloud.hpp"
@@ -84,7 +85,53 @@ struct ScanOptions {
   std::string out;
   std::vector<std::string> faults;
   std::string tool;
+  std::string report;
 };
+
+/// The scan's time series for --report.
+struct ServoSample {
+  double t, vs_mm, vs_deg, place_mm, place_deg, ncc;
+  bool contact;
+};
+struct TrackSample {
+  double t, mm, deg, cam_mm;
+};
+
+/// The ultrasound frame drawn on the endoscope image where its plane is (the paper's Fig. 6): the
+/// image plane y_P = 0 of the probe's contact frame, x_P lateral (column 0 at -width/2), z_P depth.
+cv::Mat ultrasound_overlay(const cv::Mat& left, const Image<std::uint8_t>& us, const Pose& C_T_P,
+                           const kernels::RectifiedCamera& cam, const hal::mock::UltrasoundParams& p) {
+  const double w = p.width_m, d = p.depth_m;
+  const std::array<Vec3, 4> corners{Vec3(-0.5 * w, 0, 0), Vec3(0.5 * w, 0, 0), Vec3(0.5 * w, 0, d),
+                                    Vec3(-0.5 * w, 0, d)};
+  std::vector<cv::Point2f> dst, src{{0.f, 0.f},
+                                    {static_cast<float>(us.width()), 0.f},
+                                    {static_cast<float>(us.width()), static_cast<float>(us.height())},
+                                    {0.f, static_cast<float>(us.height())}};
+  for (const Vec3& c : corners) {
+    const Vec3 q = C_T_P * c;
+    if (q.z() <= 1e-3) return left.clone();
+    const double f = static_cast<double>(cam.f_px);
+    dst.emplace_back(static_cast<float>(f * q.x() / q.z() + static_cast<double>(cam.cx)),
+                     static_cast<float>(f * q.y() / q.z() + static_cast<double>(cam.cy)));
+  }
+  const cv::Mat H = cv::getPerspectiveTransform(src, dst);
+  const cv::Mat us_mat(us.height(), us.width(), CV_8UC1, const_cast<std::uint8_t*>(us.data()),
+                       static_cast<std::size_t>(us.view().stride_bytes()));
+  cv::Mat warped, mask;
+  cv::warpPerspective(us_mat, warped, H, left.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+  cv::warpPerspective(cv::Mat(us_mat.size(), CV_8UC1, cv::Scalar(255)), mask, H, left.size(), cv::INTER_NEAREST,
+                      cv::BORDER_CONSTANT, 0);
+  cv::Mat out = left.clone(), warped_bgr;
+  cv::cvtColor(warped, warped_bgr, cv::COLOR_GRAY2BGR);
+  cv::Mat blend;
+  cv::addWeighted(out, 0.25, warped_bgr, 0.75, 0.0, blend);
+  blend.copyTo(out, mask);
+  std::vector<cv::Point> poly;
+  for (const auto& q : dst) poly.emplace_back(static_cast<int>(std::lround(q.x)), static_cast<int>(std::lround(q.y)));
+  cv::polylines(out, poly, true, cv::Scalar(0, 220, 255), 1, cv::LINE_AA);
+  return out;
+}
 
 /// A bench fault of the scan: a scene fault of the bench world ("marker_hidden@START:DURATION",
 /// "instrument@START:DURATION", seconds of scan time) or an arm fault of the mock boards
@@ -193,6 +240,7 @@ int run_scan(const ScanOptions& o) {
   // clear of the moving tissue.
   cfg.C_T_M.translation() = Vec3(-0.022, 0.016, 0.050);
   if (!o.out.empty()) ensure_output_dir(o.out);
+  if (!o.report.empty()) ensure_output_dir(o.report);
   hal::mock::BenchWorld world(cfg);
   const auto& cam = cfg.rig.camera;
   const int w = cfg.rig.width_px, h = cfg.rig.height_px;
@@ -372,6 +420,11 @@ int run_scan(const ScanOptions& o) {
   long long servo_cycles = 0, probe_cycles = 0, tissue_cycles = 0, overruns = 0, marker_misses = 0, refused = 0;
   long long us_frames = 0, us_contact_frames = 0, tissue_rejected = 0;
   Stats trk_mm, trk_deg, trk_cam_mm, vs_mm, vs_deg, place_mm, place_deg, ncc;
+  std::vector<ServoSample> servo_series;
+  std::vector<TrackSample> track_series;
+  // Report snapshots: the ROIs at mid-task, the ultrasound on the endoscope image at three instants.
+  cv::Mat snapshot_rois;
+  std::vector<std::pair<double, cv::Mat>> snapshot_us;
   bool have_us_reference = false;
   std::string fault;
   std::vector<std::pair<control::ScanPhase, double>> timeline{{control::ScanPhase::approach, 0.0}};
@@ -385,6 +438,31 @@ int run_scan(const ScanOptions& o) {
   int interrupts_seen = 0;
   bool finished = false;
 
+  // The left view with the tracker's ROIs (active blue, stopped red, re-initialised green), the plan
+  // moved with the tissue (green dots) and the marker's state.
+  auto draw_view = [&](const Exposure& ex, const control::MarkerEstimate& me, double t) {
+    cv::Mat view = ex.pair.left.clone();
+    for (const auto& r : tissue.rois()) {
+      const cv::Scalar colour = r.state == control::RoiState::active    ? cv::Scalar(255, 80, 0)
+                                : r.state == control::RoiState::stopped ? cv::Scalar(0, 0, 255)
+                                                                        : cv::Scalar(0, 220, 0);
+      cv::rectangle(view, cv::Rect2f(r.box.x, r.box.y, r.box.w, r.box.h), colour, 1);
+    }
+    const Pose T = o.no_mc || !T_now_init ? Pose::Identity() : *T_now_init;
+    for (std::size_t i = 0; i < plan.size(); ++i) {
+      const Vec3 p = T * plan[i].p_C0;
+      cv::circle(
+          view,
+          {static_cast<int>(std::lround(static_cast<double>(cam.f_px) * p.x() / p.z() + static_cast<double>(cam.cx))),
+           static_cast<int>(std::lround(static_cast<double>(cam.f_px) * p.y() / p.z() + static_cast<double>(cam.cy)))},
+          2, cv::Scalar(0, 255, 0), cv::FILLED);
+    }
+    char line[160];
+    std::snprintf(line, sizeof line, "t %.1f s  %s  marker %s", t, control::to_string(command.phase),
+                  me.found ? "found" : me.reason.c_str());
+    cv::putText(view, line, {10, 22}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 2);
+    return view;
+  };
   for (std::int64_t t_ns = 0; t_ns < end_ns && !finished; t_ns += servo_ns) {
     const double t = static_cast<double>(t_ns) * 1e-9;
     // Interrupts: the first retreats, the second stops at once.
@@ -488,33 +566,26 @@ int run_scan(const ScanOptions& o) {
             }
             if (have_us_reference) ncc.add(kernels::image_ncc(us_frame.cview(), us_reference.cview()));
           }
+          if (!o.report.empty()) {
+            servo_series.push_back({t, m_to_mm(ve.translation_m), rad_to_deg(ve.rotation_rad),
+                                    m_to_mm(pe.translation_m), rad_to_deg(pe.rotation_rad),
+                                    holding && have_us_reference ? ncc.v.back() : std::nan(""), contact.in_contact});
+            const double task_t = t - sequence.contact_time_s();
+            const double task_len = std::max(1.0, o.seconds - retreat_s - sequence.contact_time_s());
+            const double next = snapshot_us.empty() ? 1.0 : snapshot_us.size() == 1 ? 0.5 * task_len : task_len - 1.0;
+            if (snapshot_us.size() < 3 && task_t >= next) {
+              snapshot_us.emplace_back(
+                  t, ultrasound_overlay(ex.pair.left, us_frame, ex.C_T_M_true * probe.M_T_P, cam, us.params()));
+            }
+            if (snapshot_rois.empty() && task_t >= 0.5 * task_len) snapshot_rois = draw_view(ex, me, t);
+          }
         }
       }
       if (!o.out.empty() && probe_cycles % 25 == 1) {
         // Once a second: the left view with the tracker's ROIs (active blue, stopped red,
         // re-initialised green), the plan moved with the tissue (green dots) and the marker's
         // state, and the ultrasound frame.
-        cv::Mat view = ex.pair.left.clone();
-        for (const auto& r : tissue.rois()) {
-          const cv::Scalar colour = r.state == control::RoiState::active    ? cv::Scalar(255, 80, 0)
-                                    : r.state == control::RoiState::stopped ? cv::Scalar(0, 0, 255)
-                                                                            : cv::Scalar(0, 220, 0);
-          cv::rectangle(view, cv::Rect2f(r.box.x, r.box.y, r.box.w, r.box.h), colour, 1);
-        }
-        const Pose T = o.no_mc || !T_now_init ? Pose::Identity() : *T_now_init;
-        for (std::size_t i = 0; i < plan.size(); ++i) {
-          const Vec3 p = T * plan[i].p_C0;
-          cv::circle(view,
-                     {static_cast<int>(
-                          std::lround(static_cast<double>(cam.f_px) * p.x() / p.z() + static_cast<double>(cam.cx))),
-                      static_cast<int>(
-                          std::lround(static_cast<double>(cam.f_px) * p.y() / p.z() + static_cast<double>(cam.cy)))},
-                     2, cv::Scalar(0, 255, 0), cv::FILLED);
-        }
-        char line[160];
-        std::snprintf(line, sizeof line, "t %.1f s  %s  marker %s", t, control::to_string(command.phase),
-                      me.found ? "found" : me.reason.c_str());
-        cv::putText(view, line, {10, 22}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 2);
+        const cv::Mat view = draw_view(ex, me, t);
         char name[64];
         std::snprintf(name, sizeof name, "scan_%04lld.png", probe_cycles / 25);
         io::write_image((std::filesystem::path(o.out) / name).string(), view);
@@ -601,6 +672,9 @@ int run_scan(const ScanOptions& o) {
           trk_mm.add(m_to_mm(pe.translation_m));
           trk_deg.add(rad_to_deg(pe.rotation_rad));
           trk_cam_mm.add(m_to_mm(pose_error(T_true, *e.T_now_init).translation_m));
+          if (!o.report.empty()) {
+            track_series.push_back({t, trk_mm.v.back(), trk_deg.v.back(), trk_cam_mm.v.back()});
+          }
         }
       }
     }
@@ -687,6 +761,117 @@ int run_scan(const ScanOptions& o) {
     f.flush();
     if (!f) throw io::InputError("scan: cannot write '" + o.json + "' (directory missing or disk full?)");
   }
+  if (!o.report.empty()) {
+    // The report: the JSON, the time series as CSV, the plots, the snapshots and an index page.
+    const std::filesystem::path dir(o.report);
+    {
+      std::ofstream f(dir / "scan.json");
+      f << result.dump(2) << '\n';
+      if (!f) throw io::InputError("scan: cannot write '" + (dir / "scan.json").string() + "'");
+    }
+    auto num = [](double v) {
+      char b[32];
+      std::snprintf(b, sizeof b, "%.6g", v);
+      return std::isfinite(v) ? std::string(b) : std::string();
+    };
+    {
+      std::ofstream f(dir / "servoing.csv");
+      f << "t_s,servo_translation_mm,servo_rotation_deg,placement_translation_mm,placement_rotation_deg,ncc,"
+           "contact\n";
+      for (const auto& r : servo_series)
+        f << num(r.t) << ',' << num(r.vs_mm) << ',' << num(r.vs_deg) << ',' << num(r.place_mm) << ','
+          << num(r.place_deg) << ',' << num(r.ncc) << ',' << (r.contact ? 1 : 0) << '\n';
+      std::ofstream g(dir / "tracking.csv");
+      g << "t_s,translation_mm,rotation_deg,translation_camera_origin_mm\n";
+      for (const auto& r : track_series)
+        g << num(r.t) << ',' << num(r.mm) << ',' << num(r.deg) << ',' << num(r.cam_mm) << '\n';
+      if (!f || !g) throw io::InputError("scan: cannot write the report's CSV files in '" + o.report + "'");
+    }
+    auto series = [](const char* name, cv::Scalar colour, const auto& rows, auto get_x, auto get_y) {
+      io::PlotSeries ps{name, colour, {}, {}};
+      for (const auto& r : rows) {
+        ps.x.push_back(get_x(r));
+        ps.y.push_back(get_y(r));
+      }
+      return ps;
+    };
+    const cv::Scalar blue(200, 90, 20), orange(20, 130, 240), dark_grey(120, 120, 120);
+    io::PlotSpec trk{"Tissue tracking error (tissue frame)", "time (s)", "error", {}, {}, "", {}, {}};
+    trk.series.push_back(series(
+        "translation (mm)", blue, track_series, [](const auto& r) { return r.t; }, [](const auto& r) { return r.mm; }));
+    trk.series.push_back(series(
+        "rotation (deg)", orange, track_series, [](const auto& r) { return r.t; },
+        [](const auto& r) { return r.deg; }));
+    io::write_plot_png((dir / "tracking_error.png").string(), trk);
+    io::PlotSpec vs{"Visual servoing error (marker vs desired)", "time (s)", "error", {}, {}, "", {}, {}};
+    vs.series.push_back(series(
+        "translation (mm)", blue, servo_series, [](const auto& r) { return r.t; },
+        [](const auto& r) { return r.vs_mm; }));
+    vs.series.push_back(series(
+        "rotation (deg)", orange, servo_series, [](const auto& r) { return r.t; },
+        [](const auto& r) { return r.vs_deg; }));
+    vs.series.push_back(series(
+        "placement (mm)", dark_grey, servo_series, [](const auto& r) { return r.t; },
+        [](const auto& r) { return r.place_mm; }));
+    io::write_plot_png((dir / "servo_error.png").string(), vs);
+    io::PlotSpec nc{
+        std::string("Ultrasound NCC with the first in-contact frame, motion compensation ") + (o.no_mc ? "off" : "on"),
+        "time (s)",
+        "NCC",
+        {},
+        0.85,
+        "target 0.85",
+        0.0,
+        1.0};
+    nc.series.push_back(series(
+        o.no_mc ? "without compensation" : "with compensation", blue, servo_series, [](const auto& r) { return r.t; },
+        [](const auto& r) { return r.ncc; }));
+    io::write_plot_png((dir / "ncc.png").string(), nc);
+    std::vector<io::ReportFigure> figs{
+        {"tracking_error.png", "Tissue tracking error over time: estimated vs true initial-to-current tissue pose."},
+        {"servo_error.png",
+         "Visual servoing error over time: current vs desired marker pose; placement: the probe "
+         "against where the tissue truly is."},
+        {"ncc.png",
+         "Ultrasound stability (the paper's Fig. 5): NCC of each frame with the first in-contact one "
+         "while holding a point."}};
+    if (!snapshot_rois.empty()) {
+      io::write_image((dir / "rois.png").string(), snapshot_rois);
+      figs.push_back({"rois.png",
+                      "Tissue ROIs mid-task (the paper's Fig. 3): active blue, stopped red, "
+                      "re-initialised green; the plan moved with the tissue in green."});
+    }
+    for (std::size_t i = 0; i < snapshot_us.size(); ++i) {
+      const std::string name = "ultrasound_" + std::to_string(i + 1) + ".png";
+      io::write_image((dir / name).string(), snapshot_us[i].second);
+      char cap[160];
+      std::snprintf(cap, sizeof cap,
+                    "The ultrasound frame on the endoscope image at the probe, t = %.1f s "
+                    "(the paper's Fig. 6).",
+                    snapshot_us[i].first);
+      figs.push_back({name, cap});
+    }
+    auto f3 = [](double v) {
+      char b[32];
+      std::snprintf(b, sizeof b, "%.3f", v);
+      return std::string(b);
+    };
+    io::ReportTable table{"From the first contact on", {"measure", "mean", "std", "target (paper)"}, {}};
+    table.rows.push_back({"tissue tracking translation mm", f3(trk_mm.mean()), f3(trk_mm.stdev()), "< 0.35 (0.711)"});
+    table.rows.push_back({"tissue tracking rotation deg", f3(trk_deg.mean()), f3(trk_deg.stdev()), "< 0.7 (1.383)"});
+    table.rows.push_back({"visual servoing translation mm", f3(vs_mm.mean()), f3(vs_mm.stdev()), "< 0.4 (0.754)"});
+    table.rows.push_back({"visual servoing rotation deg", f3(vs_deg.mean()), f3(vs_deg.stdev()), "< 0.35 (0.620)"});
+    table.rows.push_back({"probe placement translation mm", f3(place_mm.mean()), f3(place_mm.stdev()), ""});
+    table.rows.push_back({"ultrasound NCC while holding", f3(ncc.mean()), "", ">= 0.85"});
+    table.rows.push_back({"ultrasound contact fraction", f3(contact_fraction), "", ""});
+    char title[256];
+    std::snprintf(title, sizeof title, "tissue-scan scan: %s, seed %llu, task %s, motion compensation %s%s%s",
+                  world.motion().describe().c_str(), static_cast<unsigned long long>(o.seed),
+                  task == control::ScanTask::hold ? "hold" : "sweep", o.no_mc ? "off" : "on",
+                  stop.empty() ? "" : "; stopped: ", stop.c_str());
+    io::write_report_index(o.report, title, {table}, figs, {"scan.json", "servoing.csv", "tracking.csv"});
+    std::fprintf(stderr, "scan: report in %s/index.html\n", o.report.c_str());
+  }
   // The results table.
   std::printf("tissue-scan scan: %s, %s, %.0f s, seed %llu, task %s, motion compensation %s\n", o.hal.c_str(),
               world.motion().describe().c_str(), o.seconds, static_cast<unsigned long long>(o.seed),
@@ -771,6 +956,9 @@ Subcommand scan_subcommand() {
             sub.add_option("-o,--output", o->out,
                            "Also write, once a second, the left view with the plan and the ultrasound frame here "
                            "(and arm_log.csv if the arm faults)");
+            sub.add_option("--report", o->report,
+                           "Write a report here: index.html, the plots (tracking, servoing, NCC over time), the "
+                           "ROIs and ultrasound-on-endoscope snapshots, the time series as CSV, the JSON");
             sub.add_option("--tool", o->tool,
                            "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
             sub.add_option("--fault", o->faults,
