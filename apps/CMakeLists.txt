@@ -15,6 +15,7 @@ add_executable(tissue-scan
   tissue-scan/cmd_stage.cpp
   tissue-scan/cmd_sim.cpp
   tissue-scan/cmd_servo_bench.cpp
+  tissue-scan/cmd_eval.cpp
   tissue-scan/cmd_track.cpp
   tissue-scan/cmd_sim_track.cpp
   tissue-scan/cmd_calibrate.cpp

@@ -933,8 +933,9 @@ Subcommand scan_subcommand() {
             sub.add_option("--motion", o->motion, "static | profile1 | profile2 | profile3 | free-form | in-hand")
                 ->check(parses_as("MOTION", hal::parse_motion_kind))
                 ->capture_default_str();
-            sub.add_option("--axis", o->axis, "Axis of the profiles")
-                ->check(CLI::IsMember({"x", "y", "z"}))
+            sub.add_option("--axis", o->axis,
+                           "Axis of the profiles (xyz: on all three at once, seeded shares and phases)")
+                ->check(CLI::IsMember({"x", "y", "z", "xyz"}))
                 ->capture_default_str();
             sub.add_option("--seconds", o->seconds, "Duration of the scan (simulated)")
                 ->check(CLI::Range(1.0, 3600.0))

@@ -184,8 +184,10 @@ Subcommand sim_subcommand() {
         render->add_option("--motion", o->motion, "static | profile1 | profile2 | profile3 | free-form | in-hand")
             ->required()
             ->check(parses_as("MOTION", hal::parse_motion_kind));
-        render->add_option("--axis", o->axis, "Axis of the profiles")
-            ->check(CLI::IsMember({"x", "y", "z"}))
+        render
+            ->add_option("--axis", o->axis,
+                         "Axis of the profiles (xyz: on all three at once, seeded shares and phases)")
+            ->check(CLI::IsMember({"x", "y", "z", "xyz"}))
             ->capture_default_str();
         render->add_option("--seconds", o->seconds, "Duration")->check(CLI::Range(0.0, 3600.0))->capture_default_str();
         render->add_option("--fps", o->fps, "Frame rate")->check(CLI::Range(0.1, 1000.0))->capture_default_str();

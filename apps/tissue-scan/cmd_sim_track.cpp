@@ -208,8 +208,8 @@ Action add_sim_track(CLI::App& sim) {
   track->add_option("--motion", o->motion, "static | profile1 | profile2 | profile3 | free-form | in-hand")
       ->check(parses_as("MOTION", hal::parse_motion_kind))
       ->capture_default_str();
-  track->add_option("--axis", o->axis, "Axis of the profiles")
-      ->check(CLI::IsMember({"x", "y", "z"}))
+  track->add_option("--axis", o->axis, "Axis of the profiles (xyz: on all three at once, seeded shares and phases)")
+      ->check(CLI::IsMember({"x", "y", "z", "xyz"}))
       ->capture_default_str();
   track->add_option("--seconds", o->seconds, "Duration")->check(CLI::Range(0.0, 3600.0))->capture_default_str();
   track->add_option("--rate", o->rate_hz, "Tracking rate in Hz (the tissue loop's)")

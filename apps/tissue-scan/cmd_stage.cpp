@@ -353,37 +353,37 @@ int run(const Options& o) {
 }  // namespace
 
 Subcommand stage_subcommand() {
-  return {"stage", "Run a motion profile on the 3-axis CANopen platform (simulated drives by default)",
-          [](CLI::App& sub) -> Action {
-            auto o = std::make_shared<Options>();
-            sub.add_option("--motion", o->motion, "profile1 | profile2 | profile3 | free-form | static")
-                ->required()
-                ->check(parses_as("MOTION", parse_stage_motion));
-            sub.add_option("--axis", o->axis, "Axis of the profiles")
-                ->check(CLI::IsMember({"x", "y", "z"}))
-                ->capture_default_str();
-            sub.add_option("--seconds", o->seconds, "Duration of the profile")
-                ->check(CLI::Range(0.0, 86400.0))
-                ->capture_default_str();
-            sub.add_option("--can", o->can, "SocketCAN interface (can0, vcan0) or 'sim' for the simulated drives")
-                ->capture_default_str();
-            sub.add_option("--nodes", o->nodes, "Node ids of the x, y and z drives")
-                ->check(parses_as("IDS", parse_nodes))
-                ->capture_default_str();
-            sub.add_option("--rate", o->rate, "SYNC rate in Hz")->check(CLI::Range(1.0, 1000.0))->capture_default_str();
-            sub.add_option("--counts-per-mm", o->counts_per_mm, "Position scale of the drives")
-                ->check(CLI::PositiveNumber)
-                ->capture_default_str();
-            sub.add_option("--log", o->log, "Write the bus traffic as a candump log to FILE");
-            sub.add_option("--seed", o->seed, "Seed of free-form motion and of the simulated drives")
-                ->capture_default_str();
-            sub.add_option(
-                   "--sim-fault", o->sim_fault,
-                   "Faults of the simulated drives: fault=NODE@S, silent=NODE[@S], no-csp=NODE (comma separated)")
-                ->check(parses_as("SPEC", parse_sim_faults));
-            sub.add_flag("--json", o->json, "Print the result as one JSON object on stdout");
-            return [o] { return run(*o); };
-          }};
+  return {
+      "stage", "Run a motion profile on the 3-axis CANopen platform (simulated drives by default)",
+      [](CLI::App& sub) -> Action {
+        auto o = std::make_shared<Options>();
+        sub.add_option("--motion", o->motion, "profile1 | profile2 | profile3 | free-form | static")
+            ->required()
+            ->check(parses_as("MOTION", parse_stage_motion));
+        sub.add_option("--axis", o->axis, "Axis of the profiles (xyz: on all three at once, seeded shares and phases)")
+            ->check(CLI::IsMember({"x", "y", "z", "xyz"}))
+            ->capture_default_str();
+        sub.add_option("--seconds", o->seconds, "Duration of the profile")
+            ->check(CLI::Range(0.0, 86400.0))
+            ->capture_default_str();
+        sub.add_option("--can", o->can, "SocketCAN interface (can0, vcan0) or 'sim' for the simulated drives")
+            ->capture_default_str();
+        sub.add_option("--nodes", o->nodes, "Node ids of the x, y and z drives")
+            ->check(parses_as("IDS", parse_nodes))
+            ->capture_default_str();
+        sub.add_option("--rate", o->rate, "SYNC rate in Hz")->check(CLI::Range(1.0, 1000.0))->capture_default_str();
+        sub.add_option("--counts-per-mm", o->counts_per_mm, "Position scale of the drives")
+            ->check(CLI::PositiveNumber)
+            ->capture_default_str();
+        sub.add_option("--log", o->log, "Write the bus traffic as a candump log to FILE");
+        sub.add_option("--seed", o->seed, "Seed of free-form motion and of the simulated drives")
+            ->capture_default_str();
+        sub.add_option("--sim-fault", o->sim_fault,
+                       "Faults of the simulated drives: fault=NODE@S, silent=NODE[@S], no-csp=NODE (comma separated)")
+            ->check(parses_as("SPEC", parse_sim_faults));
+        sub.add_flag("--json", o->json, "Print the result as one JSON object on stdout");
+        return [o] { return run(*o); };
+      }};
 }
 
 }  // namespace ts::app

@@ -66,7 +66,10 @@ Axis parse_axis(const std::string& t) {
   if (t.size() == 1 && t[0] >= 'x' && t[0] <= 'z') {
     return static_cast<Axis>(t[0] - 'x');
   }
-  throw io::InputError("unknown axis '" + t + "' (use x, y or z)");
+  if (t == "xyz") {
+    return Axis::xyz;
+  }
+  throw io::InputError("unknown axis '" + t + "' (use x, y, z or xyz)");
 }
 
 TissueMotion::TissueMotion(const MotionSpec& spec) : spec_(spec) {
@@ -76,7 +79,7 @@ TissueMotion::TissueMotion(const MotionSpec& spec) : spec_(spec) {
   for (auto& c : rotation_) {
     c.fill({0.0, 0.0, 0.0});
   }
-  const auto axis = static_cast<std::size_t>(spec.axis);
+  const auto axis = static_cast<std::size_t>(spec.axis == Axis::xyz ? Axis::x : spec.axis);
   switch (spec.kind) {
     case MotionKind::still:
       return;
@@ -84,7 +87,20 @@ TissueMotion::TissueMotion(const MotionSpec& spec) : spec_(spec) {
     case MotionKind::profile2:
     case MotionKind::profile3: {
       const Profile p = profile_of(spec.kind);
-      translation_[axis][0] = {p.amplitude_m, kTwoPi / p.period_s, 0.0};  // sin(0) = 0: a pure sine
+      if (spec.axis != Axis::xyz) {
+        translation_[axis][0] = {p.amplitude_m, kTwoPi / p.period_s, 0.0};  // sin(0) = 0: a pure sine
+        return;
+      }
+      // All three axes: a seeded unit direction shares the amplitude, each axis its own phase.
+      std::mt19937_64 rng(spec.seed);
+      std::normal_distribution<double> gauss(0.0, 1.0);
+      std::uniform_real_distribution<double> phase(0.0, kTwoPi);
+      Vec3 u(gauss(rng), gauss(rng), gauss(rng));
+      u.normalize();
+      for (std::size_t i = 0; i < 3; ++i) {
+        translation_[i][0] = {p.amplitude_m * std::abs(u[static_cast<Eigen::Index>(i)]), kTwoPi / p.period_s,
+                              phase(rng)};
+      }
       return;
     }
     case MotionKind::free_form:
@@ -154,8 +170,13 @@ std::string TissueMotion::describe() const {
     case MotionKind::profile2:
     case MotionKind::profile3: {
       const Profile p = profile_of(spec_.kind);
-      s << to_string(spec_.kind) << " along " << axes[static_cast<int>(spec_.axis)] << ": " << m_to_mm(p.amplitude_m)
-        << " sin(2 pi t / " << p.period_s << " s) mm";
+      if (spec_.axis == Axis::xyz) {
+        s << to_string(spec_.kind) << " along x, y and z (seed " << spec_.seed << "): " << m_to_mm(p.amplitude_m)
+          << " sin(2 pi t / " << p.period_s << " s + phase) mm shared among the axes";
+      } else {
+        s << to_string(spec_.kind) << " along " << axes[static_cast<int>(spec_.axis)] << ": " << m_to_mm(p.amplitude_m)
+          << " sin(2 pi t / " << p.period_s << " s) mm";
+      }
       break;
     }
     case MotionKind::free_form:

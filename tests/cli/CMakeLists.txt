@@ -11,7 +11,7 @@ endfunction()
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench, track, calibrate, plan, scan\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench, track, calibrate, plan, scan, eval\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
@@ -154,5 +154,9 @@ ts_cli_test(scan_short_hold 0 ARGS scan --motion profile1 --task hold --seconds 
 ts_cli_test(scan_arm_fault 1 ARGS scan --task hold --seconds 5 --fault amplifier_fault@0.5:0:1
             STDERR "arm fault: outer_pitch \\(board 6 axis 2\\): amplifier off while enabled")
 ts_cli_test(scan_bad_fault 2 ARGS scan --fault marker_hidden@5 STDERR "marker_hidden@START:DURATION")
+# The evaluation's trials are full scans (17 of 30 s: minutes), measured by hand (docs/eval.md);
+# here its options are checked.
+ts_cli_test(eval_bad_seconds 2 ARGS eval --seconds 1 STDERR "--seconds")
+ts_cli_test(eval_bad_jobs 2 ARGS eval --jobs 0 STDERR "--jobs")
 ts_cli_test(scan_plan_outside 1 ARGS scan --plan ${TS_CLI_DATA}/plan_outside.yaml
             STDERR "plan_outside.yaml' does not lie on the reconstructed tissue: scan plan: point 1")

@@ -73,3 +73,30 @@ TEST_CASE("Motion names parse, and bad names say what is accepted", "[hal][motio
   CHECK_THROWS_WITH(parse_motion_kind("sine"), Catch::Contains("use static, profile1"));
   CHECK_THROWS_AS(parse_axis("w"), io::InputError);
 }
+
+TEST_CASE("A profile along xyz: the profile's period on all three axes, amplitude shared, seeded", "[hal][motion]") {
+  const TissueMotion m({MotionKind::profile1, Axis::xyz, 4});
+  const TissueMotion same({MotionKind::profile1, Axis::xyz, 4}), other({MotionKind::profile1, Axis::xyz, 5});
+  CHECK(m.pose(0.0).translation().norm() < 1e-15);
+  double peak = 0.0;
+  int axes_moving = 0;
+  std::array<double, 3> range{};
+  for (int k = 0; k <= 3000; ++k) {
+    const double t = 0.001 * k;
+    const Vec3 p = m.pose(t).translation();
+    peak = std::max(peak, p.norm());
+    for (int i = 0; i < 3; ++i)
+      range[static_cast<std::size_t>(i)] = std::max(range[static_cast<std::size_t>(i)], std::abs(p[i]));
+    // Periodic with the profile's 3 s.
+    CHECK((m.pose(t + 3.0).translation() - p).norm() < 1e-12);
+    CHECK((same.pose(t).translation() - p).norm() == 0.0);
+  }
+  for (const double r : range) axes_moving += r > 1e-4 ? 1 : 0;
+  CHECK(axes_moving >= 2);
+  // Each axis at most the profile's 3 mm peak to peak (its share of 1.5 mm amplitude, twice).
+  for (const double r : range) CHECK(r <= 2 * 1.5e-3 + 1e-12);
+  CHECK((other.pose(1.0).translation() - m.pose(1.0).translation()).norm() > 1e-5);
+  CHECK(m.pose(1.0).linear().isApprox(Mat3::Identity()));
+  CHECK_THAT(m.describe(), Catch::Contains("along x, y and z"));
+  CHECK(parse_axis("xyz") == Axis::xyz);
+}

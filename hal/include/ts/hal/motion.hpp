@@ -8,6 +8,9 @@
 //   profile1    1.5 sin(2 pi t / 3) mm along one axis (3 s period, 3 mm peak to peak)
 //   profile2    1.5 sin(2 pi t / 5) mm (5 s, 3 mm)
 //   profile3    2.5 sin(2 pi t / 5) mm (5 s, 5 mm)
+//               (along x, y or z; or `xyz`: the profile's sinusoid on all three axes at once, each
+//               with a seeded share of the amplitude (a random unit direction) and its own seeded
+//               phase: the paper's per-profile "free-form", a random combination of x, y and z)
 //   free-form   a seeded random smooth combination on all three axes: per axis three sinusoids
 //               (0.05-0.4 Hz), at most 5 mm peak to peak per axis, at most 6 mm/s, and a rotation of
 //               at most 5 degrees (bounds guaranteed by construction, not by clipping)
@@ -25,18 +28,18 @@
 namespace ts::hal {
 
 enum class MotionKind : std::uint8_t { still, profile1, profile2, profile3, free_form, in_hand };
-enum class Axis : std::uint8_t { x = 0, y = 1, z = 2 };
+enum class Axis : std::uint8_t { x = 0, y = 1, z = 2, xyz = 3 };
 
 /// "static", "profile1".."profile3", "free-form", "in-hand"; throws io::InputError otherwise.
 [[nodiscard]] MotionKind parse_motion_kind(const std::string& text);
 [[nodiscard]] std::string to_string(MotionKind k);
-/// "x", "y", "z"; throws io::InputError otherwise.
+/// "x", "y", "z", "xyz"; throws io::InputError otherwise.
 [[nodiscard]] Axis parse_axis(const std::string& text);
 
 struct MotionSpec {
   MotionKind kind = MotionKind::profile3;
   Axis axis = Axis::x;     ///< profiles only
-  std::uint64_t seed = 1;  ///< free-form and in-hand only
+  std::uint64_t seed = 1;  ///< free-form, in-hand and the profiles along xyz
 };
 
 class TissueMotion {
