@@ -19,6 +19,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -41,6 +42,9 @@ extern char** environ;
 
 namespace ts::app {
 namespace {
+
+std::atomic<bool> g_eval_interrupted{false};
+extern "C" void on_eval_signal(int /*sig*/) { g_eval_interrupted.store(true); }
 
 struct EvalOptions {
   std::uint64_t seed = 1;
@@ -302,7 +306,7 @@ int run_eval(const EvalOptions& o) {
   std::atomic<int> done{0};
   std::mutex print;
   auto worker = [&] {
-    for (std::size_t i; (i = next.fetch_add(1)) < trials.size();) {
+    for (std::size_t i; !g_eval_interrupted.load() && (i = next.fetch_add(1)) < trials.size();) {
       Trial& t = trials[i];
       const std::filesystem::path dir = base / t.name;
       std::filesystem::create_directories(dir, ec);
@@ -325,9 +329,18 @@ int run_eval(const EvalOptions& o) {
                    t.exit_code == 0 ? "" : (t.stop_reason.empty() ? "see scan.log" : t.stop_reason.c_str()));
     }
   };
+  // Ctrl-C: the running scans get it too (they retreat and write their results); no new trial
+  // starts, and the tables are printed for what ran.
+  g_eval_interrupted.store(false);
+  std::signal(SIGINT, on_eval_signal);
+  std::signal(SIGTERM, on_eval_signal);
   std::vector<std::thread> pool;
   for (int j = 0; j < jobs; ++j) pool.emplace_back(worker);
   for (auto& th : pool) th.join();
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  const bool interrupted = g_eval_interrupted.load();
+  if (interrupted) std::fprintf(stderr, "eval: interrupted: the tables below hold the trials that ran\n");
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
 
   std::printf(
@@ -374,15 +387,17 @@ int run_eval(const EvalOptions& o) {
     ++c;
   }
   int failed = 0;
-  for (const Trial& t : trials) failed += t.exit_code != 0 ? 1 : 0;
-  std::printf("\n  %zu scans in %.0f s wall (%d at a time)%s\n", trials.size(), wall_s, jobs,
-              failed ? "; some trials failed (see their scan.log)" : "");
+  for (const Trial& t : trials) failed += t.exit_code != 0 ? 1 : 0;  // not run (-1) counts too
+  const auto ran = std::count_if(trials.begin(), trials.end(), [](const Trial& t) { return t.exit_code >= 0; });
+  std::printf("\n  %lld of %zu scans ran in %.0f s wall (%d at a time)%s\n", static_cast<long long>(ran), trials.size(),
+              wall_s, jobs, failed ? "; the others failed or did not run (see their scan.log)" : "");
   std::fflush(stdout);
 
   nlohmann::json result = {{"seed", o.seed},
                            {"seconds", o.seconds},
                            {"jobs", jobs},
                            {"wall_seconds", wall_s},
+                           {"interrupted", interrupted},
                            {"table_ii_servoing", t2.json},
                            {"table_iii_tracking", t3.json},
                            {"fig5_ncc", ncc_json},
@@ -433,6 +448,7 @@ int run_eval(const EvalOptions& o) {
     std::fprintf(stderr, "eval: report in %s/index.html\n", o.report.c_str());
   }
   if (temporary) std::filesystem::remove_all(base, ec);
+  if (interrupted) return 130;
   return failed ? kExitFailure : kExitOk;
 }
 
