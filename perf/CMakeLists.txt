@@ -25,3 +25,9 @@ add_executable(bench_tracking bench_tracking.cpp)
 target_link_libraries(bench_tracking PRIVATE ts_perf_support ts_control ts_hal_mock ts_kernels ${OpenCV_LIBS})
 target_compile_definitions(bench_tracking PRIVATE TS_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
 ts_target_defaults(bench_tracking)
+
+# The perf profiling run: every benchmark above and a scan with per-stage timing, one JSON and a
+# table, compared with a previous run's JSON when given.
+add_executable(profile_run profile_run.cpp)
+target_link_libraries(profile_run PRIVATE ts_io ts_kernels nlohmann_json::nlohmann_json)
+ts_target_defaults(profile_run)

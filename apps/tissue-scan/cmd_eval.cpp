@@ -9,19 +9,14 @@
 // The profile 1-3 runs along x, y, z serve both tables (and, for profile 3, the NCC with
 // compensation on): 17 scans in all. Every scan holds one plan point (the NCC needs it; the errors
 // of the tables are defined for any task).
-#include <fcntl.h>
-#include <spawn.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
-#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -36,9 +31,8 @@
 #include "cli.hpp"
 #include "ts/io/csv.hpp"
 #include "ts/io/errors.hpp"
+#include "ts/io/process.hpp"
 #include "ts/io/report.hpp"
-
-extern char** environ;
 
 namespace ts::app {
 namespace {
@@ -144,29 +138,6 @@ const Trial* find(const std::vector<Trial>& trials, const std::string& name) {
     if (t.name == name) return &t;
   }
   return nullptr;
-}
-
-/// Runs `args` as a child of this executable, stdout and stderr to `log`; the exit code (or 128 +
-/// signal). Throws io::InputError when the child cannot be started.
-int run_child(const std::vector<std::string>& args, const std::string& log) {
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_addopen(&fa, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  posix_spawn_file_actions_adddup2(&fa, STDOUT_FILENO, STDERR_FILENO);
-  posix_spawn_file_actions_addopen(&fa, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
-  std::vector<char*> argv;
-  for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-  pid_t pid = 0;
-  const int rc = posix_spawn(&pid, "/proc/self/exe", &fa, nullptr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&fa);
-  if (rc != 0) {
-    throw io::InputError(std::string("eval: cannot start a scan: ") + std::strerror(rc));
-  }
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
 }
 
 MeanStd mean_std_of(const nlohmann::json& j) {
@@ -319,7 +290,7 @@ int run_eval(const EvalOptions& o) {
                                     "--report",    dir.string()};
       if (t.no_mc) args.push_back("--no-mc");
       const auto a = std::chrono::steady_clock::now();
-      t.exit_code = run_child(args, (dir / "scan.log").string());
+      t.exit_code = io::run_process(io::self_executable(), args, (dir / "scan.log").string());
       t.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count();
       read_results(t, dir);
       const int k = ++done;

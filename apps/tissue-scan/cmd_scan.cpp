@@ -21,10 +21,12 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <opencv2/highgui.hpp>
 #include <opencv2/imgproc.hpp>
 #include <optional>
 #include <string>
@@ -86,6 +88,7 @@ struct ScanOptions {
   std::vector<std::string> faults;
   std::string tool;
   std::string report;
+  bool view = false;
 };
 
 /// The scan's time series for --report.
@@ -440,6 +443,22 @@ int run_scan(const ScanOptions& o) {
 
   // The left view with the tracker's ROIs (active blue, stopped red, re-initialised green), the plan
   // moved with the tissue (green dots) and the marker's state.
+  // --view: a live window for the operator (the view with its overlays and the ultrasound frame).
+  bool live_view = false;
+  if (o.view) {
+    const char* display = std::getenv("DISPLAY");
+    const char* wayland = std::getenv("WAYLAND_DISPLAY");
+    if ((display == nullptr || *display == '\0') && (wayland == nullptr || *wayland == '\0')) {
+      std::fprintf(stderr, "scan: --view: no display (DISPLAY and WAYLAND_DISPLAY unset): continuing without it\n");
+    } else {
+      try {
+        cv::namedWindow("tissue-scan", cv::WINDOW_AUTOSIZE);
+        live_view = true;
+      } catch (const cv::Exception& e) {
+        std::fprintf(stderr, "scan: --view: cannot open a window (%s): continuing without it\n", e.what());
+      }
+    }
+  }
   auto draw_view = [&](const Exposure& ex, const control::MarkerEstimate& me, double t) {
     cv::Mat view = ex.pair.left.clone();
     for (const auto& r : tissue.rois()) {
@@ -581,6 +600,20 @@ int run_scan(const ScanOptions& o) {
           }
         }
       }
+      if (live_view) {
+        // The view and, beside it, the ultrasound frame at the view's height.
+        const cv::Mat v = draw_view(ex, me, t);
+        cv::Mat us_small;
+        const cv::Mat us_mat(us_frame.height(), us_frame.width(), CV_8UC1, us_frame.data(),
+                             static_cast<std::size_t>(us_frame.view().stride_bytes()));
+        const int us_w = static_cast<int>(std::lround(v.rows * us.params().width_m / us.params().depth_m));
+        cv::resize(us_mat, us_small, cv::Size(us_w, v.rows));  // square pixels in millimetres
+        cv::Mat us_bgr, both;
+        cv::cvtColor(us_small, us_bgr, cv::COLOR_GRAY2BGR);
+        cv::hconcat(v, us_bgr, both);
+        cv::imshow("tissue-scan", both);
+        if ((cv::waitKey(1) & 0xFF) == 27 && g_interrupts.load() == 0) g_interrupts.store(1);  // Esc: retreat
+      }
       if (!o.out.empty() && probe_cycles % 25 == 1) {
         // Once a second: the left view with the tracker's ROIs (active blue, stopped red,
         // re-initialised green), the plan moved with the tissue (green dots) and the marker's
@@ -696,6 +729,7 @@ int run_scan(const ScanOptions& o) {
     plant.advance(servo_ns);
     arm_clock.advance_ns(servo_ns);
   }
+  if (live_view) cv::destroyAllWindows();
   // Amplifiers and board power off, whatever happened.
   psm.disable();
   board_io.finalize();
@@ -960,6 +994,9 @@ Subcommand scan_subcommand() {
             sub.add_option("--report", o->report,
                            "Write a report here: index.html, the plots (tracking, servoing, NCC over time), the "
                            "ROIs and ultrasound-on-endoscope snapshots, the time series as CSV, the JSON");
+            sub.add_flag("--view", o->view,
+                         "A live window with the view, the tracker's ROIs, the plan and the ultrasound frame (Esc "
+                         "retreats, as Ctrl-C); without a display the scan says so and continues");
             sub.add_option("--tool", o->tool,
                            "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
             sub.add_option("--fault", o->faults,
