@@ -137,7 +137,9 @@ void Executive::run_group(Group& g, std::int64_t start_ns, std::int64_t end_ns, 
     next += period;
     if (done >= next) {  // the next release has passed already: skip to the first one ahead
       const std::int64_t skipped = (done - next) / period + 1;
-      g.stats.missed += static_cast<std::uint64_t>(skipped);
+      // Only the deadlines inside the run count as missed (a stall at the end is not more periods).
+      const std::int64_t in_run = next <= end_ns ? std::min(skipped, (end_ns - next) / period + 1) : 0;
+      g.stats.missed += static_cast<std::uint64_t>(in_run);
       next += skipped * period;
     }
   }

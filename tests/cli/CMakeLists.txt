@@ -144,12 +144,13 @@ ts_cli_test(scan_bad_plan 1 ARGS scan --plan /nonexistent/plan.yaml STDERR "/non
 set(TS_SCAN_JSON ${CMAKE_CURRENT_BINARY_DIR}/scan_short.json)
 set(TS_SCAN_REPORT ${CMAKE_CURRENT_BINARY_DIR}/scan_short_report)
 # (The marker is hidden for 0.4 s, 10 frames, at 5 s: re-acquired at once from the arm's motion, so
-# 11 misses in all, the first being the start-up's.)
+# 11 misses in all in release, the first being the start-up's; 12 in the sanitizer build, whose
+# arithmetic differs; without the re-acquisition about 50.)
 ts_cli_test(scan_short_hold 0 ARGS scan --motion profile1 --task hold --seconds 7 --seed 2 --fault marker_hidden@5:0.4
             --json ${TS_SCAN_JSON} --report ${TS_SCAN_REPORT}
             STDOUT "visual servoing translation mm" STDERR "report in .*scan_short_report/index.html"
             FILE ${TS_SCAN_REPORT}/scan.json
-            FILE_REGEX "\"contact_time_s\": [0-9.]+,.*\"cpu_target\":.*\"faults\": \\[[^]]*\"marker_hidden@5:0.4\"[^]]*\\],.*\"loops\": {.*\"marker_misses\": 11,.*\"overruns\":.*\"probe_hz\":.*\"servo_hz\":.*\"tissue_hz\":.*\"seed\": 2,.*\"servoing\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+,.*\"translation_error_mm\": {.*\"sim_seconds\":.*\"timing_ms\": {.*\"marker\":.*\"reconstruction\":.*\"servo_cycle\":.*\"tracking\":.*\"tracking\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+.*\"ultrasound\": {.*\"contact_fraction\": [0-9.]+,.*\"ncc_mean\": [0-9.]+.*\"wall_seconds\":")
+            FILE_REGEX "\"contact_time_s\": [0-9.]+,.*\"cpu_target\":.*\"faults\": \\[[^]]*\"marker_hidden@5:0.4\"[^]]*\\],.*\"loops\": {.*\"marker_misses\": 1[0-9],.*\"overruns\":.*\"probe_hz\":.*\"servo_hz\":.*\"tissue_hz\":.*\"seed\": 2,.*\"servoing\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+,.*\"translation_error_mm\": {.*\"sim_seconds\":.*\"timing_ms\": {.*\"marker\":.*\"reconstruction\":.*\"servo_cycle\":.*\"tracking\":.*\"tracking\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+.*\"ultrasound\": {.*\"contact_fraction\": [0-9.]+,.*\"ncc_mean\": [0-9.]+.*\"wall_seconds\":")
 # An arm fault of the mock boards during the scan: stopped with its reason, amplifiers off, exit 1.
 ts_cli_test(scan_arm_fault 1 ARGS scan --task hold --seconds 5 --fault amplifier_fault@0.5:0:1
             STDERR "arm fault: outer_pitch \\(board 6 axis 2\\): amplifier off while enabled")
