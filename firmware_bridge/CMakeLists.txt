@@ -6,7 +6,8 @@ add_library(ts_firmware_bridge STATIC
   src/codec.cpp
   src/block_layout.cpp
   src/qla_board.cpp
-  src/board_emulator.cpp)
+  src/board_emulator.cpp
+  src/port.cpp)
 target_include_directories(ts_firmware_bridge PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ts_firmware_bridge PUBLIC ts_io)
 ts_target_defaults(ts_firmware_bridge)

@@ -6,3 +6,4 @@ ts_target_defaults(ts_hal)
 
 add_subdirectory(mock)
 add_subdirectory(canopen)
+add_subdirectory(qla)

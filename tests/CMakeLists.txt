@@ -28,18 +28,18 @@ ts_add_test_suite(test_kernels
 ts_add_test_suite(test_firmware_bridge
   SOURCES firmware_bridge/test_qla_registers.cpp firmware_bridge/test_crc.cpp firmware_bridge/test_codec.cpp
           firmware_bridge/test_block_layout.cpp firmware_bridge/test_qla_board.cpp
-          firmware_bridge/test_board_emulator.cpp firmware_bridge/test_fuzz_regressions.cpp
+          firmware_bridge/test_board_emulator.cpp firmware_bridge/test_fuzz_regressions.cpp firmware_bridge/test_port.cpp
   LIBS ts_firmware_bridge ts_hal_mock)
 ts_add_test_suite(test_io
   SOURCES io/test_io_basics.cpp io/test_image_files.cpp io/test_calibration.cpp io/test_can.cpp io/test_canopen.cpp io/test_csv.cpp io/test_hand_eye_file.cpp io/test_plan_file.cpp io/test_dvrk_tool.cpp io/test_report.cpp
   LIBS ts_io)
 ts_add_test_suite(test_hal
   SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp hal/test_motion.cpp hal/mock/test_actuator_plant.cpp hal/mock/test_bench_world.cpp hal/mock/test_ultrasound_sim.cpp hal/mock/test_mock_arm_io.cpp hal/mock/test_psm_plant.cpp
-          hal/canopen/test_sdo_client.cpp hal/canopen/test_stage.cpp
-  LIBS ts_hal ts_hal_mock ts_hal_canopen)
+          hal/canopen/test_sdo_client.cpp hal/canopen/test_stage.cpp hal/qla/test_qla_arm_io.cpp
+  LIBS ts_hal ts_hal_mock ts_hal_canopen ts_hal_qla)
 ts_add_test_suite(test_control
-  SOURCES control/test_executive.cpp control/test_joint_pid.cpp control/test_psm_kinematics.cpp control/test_psm_servo.cpp control/test_vision_supervisor.cpp control/test_tissue_tracker.cpp control/test_marker_tracker.cpp control/test_hand_eye.cpp control/test_pose_history.cpp control/test_servoing.cpp control/test_scan_sequence.cpp control/test_psm_arm.cpp
-  LIBS ts_control ts_hal_mock)
+  SOURCES control/test_executive.cpp control/test_joint_pid.cpp control/test_psm_kinematics.cpp control/test_psm_servo.cpp control/test_vision_supervisor.cpp control/test_tissue_tracker.cpp control/test_marker_tracker.cpp control/test_hand_eye.cpp control/test_pose_history.cpp control/test_servoing.cpp control/test_scan_sequence.cpp control/test_psm_arm.cpp control/test_psm_arm_wire.cpp
+  LIBS ts_control ts_hal_mock ts_hal_qla)
 
 add_subdirectory(cli)
 

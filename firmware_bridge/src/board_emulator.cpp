@@ -8,6 +8,7 @@
 #include <set>
 #include <sstream>
 
+#include "ts/firmware_bridge/port.hpp"
 #include "ts/io/errors.hpp"
 
 namespace ts::fw {
@@ -212,6 +213,9 @@ std::size_t BoardEmulator::handle(std::span<const std::uint8_t> datagram, std::s
   trailer.packet_errors = static_cast<std::uint8_t>(stats_.decode.total_rejected() & 0xFF);
   trailer.receive_time = 40;  // ~0.8 us, a plausible FPGA turnaround
   trailer.total_time = 120;
+  if ((req.address >> 32) == kSimSpace) {
+    return handle_sim(req, reply, trailer);
+  }
   const auto address = static_cast<std::uint16_t>(req.address & 0xFFFF);
   const bool realtime_block = address == 0;
 
@@ -332,6 +336,39 @@ std::size_t BoardEmulator::handle(std::span<const std::uint8_t> datagram, std::s
       ++stats_.unsupported;
       return 0;
   }
+}
+
+std::size_t BoardEmulator::handle_sim(const Request& req, std::span<std::uint8_t> reply, const Trailer& trailer) {
+  // The simulation side channel (port.hpp): not a board register space; answered by the emulator
+  // itself on behalf of the plant, whatever node is addressed.
+  ++stats_.sim_requests;
+  std::array<double, kMaxSimValues> values{};
+  if (req.tcode == TCode::block_read) {
+    const std::size_t asked = req.data_length / 4u;
+    const std::size_t n = plant_.sim_truth(values);
+    std::fill(quads_.begin(), quads_.begin() + static_cast<std::ptrdiff_t>(asked), 0u);
+    if (asked >= kSimHeaderQuads && n > 0) {
+      const std::size_t fit = std::min(n, (asked - kSimHeaderQuads) / 2);
+      (void)encode_sim_block(now_ns_, {values.data(), fit}, {quads_.data(), asked});
+    }
+    ++stats_.replies;
+    return encode_block_response(reply, req.src_id, req.tl, req.node == kBroadcastNode ? 0 : req.node,
+                                 {quads_.data(), asked}, trailer);
+  }
+  if (req.tcode == TCode::block_write) {
+    const std::size_t n = block_to_quads(req.block, quads_);
+    SimTruth place;
+    if (decode_sim_block({quads_.data(), n}, place) && plant_.sim_place(place.values)) {
+      for (auto& b : boards_) {
+        b.update(now_ns_, plant_);
+      }
+    } else {
+      ++stats_.unsupported;
+    }
+    return 0;
+  }
+  ++stats_.unsupported;
+  return 0;
 }
 
 void BoardEmulator::open() {

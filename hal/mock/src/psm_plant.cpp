@@ -57,8 +57,47 @@ Pose PsmTrueArm::forward(const PsmJoints& q) const noexcept {
 
 PsmPlant::PsmPlant(const PsmArmModel& model, const PsmModelErrors& errors, std::uint64_t seed, std::uint8_t board_a,
                    std::uint8_t board_b)
-    : actuators_(board_a, board_b, seed), arm_(model, errors) {
+    : actuators_(board_a, board_b, seed), arm_(model, errors), seed_(seed) {
   joints_ = coupled_joints();
+}
+
+std::size_t PsmPlant::sim_truth(std::span<double> out) const noexcept {
+  if (out.size() < kSimTruthValues) {
+    return 0;
+  }
+  const Pose tip = true_tip();
+  std::size_t k = 0;
+  out[k++] = static_cast<double>(seed_);
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) {
+      out[k++] = tip.linear()(r, c);
+    }
+  }
+  for (int r = 0; r < 3; ++r) {
+    out[k++] = tip.translation()[r];
+  }
+  for (const double q : joints_) {
+    out[k++] = q;
+  }
+  out[k++] = jaw();
+  out[k++] = grip_;
+  return k;
+}
+
+bool PsmPlant::sim_place(std::span<const double> values) noexcept {
+  if (values.size() != kSimPlaceValues ||
+      !std::all_of(values.begin(), values.begin() + 7, [](double v) { return std::isfinite(v); })) {
+    return false;
+  }
+  PsmJoints q{};
+  std::copy_n(values.begin(), 6, q.begin());
+  place(q, values[6]);
+  if (std::isfinite(values[7])) {
+    grasp(values[7]);
+  } else {
+    grasp_ = false;
+  }
+  return true;
 }
 
 PsmJoints PsmPlant::coupled_joints() const noexcept {

@@ -15,6 +15,8 @@
 // the plant advance by exactly one servo period per write cycle (a real-time block write that
 // reaches the last board in bus order, unicast or broadcast), so a run over the wire is
 // deterministic.
+// Simulation side channel (port.hpp): block reads and writes with address bits 47-32 = kSimSpace
+// read the plant's ground truth and place it; real boards have no such space.
 // Faults (seeded): request loss, reply delay, duplication, corruption (truncated reply or a header
 // bit flipped), and silent boards (neither answer nor apply writes).
 #pragma once
@@ -80,6 +82,7 @@ struct EmulatorStats {
   std::uint64_t duplicated = 0;
   std::uint64_t corrupted = 0;
   std::uint64_t silenced = 0;
+  std::uint64_t sim_requests = 0;  ///< side-channel requests (simulation only, port.hpp)
   DecodeStats decode;
 };
 
@@ -116,6 +119,7 @@ class BoardEmulator {
   [[nodiscard]] bool silent(std::uint8_t board_id) const noexcept;
   [[nodiscard]] int rank_of(std::uint8_t board_id) const noexcept;
   void complete_cycle();
+  std::size_t handle_sim(const Request& req, std::span<std::uint8_t> reply, const Trailer& trailer);
   void send_reply(const io::Endpoint& to, std::span<const std::uint8_t> bytes);
   void flush_due(std::int64_t wall_ns);
 

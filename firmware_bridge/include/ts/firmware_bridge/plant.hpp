@@ -6,7 +6,9 @@
 // Threading: one thread drives a plant (the board emulator's loop, or the in-process mock).
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
+#include <span>
 
 namespace ts::fw {
 
@@ -37,6 +39,18 @@ class Plant {
   [[nodiscard]] virtual std::uint32_t digital_inputs(std::uint8_t board_id) const noexcept {
     (void)board_id;
     return 0;
+  }
+  /// Simulation only (the board emulator's side channel, port.hpp): the plant's ground truth as
+  /// doubles, in the plant's own layout; returns how many were written (0 = none offered).
+  [[nodiscard]] virtual std::size_t sim_truth(std::span<double> out) const noexcept {
+    (void)out;
+    return 0;
+  }
+  /// Simulation only: puts the plant where `values` says (the plant's own layout); false if it
+  /// cannot.
+  [[nodiscard]] virtual bool sim_place(std::span<const double> values) noexcept {
+    (void)values;
+    return false;
   }
 };
 

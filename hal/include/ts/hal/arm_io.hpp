@@ -93,10 +93,19 @@ struct ArmCommand {
   std::array<BoardCommand, kMaxBoardsPerArm> boards{};
 };
 
+/// PSM1's board ids (6 and 7). Built element by element: GCC 12 warns (maybe-uninitialized, a false
+/// positive) on a braced {6, 7} default member initializer once it is inlined into a temporary.
+[[nodiscard]] inline std::vector<std::uint8_t> psm1_board_ids() {
+  std::vector<std::uint8_t> ids(2);
+  ids[0] = 6;
+  ids[1] = 7;
+  return ids;
+}
+
 /// Configuration handed to configure(): which boards, and the watchdog period to program.
 struct ArmIOConfig {
   std::string arm_name = "PSM1";
-  std::vector<std::uint8_t> board_ids{6, 7};
+  std::vector<std::uint8_t> board_ids = psm1_board_ids();
   std::int64_t watchdog_ns = rates::kBoardWatchdog_ns;  ///< 0 disables (experts only), max 341 ms
 };
 

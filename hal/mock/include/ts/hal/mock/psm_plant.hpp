@@ -19,7 +19,9 @@
 #include <Eigen/Dense>
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
+#include <span>
 
 #include "ts/core/pose.hpp"
 #include "ts/hal/mock/actuator_plant.hpp"
@@ -95,6 +97,16 @@ class PsmPlant final : public fw::Plant {
   /// Puts the arm at joints q and jaw (through the inverse coupling), at rest, the backlash centred.
   void place(const PsmJoints& q, double jaw = 0.0) noexcept;
 
+  /// The board emulator's simulation side channel (fw::Plant, port.hpp). Truth layout
+  /// (kSimTruthValues doubles): seed, B_T_tip rotation (9, row-major) and translation (3, m), the
+  /// true joints (6), jaw (rad), grip effort (Nm). Place layout (kSimPlaceValues): joints (6), jaw,
+  /// then the grasp contact angle (rad; NaN = no probe held).
+  static constexpr std::size_t kSimTruthValues = 21;
+  static constexpr std::size_t kSimPlaceValues = 8;
+  [[nodiscard]] std::size_t sim_truth(std::span<double> out) const noexcept override;
+  [[nodiscard]] bool sim_place(std::span<const double> values) noexcept override;
+  [[nodiscard]] std::uint64_t seed() const noexcept { return seed_; }
+
   /// Joints from the actuators through the coupling (what exact encoders and the nominal coupling
   /// give; the controller sees these, quantised).
   [[nodiscard]] PsmJoints coupled_joints() const noexcept;
@@ -112,6 +124,7 @@ class PsmPlant final : public fw::Plant {
   ActuatorPlant actuators_;
   PsmTrueArm arm_;
   PsmJoints joints_{};
+  std::uint64_t seed_ = 0;
   bool grasp_ = false;
   double grasp_contact_ = 0.0, grasp_k_ = 0.0, grasp_c_ = 0.0, grip_ = 0.0;
 };
