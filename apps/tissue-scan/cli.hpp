@@ -53,6 +53,7 @@ void ensure_output_dir(const std::string& dir);
 
 Subcommand info_subcommand();
 Subcommand board_emulator_subcommand();
+Subcommand boards_subcommand();
 Subcommand disparity_subcommand();
 Subcommand cloud_subcommand();
 Subcommand stage_subcommand();

@@ -47,6 +47,7 @@ struct Options {
   std::string fault;
   double seconds = 0.0;
   std::uint64_t seed = 1;
+  std::string tool;
 };
 
 }  // namespace
@@ -58,7 +59,9 @@ Subcommand board_emulator_subcommand() {
             sub.add_option("--bind", o->bind, "Unicast IPv4 address to serve on")
                 ->check(parses_as("IPV4", io::parse_ipv4))
                 ->capture_default_str();
-            sub.add_option("--port", o->port, "UDP port")->check(CLI::Range(1, 65535))->capture_default_str();
+            sub.add_option("--port", o->port, "UDP port (0: any free port, printed at start)")
+                ->check(CLI::Range(0, 65535))
+                ->capture_default_str();
             sub.add_option("--boards", o->boards, "Board ids in bus order (comma separated)")
                 ->check(parses_as("IDS", parse_board_list))
                 ->capture_default_str();
@@ -72,7 +75,11 @@ Subcommand board_emulator_subcommand() {
                 ->check(parses_as("SPEC", fw::parse_fault_spec));
             sub.add_option("--seconds", o->seconds, "Stop after this many seconds (0 = until interrupted)")
                 ->check(CLI::NonNegativeNumber);
-            sub.add_option("--seed", o->seed, "Seed of the plant's sensor noise")->capture_default_str();
+            sub.add_option("--seed", o->seed,
+                           "Seed of the plant's model errors and sensor noise (a scan over the wire uses the same)")
+                ->capture_default_str();
+            sub.add_option("--tool", o->tool,
+                           "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
             return [o] {
               fw::EmulatorConfig cfg;
               cfg.bind = {io::parse_ipv4(o->bind), static_cast<std::uint16_t>(o->port)};
@@ -85,8 +92,8 @@ Subcommand board_emulator_subcommand() {
               const std::uint8_t board_a = cfg.boards.front();
               const std::uint8_t board_b = cfg.boards.size() > 1 ? cfg.boards[1] : static_cast<std::uint8_t>(0xFF);
               // The bench PSM of this seed (actuators, coupling, backlash, model errors), as in-process.
-              hal::mock::PsmPlant plant(model_of(control::PsmKinematics{}), hal::mock::seeded_model_errors(o->seed),
-                                        o->seed, board_a, board_b);
+              hal::mock::PsmPlant plant(model_of(control::PsmKinematics(load_tool(o->tool))),
+                                        hal::mock::seeded_model_errors(o->seed), o->seed, board_a, board_b);
               fw::BoardEmulator emulator(cfg, plant);
               emulator.open();
               std::fprintf(stderr,

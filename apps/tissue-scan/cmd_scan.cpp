@@ -33,6 +33,7 @@
 #include <thread>
 #include <vector>
 
+#include "arm_link.hpp"
 #include "cli.hpp"
 #include "sim_arm.hpp"
 #include "stereo_options.hpp"
@@ -71,7 +72,7 @@ constexpr double kMaxTissueTurn_rps = deg_to_rad(20.0);
 extern "C" void on_scan_signal(int /*sig*/) { g_interrupts.fetch_add(1); }
 
 struct ScanOptions {
-  std::string hal = "mock";
+  ArmLinkOptions link;
   std::string motion = "profile3";
   std::string axis = "x";
   double seconds = 30.0;
@@ -229,11 +230,6 @@ std::vector<Eigen::Vector2d> default_polyline(const hal::mock::BenchWorld& world
 }
 
 int run_scan(const ScanOptions& o) {
-  if (o.hal != "mock") {
-    throw io::InputError("scan: --hal " + o.hal +
-                         ": no board answers because the qla backend (FPGA1394/QLA over firmware_bridge) is not "
-                         "built yet; use --hal mock");
-  }
   const auto wall0 = std::chrono::steady_clock::now();
   hal::mock::BenchConfig cfg;
   cfg.motion = {hal::parse_motion_kind(o.motion), hal::parse_axis(o.axis), o.seed};
@@ -269,41 +265,47 @@ int run_scan(const ScanOptions& o) {
   const MockArm arm = make_mock_arm(cfg, o.seed, true, tool);
   const control::ProbeGeometry probe = control::plate_probe_geometry(cfg.probe.marker, cfg.probe.body_height_m);
 
-  // Start-up: the arm, driven through the boards (MockArmIO: the register-level QLA model in front
-  // of the actuator plant, bits in and bits out). The plant starts where the probe was picked up (the
-  // marker at cfg.C_T_M); the arm powers up, preloads its encoders from the potentiometers, enables
-  // the amplifiers and "homes" to that pose (the tool is engaged already: it holds the probe, so the
-  // engage sweep is skipped). The start-up runs in the second before the scan's t = 0.
-  // (It would be 1 s long on the real arm as well: power, the 40 ms amplifier hold-off, homing.)
-  // The plant: the actuators, the tool's coupling, the wrist's backlash and the true kinematics.
-  hal::mock::PsmPlant plant(arm.truth.model(), arm.errors, o.seed);
-  plant.place(arm.centre);
-  plant.grasp(0.0);  // the probe between the jaws
+  // Start-up: the arm, driven through the boards: the mock boards (MockArmIO: the register-level QLA
+  // model in front of the actuator plant, bits in and bits out), or over UDP (--hal qla: the board
+  // emulator's plant, seen by the bench camera through its simulation side channel). The plant starts
+  // where the probe was picked up (the marker at cfg.C_T_M); the arm powers up, preloads its encoders
+  // from the potentiometers, enables the amplifiers and "homes" to that pose (the tool is engaged
+  // already: it holds the probe, so the engage sweep is skipped). The start-up runs in the second
+  // before the scan's t = 0. (It would be 1 s long on the real arm as well: power, the 40 ms
+  // amplifier hold-off, homing.) The plant: the actuators, the tool's coupling, the wrist's backlash
+  // and the true kinematics.
   const double servo_dt = 1.0 / rates::kServo.rate_hz;
   const std::int64_t servo_ns = rates::kServo.period_ns;
   constexpr std::int64_t kStartupCycles = 1500;
   // The arm's clock runs one start-up second ahead of the scan's (the boards count from 0).
   const std::int64_t startup_ns = kStartupCycles * servo_ns;
   hal::VirtualClock arm_clock(0);
-  hal::mock::MockArmIO board_io(plant, arm_clock);
-  for (const std::string& spec : o.faults) {
-    const ScanFault f = parse_scan_fault(spec);
+  std::vector<ScanFault> scan_faults;
+  for (const std::string& spec : o.faults) scan_faults.push_back(parse_scan_fault(spec));
+  if (o.link.hal == "qla") {
+    for (std::size_t i = 0; i < scan_faults.size(); ++i) {
+      if (!scan_faults[i].scene) {
+        throw io::InputError("scan: --fault " + o.faults[i] +
+                             ": arm faults are scripted on the mock boards; over the wire the board emulator injects "
+                             "its own (board-emulator --fault loss=0.05,delay_us=200,silent=7,...)");
+      }
+    }
+  }
+  ArmLink link("scan", o.link, arm, o.seed, arm_clock, arm.centre, true);
+  for (const ScanFault& f : scan_faults) {
     if (f.scene) {
       world.schedule(f.scene_fault);
     } else {
       hal::mock::ArmFault a = f.arm_fault;
       a.start_ns += startup_ns;  // scan time -> the arm's clock
-      board_io.schedule(a);
+      link.mock()->schedule(a);
     }
-  }
-  if (Status s = board_io.configure({}); !s.is_ok()) {
-    throw io::InputError("scan: the arm's boards: " + std::string(s.reason()));
   }
   control::PsmArmConfig arm_config;
   arm_config.home_jp = arm.centre;
   arm_config.engage_tool = false;
   arm_config.jaw_effort_Nm = -0.1;  // the jaw holds the probe closed by effort
-  control::PsmArm psm(board_io, arm.kin, servo_dt, arm_config);
+  control::PsmArm psm(link.io(), arm.kin, servo_dt, arm_config);
   std::string arm_log_note;
   auto save_arm_log = [&]() {
     if (o.out.empty()) return;
@@ -316,15 +318,28 @@ int run_scan(const ScanOptions& o) {
     const Status s = psm.cycle(arm_clock.now_ns());
     if (s.code() == StatusCode::deactivate) {
       save_arm_log();
+      link.finalize();
       throw io::InputError("scan: arm start-up failed: " + std::string(s.reason()) +
                            (arm_log_note.empty() ? "" : "; " + arm_log_note));
     }
-    plant.advance(servo_ns);
+    link.advance(servo_ns);
     arm_clock.advance_ns(servo_ns);
   }
   if (psm.state() != control::ArmState::ready) {
+    link.finalize();
     throw io::InputError(std::string("scan: the arm is still ") + control::to_string(psm.state()) +
                          " after its 1 s start-up");
+  }
+  if (link.is_qla() && !o.realtime) {
+    // In virtual time the emulator must advance with the writes (--lockstep), not with the wall clock.
+    const std::int64_t e = link.emulator_elapsed_ns();
+    if (e >= 0 && std::abs(static_cast<double>(e - startup_ns)) > 0.5e9) {
+      psm.disable();
+      link.finalize();
+      throw io::InputError("scan: the board emulator's clock moved " + std::to_string(e * 1e-9) + " s in the arm's " +
+                           std::to_string(startup_ns * 1e-9) +
+                           " s start-up: it runs in real time; start it with --lockstep (or scan with --realtime)");
+    }
   }
   {
     // The encoders (preloaded from the pots) and the nominal kinematics must agree with where the
@@ -332,12 +347,14 @@ int run_scan(const ScanOptions& o) {
     const auto q = psm.measured_jp();
     for (std::size_t i = 0; i < 6; ++i) {
       if (std::abs(q[i] - arm.centre[i]) > (i == 2 ? 1e-3 : deg_to_rad(1.0))) {
+        psm.disable();
+        link.finalize();
         throw io::InputError("scan: start-up check failed: joint " + std::to_string(i + 1) + " reads " +
                              std::to_string(q[i]) + " where it was set to " + std::to_string(arm.centre[i]));
       }
     }
   }
-  world.set_probe_source([&](double) { return arm.C_T_B * plant.true_tip() * arm.E_T_M; });
+  world.set_probe_source([&](double) { return arm.C_T_B * link.true_tip() * arm.E_T_M; });
   Pose goal = psm.measured_cp();
   control::PoseHistory history;
 
@@ -726,13 +743,13 @@ int run_scan(const ScanOptions& o) {
       break;
     }
     if (!sc.is_ok()) ++refused;
-    plant.advance(servo_ns);
+    link.advance(servo_ns);
     arm_clock.advance_ns(servo_ns);
   }
   if (live_view) cv::destroyAllWindows();
   // Amplifiers and board power off, whatever happened.
   psm.disable();
-  board_io.finalize();
+  link.finalize();
   if (!arm_log_note.empty()) std::fprintf(stderr, "scan: %s\n", arm_log_note.c_str());
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
@@ -748,7 +765,8 @@ int run_scan(const ScanOptions& o) {
       us_frames > 0 ? static_cast<double>(us_contact_frames) / static_cast<double>(us_frames) : std::nan("");
 
   const nlohmann::json result = {
-      {"hal", o.hal},
+      {"hal", o.link.hal},
+      {"wire", link.wire_json()},
       {"motion", hal::to_string(cfg.motion.kind)},
       {"axis", o.axis},
       {"task", task == control::ScanTask::hold ? "hold" : "sweep"},
@@ -907,7 +925,7 @@ int run_scan(const ScanOptions& o) {
     std::fprintf(stderr, "scan: report in %s/index.html\n", o.report.c_str());
   }
   // The results table.
-  std::printf("tissue-scan scan: %s, %s, %.0f s, seed %llu, task %s, motion compensation %s\n", o.hal.c_str(),
+  std::printf("tissue-scan scan: %s, %s, %.0f s, seed %llu, task %s, motion compensation %s\n", o.link.hal.c_str(),
               world.motion().describe().c_str(), o.seconds, static_cast<unsigned long long>(o.seed),
               task == control::ScanTask::hold ? "hold" : "sweep", o.no_mc ? "off" : "on");
   std::printf("  phases:");
@@ -961,9 +979,12 @@ Subcommand scan_subcommand() {
   return {"scan", "The autonomous ultrasound scan under tissue motion (bench world by default)",
           [](CLI::App& sub) -> Action {
             auto o = std::make_shared<ScanOptions>();
-            sub.add_option("--hal", o->hal, "mock (the bench world) | qla (the dVRK boards)")
+            sub.add_option("--hal", o->link.hal,
+                           "mock (the bench world's boards in process) | qla (the FPGA1394/QLA boards over UDP: on "
+                           "the bench, `tissue-scan board-emulator --lockstep`)")
                 ->check(CLI::IsMember({"mock", "qla"}))
                 ->capture_default_str();
+            add_arm_link_options(sub, o->link);
             sub.add_option("--motion", o->motion, "static | profile1 | profile2 | profile3 | free-form | in-hand")
                 ->check(parses_as("MOTION", hal::parse_motion_kind))
                 ->capture_default_str();

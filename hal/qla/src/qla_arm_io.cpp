@@ -13,10 +13,7 @@ namespace reg = fw::qla;
 std::string describe_found(const std::vector<fw::BoardInfo>& found) {
   std::string s;
   for (const fw::BoardInfo& b : found) {
-    char line[96];
-    std::snprintf(line, sizeof line, "%s%u (%s, Rev %u)", s.empty() ? "" : ", ", static_cast<unsigned>(b.board_id),
-                  b.hardware_text().c_str(), static_cast<unsigned>(b.firmware));
-    s += line;
+    s += (s.empty() ? "" : ", ") + std::to_string(b.board_id);
   }
   return s.empty() ? "none" : s;
 }
@@ -55,7 +52,7 @@ Status QlaArmIO::configure(const ArmIOConfig& config) {
           config.arm_name.c_str(), static_cast<unsigned>(id), where.c_str(), describe_found(found_).c_str());
     }
     if (it->hardware != reg::kHardwareVersionQla1) {
-      return Status::error("%s: board %u is a %s board; this backend drives QLA1 boards (Classic arms)",
+      return Status::error("%s: board %u is a %s board; this backend drives QLA1 (Classic arm) boards",
                            config.arm_name.c_str(), static_cast<unsigned>(id), it->hardware_text().c_str());
     }
     const int fwrev = static_cast<int>(it->firmware);
@@ -66,7 +63,7 @@ Status QlaArmIO::configure(const ArmIOConfig& config) {
           config.arm_name.c_str(), static_cast<unsigned>(id), fwrev, fw::kMinFirmware, fw::kMaxFirmware);
     }
     if (firmware >= 0 && (firmware == 7) != (fwrev == 7)) {
-      return Status::error("%s: boards mix firmware Rev 7 and Rev %d; broadcast writes need all Rev 7 or all Rev 8-9",
+      return Status::error("%s: boards mix firmware Rev 7 and Rev %d; broadcast needs all 7 or all 8-9",
                            config.arm_name.c_str(), firmware == 7 ? fwrev : firmware);
     }
     firmware = std::max(firmware, fwrev);

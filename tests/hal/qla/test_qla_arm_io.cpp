@@ -143,8 +143,7 @@ TEST_CASE("QlaArmIO: wrong board ids, no board, unsupported firmware and hardwar
     QlaArmIO io(options_for(run.endpoint()), clock);
     const Status s = io.configure(boards_config({8, 9}));
     REQUIRE_FALSE(s.is_ok());
-    CHECK_THAT(std::string(s.reason()),
-               Catch::Contains("board 8 not found") && Catch::Contains("found: 6 (QLA1, Rev 8), 7"));
+    CHECK_THAT(std::string(s.reason()), Catch::Contains("board 8 not found") && Catch::Contains("found: 6, 7)"));
     CHECK(io.state() == hal::LifecycleState::unconfigured);
   }
   {

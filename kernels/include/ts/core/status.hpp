@@ -35,7 +35,7 @@ enum class StatusCode : std::uint8_t { ok = 0, error = 1, deactivate = 2 };
 
 class [[nodiscard]] Status {
  public:
-  static constexpr std::size_t kReasonCapacity = 120;
+  static constexpr std::size_t kReasonCapacity = 192;
 
   constexpr Status() noexcept = default;
   [[nodiscard]] static constexpr Status ok() noexcept { return Status{}; }

@@ -1,0 +1,172 @@
+#include "arm_link.hpp"
+
+#include <cmath>
+#include <cstdio>
+
+#include "cli.hpp"
+#include "ts/io/errors.hpp"
+
+namespace ts::app {
+namespace {
+
+constexpr std::int64_t kTruthTimeout_ns = 20'000'000;
+constexpr int kTruthAttempts = 5;
+
+Pose tip_of(const fw::SimTruth& t) {
+  Pose p = Pose::Identity();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) p.linear()(r, c) = t.values[static_cast<std::size_t>(1 + 3 * r + c)];
+    p.translation()[r] = t.values[static_cast<std::size_t>(10 + r)];
+  }
+  return p;
+}
+
+control::JointVector joints_of(const fw::SimTruth& t) {
+  control::JointVector q{};
+  for (std::size_t i = 0; i < 6; ++i) q[i] = t.values[13 + i];
+  return q;
+}
+
+}  // namespace
+
+void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o) {
+  sub.add_option("--port", o.port, "With --hal qla: the boards' udp:IP[:PORT] (the board emulator's, on the bench)")
+      ->check(parses_as("udp:IP[:PORT]", fw::parse_port_spec))
+      ->capture_default_str();
+  sub.add_option("--protocol", o.protocol,
+                 "With --hal qla: sequential-read-broadcast-write (the dVRK default) | sequential-read-write")
+      ->check(parses_as("PROTOCOL", fw::parse_protocol))
+      ->capture_default_str();
+  sub.add_option("--cycle-timeout-us", o.cycle_timeout_us,
+                 "With --hal qla: the whole read budget per servo cycle; a board whose reply misses it is stale")
+      ->check(CLI::Range(50.0, 100000.0))
+      ->capture_default_str();
+}
+
+ArmLink::ArmLink(const std::string& what, const ArmLinkOptions& options, const MockArm& arm, std::uint64_t seed,
+                 const hal::Clock& clock, const control::JointVector& place_at, bool grasp)
+    : what_(what) {
+  hal::ArmIOConfig io_config;
+  io_config.watchdog_ns = options.watchdog_ns;
+  if (options.hal == "mock") {
+    plant_ = std::make_unique<hal::mock::PsmPlant>(arm.truth.model(), arm.errors, seed);
+    plant_->place(place_at);
+    if (grasp) plant_->grasp(0.0);  // the probe between the jaws
+    mock_ = std::make_unique<hal::mock::MockArmIO>(*plant_, clock);
+    if (Status s = mock_->configure(io_config); !s.is_ok()) {
+      throw io::InputError(what_ + ": the arm's boards: " + std::string(s.reason()));
+    }
+    return;
+  }
+  hal::qla::QlaArmIOOptions qo;
+  qo.port.target = fw::parse_port_spec(options.port);
+  qo.protocol = fw::parse_protocol(options.protocol);
+  qo.cycle_timeout_ns = static_cast<std::int64_t>(std::llround(options.cycle_timeout_us * 1e3));
+  port_text_ = options.port;
+  qla_ = std::make_unique<hal::qla::QlaArmIO>(qo, clock);
+  std::fprintf(stderr, "%s: --hal qla: looking for the PSM's boards 6 and 7 on %s\n", what_.c_str(),
+               options.port.c_str());
+  if (Status s = qla_->configure(io_config); !s.is_ok()) {
+    throw io::InputError(what_ + ": --hal qla: " + std::string(s.reason()));
+  }
+  if (!options.need_truth) return;
+  fw::SimTruth t;
+  if (!read_truth(t)) {
+    throw io::InputError(what_ + ": --hal qla on " + options.port +
+                         ": the boards answer but have no simulation side channel, so they are real boards; the bench "
+                         "camera can only watch the board emulator's arm (a real camera comes with the io issue)");
+  }
+  // The emulated plant must be the arm this command models (its seed's errors, its tool).
+  const Pose model_tip = arm.truth.forward(joints_of(t));
+  const double dt = (model_tip.translation() - tip_of(t).translation()).norm();
+  const double dr = Eigen::AngleAxisd(model_tip.linear().transpose() * tip_of(t).linear()).angle();
+  if (dt > 1e-9 || dr > 1e-9) {
+    throw io::InputError(what_ + ": the board emulator's arm is not this run's (emulator seed " +
+                         std::to_string(static_cast<long long>(t.values[0])) + ", this run's seed " +
+                         std::to_string(seed) + "): start it with `tissue-scan board-emulator --lockstep --seed " +
+                         std::to_string(seed) + "` and the same --tool");
+  }
+  std::vector<double> place(hal::mock::PsmPlant::kSimPlaceValues);
+  std::copy(place_at.begin(), place_at.end(), place.begin());
+  place[6] = 0.0;
+  place[7] = grasp ? 0.0 : std::nan("");
+  if (Status s = fw::write_sim_place(qla_->port(), qla_->node(0), place); !s.is_ok()) {
+    throw io::InputError(what_ + ": placing the emulated arm: " + std::string(s.reason()));
+  }
+  if (!read_truth(t) || std::abs(joints_of(t)[2] - place_at[2]) > 1e-9) {
+    throw io::InputError(what_ + ": the board emulator did not place its arm (lost requests? try again)");
+  }
+  emulator_t0_ns_ = t.emulator_ns;
+  last_tip_ = tip_of(t);
+}
+
+hal::ArmIO& ArmLink::io() noexcept {
+  if (qla_) return *qla_;
+  return *mock_;
+}
+
+void ArmLink::advance(std::int64_t dt_ns) noexcept {
+  if (plant_) plant_->advance(dt_ns);
+}
+
+bool ArmLink::read_truth(fw::SimTruth& t) {
+  for (int i = 0; i < kTruthAttempts; ++i) {
+    const Status s =
+        fw::read_sim_truth(qla_->port(), qla_->node(0), hal::mock::PsmPlant::kSimTruthValues, t, kTruthTimeout_ns);
+    if (s.is_ok()) return true;
+    if (s.reason().find("not a board emulator") != std::string_view::npos) return false;
+  }
+  return false;
+}
+
+Pose ArmLink::true_tip() {
+  if (plant_) return plant_->true_tip();
+  fw::SimTruth t;
+  if (read_truth(t)) {
+    last_tip_ = tip_of(t);
+  } else {
+    ++truth_misses_;
+  }
+  return last_tip_;
+}
+
+std::int64_t ArmLink::emulator_elapsed_ns() {
+  if (!qla_) return -1;
+  fw::SimTruth t;
+  return read_truth(t) ? t.emulator_ns - emulator_t0_ns_ : -1;
+}
+
+void ArmLink::finalize() noexcept { io().finalize(); }
+
+nlohmann::json ArmLink::wire_json() const {
+  if (!qla_) return nullptr;
+  const auto& ps = qla_->port().stats();
+  const auto& c = qla_->counters();
+  return {{"port", port_text_},
+          {"mode", qla_->port().mode() == fw::PortMode::ethernet_only ? "ethernet-only" : "bridge"},
+          {"firmware", qla_->firmware()},
+          {"reads", c.reads},
+          {"stale_board_reads", c.stale_reads},
+          {"failed_writes", c.failed_writes},
+          {"timeouts", ps.timeouts},
+          {"discarded_replies", ps.discarded},
+          {"rejected_replies", ps.rejected},
+          {"truth_misses", truth_misses_}};
+}
+
+std::string ArmLink::wire_summary() const {
+  if (!qla_) return "";
+  const auto& ps = qla_->port().stats();
+  char line[256];
+  std::snprintf(line, sizeof line,
+                "wire %s (%s, Rev %d): %llu reads, %llu stale board reads, %llu timeouts, %llu late/duplicate replies "
+                "discarded, %llu rejected",
+                port_text_.c_str(), qla_->port().mode() == fw::PortMode::ethernet_only ? "Ethernet-only" : "bridge",
+                qla_->firmware(), static_cast<unsigned long long>(qla_->counters().reads),
+                static_cast<unsigned long long>(qla_->counters().stale_reads),
+                static_cast<unsigned long long>(ps.timeouts), static_cast<unsigned long long>(ps.discarded),
+                static_cast<unsigned long long>(ps.rejected));
+  return line;
+}
+
+}  // namespace ts::app

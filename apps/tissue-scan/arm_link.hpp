@@ -1,0 +1,72 @@
+// ArmLink: the PSM behind a bench command, by --hal:
+//   mock  the bench plant in process (hal::mock::PsmPlant) behind the mock boards (MockArmIO);
+//         advance() steps its physics; true_tip() reads it.
+//   qla   hal::qla::QlaArmIO over UDP (--port), as on the dVRK controller PC. Against the board
+//         emulator the plant is the emulator's; the bench camera sees it through the emulator's
+//         simulation-only side channel (fw::read_sim_truth), which is checked to be this seed's and
+//         tool's arm, and which places the plant where the probe was picked up. On real boards there
+//         is no side channel and no bench camera: the command says so.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "cli.hpp"
+#include "sim_arm.hpp"
+#include "ts/hal/clock.hpp"
+#include "ts/hal/mock/mock_arm_io.hpp"
+#include "ts/hal/mock/psm_plant.hpp"
+#include "ts/hal/qla/qla_arm_io.hpp"
+
+namespace ts::app {
+
+struct ArmLinkOptions {
+  std::string hal = "mock";
+  std::string port = "udp:169.254.0.100";
+  std::string protocol = "sequential-read-broadcast-write";
+  double cycle_timeout_us = 400.0;
+  std::int64_t watchdog_ns = rates::kBoardWatchdog_ns;
+  bool need_truth = true;  ///< the command needs the emulated plant (bench camera, errors)
+};
+
+/// Adds --port, --protocol and --cycle-timeout-us to a subcommand.
+void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o);
+
+class ArmLink {
+ public:
+  /// `what` names the command in errors. Places the arm at `place_at` (joints) with the probe held
+  /// (grasp) when asked, and configures the boards. Throws io::InputError naming what failed.
+  ArmLink(const std::string& what, const ArmLinkOptions& options, const MockArm& arm, std::uint64_t seed,
+          const hal::Clock& clock, const control::JointVector& place_at, bool grasp);
+
+  [[nodiscard]] hal::ArmIO& io() noexcept;
+  [[nodiscard]] bool is_qla() const noexcept { return qla_ != nullptr; }
+  /// The mock boards (fault scheduling); nullptr over the wire.
+  [[nodiscard]] hal::mock::MockArmIO* mock() noexcept { return mock_.get(); }
+  /// mock: the plant's physics by one step; qla: nothing (the emulator advances on each write cycle).
+  void advance(std::int64_t dt_ns) noexcept;
+  /// Ground truth B_T_tip (qla: through the side channel; the last known pose if a read is lost).
+  [[nodiscard]] Pose true_tip();
+  /// qla: the emulator's clock advance since the link was made (ns); mock: -1.
+  [[nodiscard]] std::int64_t emulator_elapsed_ns();
+  void finalize() noexcept;
+  /// What the wire did (qla): port, mode, stale reads, timeouts, discarded replies; null for mock.
+  [[nodiscard]] nlohmann::json wire_json() const;
+  [[nodiscard]] std::string wire_summary() const;
+
+ private:
+  [[nodiscard]] bool read_truth(fw::SimTruth& t);
+
+  std::string what_;
+  std::unique_ptr<hal::mock::PsmPlant> plant_;
+  std::unique_ptr<hal::mock::MockArmIO> mock_;
+  std::unique_ptr<hal::qla::QlaArmIO> qla_;
+  std::string port_text_;
+  Pose last_tip_ = Pose::Identity();
+  std::int64_t emulator_t0_ns_ = 0;
+  std::uint64_t truth_misses_ = 0;
+};
+
+}  // namespace ts::app

@@ -1,0 +1,73 @@
+// `tissue-scan boards --port udp:IP[:PORT] [--json]`: finds the FPGA1394/QLA boards on the port
+// (the dVRK's discovery: IP assignment broadcast, hub, node scan) and prints one line per board:
+// its id, hardware word, firmware revision, FPGA version, node and decoded status bits.
+#include <cstdio>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "cli.hpp"
+#include "ts/firmware_bridge/port.hpp"
+#include "ts/io/json_output.hpp"
+
+namespace ts::app {
+namespace {
+
+struct Options {
+  std::string port = "udp:169.254.0.100";
+  double timeout_ms = 20.0;
+  bool json = false;
+};
+
+int run_boards(const Options& o) {
+  fw::PortConfig pc;
+  pc.target = fw::parse_port_spec(o.port);
+  pc.init_timeout_ns = static_cast<std::int64_t>(o.timeout_ms * 1e6);
+  fw::Port port(pc);
+  std::fprintf(stderr, "boards: looking for FPGA1394/QLA boards on %s\n", port.target_text().c_str());
+  std::vector<fw::BoardInfo> boards;
+  if (Status s = port.discover(boards); !s.is_ok()) {
+    throw io::InputError("boards: " + std::string(s.reason()));
+  }
+  const char* mode = port.mode() == fw::PortMode::ethernet_only ? "ethernet-only" : "bridge";
+  if (o.json) {
+    nlohmann::json list = nlohmann::json::array();
+    for (const fw::BoardInfo& b : boards) {
+      list.push_back({{"board_id", b.board_id},
+                      {"node", b.node},
+                      {"hardware", b.hardware_text()},
+                      {"firmware", b.firmware},
+                      {"fpga", b.fpga_major()},
+                      {"status", b.status},
+                      {"status_text", fw::describe_status(b.status)}});
+    }
+    io::emit_json_object({{"port", port.target_text()}, {"mode", mode}, {"boards", list}});
+    return kExitOk;
+  }
+  std::printf("%zu board(s) on %s (%s mode)\n", boards.size(), port.target_text().c_str(),
+              port.mode() == fw::PortMode::ethernet_only ? "Ethernet-only" : "Ethernet/Firewire bridge");
+  for (const fw::BoardInfo& b : boards) {
+    std::printf("board %2u  %s  firmware Rev %u  FPGA V%d  node %u  status 0x%08X: %s\n",
+                static_cast<unsigned>(b.board_id), b.hardware_text().c_str(), b.firmware, b.fpga_major(),
+                static_cast<unsigned>(b.node), b.status, fw::describe_status(b.status).c_str());
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+Subcommand boards_subcommand() {
+  return {"boards", "List the FPGA1394/QLA boards found on a port (id, hardware, firmware, status)",
+          [](CLI::App& sub) -> Action {
+            auto o = std::make_shared<Options>();
+            sub.add_option("--port", o->port, "udp:IP[:PORT] of the boards (the dVRK default is udp:169.254.0.100)")
+                ->check(parses_as("udp:IP[:PORT]", fw::parse_port_spec))
+                ->capture_default_str();
+            sub.add_option("--timeout-ms", o->timeout_ms, "Reply timeout per start-up read")
+                ->check(CLI::Range(1.0, 1000.0))
+                ->capture_default_str();
+            sub.add_flag("--json", o->json, "One JSON object on stdout");
+            return [o] { return run_boards(*o); };
+          }};
+}
+
+}  // namespace ts::app
