@@ -31,3 +31,8 @@ ts_target_defaults(bench_tracking)
 add_executable(profile_run profile_run.cpp)
 target_link_libraries(profile_run PRIVATE ts_io ts_kernels nlohmann_json::nlohmann_json)
 ts_target_defaults(profile_run)
+
+# The servo cycle over UDP against the board emulator, beside a bare UDP round trip.
+add_executable(bench_wire bench_wire.cpp)
+target_link_libraries(bench_wire PRIVATE ts_hal_qla ts_hal_mock ts_control nlohmann_json::nlohmann_json)
+ts_target_defaults(bench_wire)

@@ -102,7 +102,7 @@ int run(int argc, char** argv) {
   bool failed = false;
   const auto wall0 = std::chrono::steady_clock::now();
   if (benchmarks) {
-    for (const char* suite : {"bench_color", "bench_stereo", "bench_render", "bench_tracking"}) {
+    for (const char* suite : {"bench_color", "bench_stereo", "bench_render", "bench_tracking", "bench_wire"}) {
       const fs::path exe = bin / suite, result = tmp / (std::string(suite) + ".json");
       std::fprintf(stderr, "profile_run: %s ...\n", suite);
       const int rc = ts::io::run_process(exe.string(), {suite, "--json", result.string()},
@@ -116,12 +116,21 @@ int run(int argc, char** argv) {
       const json j = read_json(result);
       out["benchmarks"][suite] = j;
       const json results = j.value("results", json::array());
+      // bench_wire reports percentiles against its first row (the bare UDP round trip).
+      const double bare_ms = !results.empty() ? results[0].value("p50_us", kNaN) * 1e-3 : kNaN;
       for (const auto& r : results) {
         Stage s;
         s.name = std::string(suite) + "/" + r.value("case", std::string("?"));
-        s.ms = r.value("ours_ns", kNaN) * 1e-6;
-        s.peer_ms = r.value("peer_ns", kNaN) * 1e-6;
-        s.peer = r.value("peer", std::string());
+        if (r.contains("p50_us")) {
+          if (&r == &results[0]) continue;
+          s.ms = r.value("p50_us", kNaN) * 1e-3;
+          s.peer_ms = bare_ms;
+          s.peer = "bare UDP round trip";
+        } else {
+          s.ms = r.value("ours_ns", kNaN) * 1e-6;
+          s.peer_ms = r.value("peer_ns", kNaN) * 1e-6;
+          s.peer = r.value("peer", std::string());
+        }
         stages.push_back(s);
       }
     }

@@ -43,6 +43,23 @@ void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o) {
       ->capture_default_str();
 }
 
+std::unique_ptr<hal::qla::QlaArmIO> make_qla_arm_io(const std::string& what, const ArmLinkOptions& options,
+                                                    const hal::Clock& clock) {
+  hal::qla::QlaArmIOOptions qo;
+  qo.port.target = fw::parse_port_spec(options.port);
+  qo.protocol = fw::parse_protocol(options.protocol);
+  qo.cycle_timeout_ns = static_cast<std::int64_t>(std::llround(options.cycle_timeout_us * 1e3));
+  auto io = std::make_unique<hal::qla::QlaArmIO>(qo, clock);
+  std::fprintf(stderr, "%s: --hal qla: looking for the PSM's boards 6 and 7 on %s\n", what.c_str(),
+               options.port.c_str());
+  hal::ArmIOConfig io_config;
+  io_config.watchdog_ns = options.watchdog_ns;
+  if (Status s = io->configure(io_config); !s.is_ok()) {
+    throw io::InputError(what + ": --hal qla: " + std::string(s.reason()));
+  }
+  return io;
+}
+
 ArmLink::ArmLink(const std::string& what, const ArmLinkOptions& options, const MockArm& arm, std::uint64_t seed,
                  const hal::Clock& clock, const control::JointVector& place_at, bool grasp)
     : what_(what) {
@@ -58,17 +75,8 @@ ArmLink::ArmLink(const std::string& what, const ArmLinkOptions& options, const M
     }
     return;
   }
-  hal::qla::QlaArmIOOptions qo;
-  qo.port.target = fw::parse_port_spec(options.port);
-  qo.protocol = fw::parse_protocol(options.protocol);
-  qo.cycle_timeout_ns = static_cast<std::int64_t>(std::llround(options.cycle_timeout_us * 1e3));
   port_text_ = options.port;
-  qla_ = std::make_unique<hal::qla::QlaArmIO>(qo, clock);
-  std::fprintf(stderr, "%s: --hal qla: looking for the PSM's boards 6 and 7 on %s\n", what_.c_str(),
-               options.port.c_str());
-  if (Status s = qla_->configure(io_config); !s.is_ok()) {
-    throw io::InputError(what_ + ": --hal qla: " + std::string(s.reason()));
-  }
+  qla_ = make_qla_arm_io(what_, options, clock);
   if (!options.need_truth) return;
   fw::SimTruth t;
   if (!read_truth(t)) {

@@ -34,6 +34,12 @@ struct ArmLinkOptions {
 /// Adds --port, --protocol and --cycle-timeout-us to a subcommand.
 void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o);
 
+/// QlaArmIO over options.port, configured (boards 6 and 7, the watchdog); throws io::InputError
+/// naming `what` and what the port found.
+[[nodiscard]] std::unique_ptr<hal::qla::QlaArmIO> make_qla_arm_io(const std::string& what,
+                                                                  const ArmLinkOptions& options,
+                                                                  const hal::Clock& clock);
+
 class ArmLink {
  public:
   /// `what` names the command in errors. Places the arm at `place_at` (joints) with the probe held

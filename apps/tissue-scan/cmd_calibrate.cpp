@@ -49,7 +49,8 @@ double median(std::vector<double> v) {
 int run_calibrate(const CalibrateOptions& o) {
   if (o.hal != "mock") {
     throw io::InputError("calibrate hand-eye: --hal " + o.hal +
-                         " needs the qla backend, which is not built yet; use --hal mock");
+                         ": the hand-eye collection watches the marker with a camera, and on the real boards that is "
+                         "a real camera (the io issue, not built yet); use --hal mock");
   }
   const control::ToolModel tool = load_tool(o.tool);
   std::vector<MockHandEye> trials;

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "arm_link.hpp"
 #include "cli.hpp"
 #include "sim_arm.hpp"
 #include "ts/control/executive.hpp"
@@ -31,7 +32,7 @@ extern "C" void on_servo_signal(int /*sig*/) {
 }
 
 struct Options {
-  std::string hal = "mock";
+  ArmLinkOptions link;
   double rate = rates::kServo.rate_hz;
   double seconds = 10.0;
   bool json = false;
@@ -60,6 +61,20 @@ int run(const Options& o) {
   hal::mock::MockArmIO board_io(plant, clock);
   hal::ArmIOConfig io_config;
   io_config.watchdog_ns = static_cast<std::int64_t>(std::llround(o.watchdog_ms * 1e6));
+  // --hal qla: the boards over UDP (on the bench, `tissue-scan board-emulator` in real time: its own
+  // plant moves with the wall clock).
+  std::unique_ptr<hal::qla::QlaArmIO> wire;
+  if (o.link.hal == "qla") {
+    if (!o.faults.empty()) {
+      throw io::InputError(
+          "servo-bench: --fault scripts the mock boards; over the wire the board emulator injects "
+          "its own (board-emulator --fault loss=0.05,delay_us=200,...)");
+    }
+    ArmLinkOptions lo = o.link;
+    lo.watchdog_ns = io_config.watchdog_ns;
+    wire = make_qla_arm_io("servo-bench", lo, clock);
+  }
+  hal::ArmIO& arm_io = wire ? static_cast<hal::ArmIO&>(*wire) : board_io;
   for (const std::string& spec : o.faults) {
     hal::mock::ArmFault f;
     std::string error;
@@ -72,13 +87,13 @@ int run(const Options& o) {
   if (!o.out.empty()) {
     ensure_output_dir(o.out);
   }
-  if (Status st = board_io.configure(io_config); !st.is_ok()) {
+  if (Status st = wire ? Status::ok() : board_io.configure(io_config); !st.is_ok()) {
     throw io::InputError("servo-bench: the arm's boards: " + std::string(st.reason()));
   }
   control::PsmArmConfig config;
   config.home_jp = start_jp;
   config.engage_tool = false;
-  control::PsmArm psm(board_io, kin, 1.0 / o.rate, config);
+  control::PsmArm psm(arm_io, kin, 1.0 / o.rate, config);
   if (Status st = psm.enable(); !st.is_ok()) {
     throw io::InputError("servo-bench: the arm: " + std::string(st.reason()));
   }
@@ -97,14 +112,14 @@ int run(const Options& o) {
       std::snprintf(fault, sizeof fault, "%.*s", static_cast<int>(r.size()), r.data());
       ex.stop();
     }
-    plant.advance(group.period_ns);
+    if (!wire) plant.advance(group.period_ns);
     if (psm.state() == control::ArmState::ready) {
       ++ready_cycles;
       worst_mm = std::max(worst_mm, (psm.measured_cp().translation() - hold.translation()).norm() * 1e3);
     }
   });
-  std::fprintf(stderr, "servo-bench: holding the mock PSM's pose at %.0f Hz for %.1f s (Ctrl-C stops)\n", o.rate,
-               o.seconds);
+  std::fprintf(stderr, "servo-bench: holding the %s PSM's pose at %.0f Hz for %.1f s (Ctrl-C stops)\n",
+               wire ? "wire's" : "mock", o.rate, o.seconds);
   g_executive.store(&ex);
   std::signal(SIGINT, on_servo_signal);
   std::signal(SIGTERM, on_servo_signal);
@@ -117,7 +132,7 @@ int run(const Options& o) {
                  psm.write_log_csv(path, error) ? ("the arm's last cycles are in " + path).c_str() : error.c_str());
   }
   psm.disable();
-  board_io.finalize();
+  arm_io.finalize();
   for (const auto& n : report.notes) {
     std::fprintf(stderr, "servo-bench: %s\n", n.c_str());
   }
@@ -136,11 +151,26 @@ int run(const Options& o) {
                us(s.jitter.max()), us(s.exec.percentile(0.5)), us(s.exec.percentile(0.99)), us(s.exec.max()),
                us(s.period.percentile(0.5)), us(s.period.percentile(0.99)), worst_mm,
                static_cast<unsigned long long>(ready_cycles));
+  if (wire) {
+    std::fprintf(stderr, "  wire %s: %llu stale board reads, %llu timeouts, %llu late/duplicate replies discarded\n",
+                 o.link.port.c_str(), static_cast<unsigned long long>(wire->counters().stale_reads),
+                 static_cast<unsigned long long>(wire->port().stats().timeouts),
+                 static_cast<unsigned long long>(wire->port().stats().discarded));
+  }
   if (fault[0] != '\0') {
     std::fprintf(stderr, "servo-bench: FAULT: %s (amplifiers and board power off)\n", fault);
   }
   if (o.json) {
-    io::emit_json_object({{"rate_hz", o.rate},
+    nlohmann::json wire_stats = nullptr;
+    if (wire) {
+      wire_stats = {{"port", o.link.port},
+                    {"stale_board_reads", wire->counters().stale_reads},
+                    {"timeouts", wire->port().stats().timeouts},
+                    {"discarded_replies", wire->port().stats().discarded}};
+    }
+    io::emit_json_object({{"hal", o.link.hal},
+                          {"wire", wire_stats},
+                          {"rate_hz", o.rate},
                           {"cycles", s.cycles},
                           {"missed", s.missed},
                           {"max_burst", s.max_burst},
@@ -168,9 +198,12 @@ Subcommand servo_bench_subcommand() {
       "servo-bench", "Run the servo loop in real time against the mock PSM plant and report its timing",
       [](CLI::App& sub) -> Action {
         auto o = std::make_shared<Options>();
-        sub.add_option("--hal", o->hal, "Arm backend (the qla backend comes with the board-port issue)")
-            ->check(CLI::IsMember({"mock"}))
+        sub.add_option("--hal", o->link.hal,
+                       "mock (the mock boards in process) | qla (the boards over UDP; on the bench, "
+                       "`tissue-scan board-emulator` in real time)")
+            ->check(CLI::IsMember({"mock", "qla"}))
             ->capture_default_str();
+        add_arm_link_options(sub, o->link);
         sub.add_option("--rate", o->rate, "Servo rate in Hz")->check(CLI::Range(10.0, 10000.0))->capture_default_str();
         sub.add_option("--seconds", o->seconds, "Duration")->check(CLI::Range(0.01, 3600.0))->capture_default_str();
         sub.add_option("--watchdog-ms", o->watchdog_ms,

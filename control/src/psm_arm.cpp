@@ -267,11 +267,11 @@ Status PsmArm::check(std::int64_t now) noexcept {
       return Status::deactivate("joint %zu: velocity %.3f beyond %.3f (%.1f x its limit)", i + 1, jv[i], limit,
                                 c_.velocity_fault_factor);
     }
-    if (std::abs(joint_dq[i]) > limit * period_s_ + (i == 2 ? 1e-5 : 1e-4)) {
+    if (std::abs(joint_dq[i]) > limit * step_s_ + (i == 2 ? 1e-5 : 1e-4)) {
       return Status::deactivate(
-          "joint %zu: encoder step of %.4f in one cycle, faster than any motion within the "
+          "joint %zu: encoder step of %.4f in %.2f ms, faster than any motion within the "
           "limits (encoder glitch)",
-          i + 1, joint_dq[i]);
+          i + 1, joint_dq[i], step_s_ * 1e3);
     }
   }
   return Status::ok();
@@ -440,6 +440,11 @@ Status PsmArm::cycle(std::int64_t now_ns) noexcept {
   if (state_since_ns_ < 0) {
     state_since_ns_ = now_ns;
   }
+  // The time since the previous cycle: one period in a steady loop, more after a late wake-up (a
+  // real-time loop that missed periods, or a slow reply over the wire). The encoder-step check and
+  // the extrapolation of stale data scale with it.
+  step_s_ = last_cycle_ns_ >= 0 ? std::max(period_s_, static_cast<double>(now_ns - last_cycle_ns_) * 1e-9) : period_s_;
+  last_cycle_ns_ = now_ns;
   for (int b = 0; b < cmd_.board_count; ++b) {  // one-shot fields
     hal::BoardCommand& bc = cmd_.boards[static_cast<std::size_t>(b)];
     bc.preload_mask = 0;
@@ -474,7 +479,7 @@ Status PsmArm::cycle(std::int64_t now_ns) noexcept {
     } else {
       for (std::size_t i = 0; i < 7; ++i) {  // bridge the gap: extrapolate from the last velocity
         q_prev_[i] = q_[i];
-        q_[i] += qd_[i] * period_s_;
+        q_[i] += qd_[i] * step_s_;
       }
       result.merge(Status::error("stale board data, extrapolated (%d of %d)", stale_, c_.max_stale_reads));
     }

@@ -11,7 +11,7 @@ endfunction()
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, disparity, cloud, stage, sim, servo-bench, track, calibrate, plan, scan, eval\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, boards, disparity, cloud, stage, sim, servo-bench, track, calibrate, plan, scan, eval\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
@@ -77,7 +77,8 @@ ts_cli_test(sim_drives_bad_nodes 2 ARGS sim drives --can vcan0 --nodes 1,200 STD
 ts_cli_test(servo_bench_json 0 ARGS servo-bench --seconds 0.5 --watchdog-ms 300 --json
             STDOUT "^{\"arm_state\":\"[a-z]+\",\"cycles\":[0-9]+,\"exec_us\":{\"p50\":[0-9.]+,\"p99\":[0-9.]+},.*\"jitter_us\":{\"max\":[0-9.]+,\"p50\":[0-9.]+,\"p99\":[0-9.]+,\"p999\":[0-9.]+},\"max_burst\":0,.*\"missed\":[0-9]+,.*\"rate_hz\":1500\\.0.*}\n$"
             STDERR "cycles at 1500 Hz")
-ts_cli_test(servo_bench_bad_hal 2 ARGS servo-bench --hal qla STDERR "--hal")
+ts_cli_test(servo_bench_bad_hal 2 ARGS servo-bench --hal fpga STDERR "--hal")
+ts_cli_test(servo_bench_qla_no_board 1 ARGS servo-bench --hal qla --port udp:127.0.0.1:9 STDERR "no board answered")
 # A scripted bench fault: the arm faults with its reason (amplifiers off), the JSON says so, exit 1.
 ts_cli_test(servo_bench_fault 1 ARGS servo-bench --seconds 1 --watchdog-ms 300 --fault amplifier_fault@0.5:0:1 --json
             STDOUT "\"arm_state\":\"fault\".*\"fault\":\"[^\"]*amplifier" STDERR "FAULT: .*amplifiers and board power off")
@@ -120,7 +121,7 @@ ts_cli_test(calibrate_hand_eye_json 0 ARGS calibrate hand-eye --poses 10 --seed 
             FILE ${CMAKE_CURRENT_BINARY_DIR}/hand_eye.yaml FILE_REGEX "C_T_B: !!opencv-matrix.*E_T_M: !!opencv-matrix.*poses: 10")
 ts_cli_test(calibrate_hand_eye_model_errors 0 ARGS calibrate hand-eye --poses 10 --seed 3 --json
             STDOUT "\"rotation_error_deg\":[01]\\.[0-9]+,\"translation_error_mm\":[01]\\.[0-9]+")
-ts_cli_test(calibrate_hand_eye_qla 1 ARGS calibrate hand-eye --hal qla STDERR "qla backend, which is not built yet; use --hal mock")
+ts_cli_test(calibrate_hand_eye_qla 1 ARGS calibrate hand-eye --hal qla STDERR "a real camera .*; use --hal mock")
 ts_cli_test(calibrate_hand_eye_two_poses 2 ARGS calibrate hand-eye --poses 2 STDERR "--poses")
 # plan: the polyline on the reference image, saved for the scan (spaces separate the points here:
 # a ';' would split the CMake list).
@@ -136,7 +137,11 @@ ts_cli_test(plan_outside 1 ARGS plan --image ${TS_INVIVO}/left_0000.png --points
 # scan: bad input is refused with a message naming it, before anything moves.
 ts_cli_test(scan_unknown_motion 2 ARGS scan --motion wobble STDERR "wobble")
 ts_cli_test(scan_unknown_task 2 ARGS scan --task dance STDERR "dance")
-ts_cli_test(scan_qla 1 ARGS scan --hal qla STDERR "no board answers because the qla backend")
+ts_cli_test(scan_qla_no_board 1 ARGS scan --hal qla --port udp:127.0.0.1:9
+            STDERR "scan: --hal qla: udp:127.0.0.1:9: no board answered")
+ts_cli_test(scan_qla_arm_fault 1 ARGS scan --hal qla --port udp:127.0.0.1:9 --fault amplifier_fault@1
+            STDERR "arm faults are scripted on the mock boards")
+ts_cli_test(scan_bad_port 2 ARGS scan --hal qla --port 127.0.0.1 STDERR "expected udp:IP\\[:PORT\\]")
 ts_cli_test(scan_bad_texture 1 ARGS scan --texture /nonexistent/phantom.png STDERR "/nonexistent/phantom.png")
 ts_cli_test(scan_bad_plan 1 ARGS scan --plan /nonexistent/plan.yaml STDERR "/nonexistent/plan.yaml")
 # A short hold on the bench world: contact is reached and the results file carries the contract's
@@ -161,3 +166,14 @@ ts_cli_test(eval_bad_seconds 2 ARGS eval --seconds 1 STDERR "--seconds")
 ts_cli_test(eval_bad_jobs 2 ARGS eval --jobs 0 STDERR "--jobs")
 ts_cli_test(scan_plan_outside 1 ARGS scan --plan ${TS_CLI_DATA}/plan_outside.yaml
             STDERR "plan_outside.yaml' does not lie on the reconstructed tissue: scan plan: point 1")
+
+# boards: no board answering, a malformed port.
+ts_cli_test(boards_no_board 1 ARGS boards --port udp:127.0.0.1:9 --timeout-ms 5 STDERR "udp:127.0.0.1:9: no board answered")
+ts_cli_test(boards_bad_port 2 ARGS boards --port tcp:1 STDERR "expected udp:IP")
+# Over the wire: a board emulator on an ephemeral loopback port, and a command against it.
+foreach(case boards scan seed_mismatch realtime)
+  add_test(NAME cli:wire_${case}
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/wire.sh $<TARGET_FILE:tissue-scan> ${case}
+                   ${CMAKE_CURRENT_BINARY_DIR}/wire_${case})
+  set_tests_properties(cli:wire_${case} PROPERTIES TIMEOUT 300)
+endforeach()

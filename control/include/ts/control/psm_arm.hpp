@@ -189,6 +189,8 @@ class PsmArm {
   std::array<std::int64_t, 7> pot_bad_since_{};
   bool have_measure_ = false, preloaded_ = false, preload_sent_ = false, amps_requested_ = false;
   int stale_ = 0, write_failures_ = 0;
+  std::int64_t last_cycle_ns_ = -1;
+  double step_s_ = 0.0;  ///< time since the previous cycle (>= the period)
   std::uint64_t stale_reads_total_ = 0;
   Goal goal_kind_ = Goal::hold;
   JointVector goal_jp_{};

@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# Command-line tests over the wire: a board emulator on an ephemeral loopback port, then a command
+# against it.   wire.sh EXE CASE OUTDIR
+#   boards         `boards` lists boards 6 and 7 (text and --json)
+#   scan           `scan --hal qla` against `board-emulator --lockstep` completes; the JSON has the wire
+#   seed_mismatch  the emulator's arm is another seed's: refused, naming the seed
+#   realtime       a real-time emulator under a virtual-time scan: refused, naming --lockstep
+set -euo pipefail
+EXE="$1"; CASE="$2"; OUT="$3"
+mkdir -p "$OUT"
+EMU_ARGS=(board-emulator --port 0 --seconds 300)
+case "$CASE" in
+  scan|boards) EMU_ARGS+=(--lockstep --seed 1) ;;
+  seed_mismatch) EMU_ARGS+=(--lockstep --seed 2) ;;
+  realtime) EMU_ARGS+=(--seed 1) ;;
+  *) echo "wire.sh: unknown case $CASE" >&2; exit 2 ;;
+esac
+"$EXE" "${EMU_ARGS[@]}" >"$OUT/emulator.out" 2>"$OUT/emulator.err" &
+EMU=$!
+trap 'kill "$EMU" 2>/dev/null || true; wait "$EMU" 2>/dev/null || true' EXIT
+PORT=""
+for _ in $(seq 100); do
+  PORT=$(grep -o '127\.0\.0\.1:[0-9]*' "$OUT/emulator.err" 2>/dev/null | head -1 | cut -d: -f2 || true)
+  [[ -n "$PORT" ]] && break
+  sleep 0.05
+done
+[[ -n "$PORT" ]] || { echo "wire.sh: the emulator did not start:"; cat "$OUT/emulator.err"; exit 1; } >&2
+SPEC="udp:127.0.0.1:$PORT"
+fail() { echo "wire.sh $CASE: $*" >&2; exit 1; }
+case "$CASE" in
+  boards)
+    "$EXE" boards --port "$SPEC" >"$OUT/boards.txt" 2>"$OUT/boards.err" || fail "boards exited $?: $(cat "$OUT/boards.err")"
+    grep -q '^board  6  QLA1  firmware Rev 8  FPGA V2  node 0  status 0x' "$OUT/boards.txt" || fail "no board 6 line: $(cat "$OUT/boards.txt")"
+    grep -q '^board  7  QLA1  firmware Rev 8' "$OUT/boards.txt" || fail "no board 7 line"
+    "$EXE" boards --port "$SPEC" --json >"$OUT/boards.json" 2>/dev/null || fail "boards --json failed"
+    grep -q '"board_id":7' "$OUT/boards.json" && grep -q '"mode":"bridge"' "$OUT/boards.json" || fail "JSON: $(cat "$OUT/boards.json")"
+    ;;
+  scan)
+    "$EXE" scan --hal qla --port "$SPEC" --task hold --seconds 5 --json "$OUT/scan.json" \
+      >"$OUT/scan.txt" 2>"$OUT/scan.err" || fail "scan exited $?: $(tail -5 "$OUT/scan.err")"
+    grep -q 'tissue-scan scan: qla' "$OUT/scan.txt" || fail "no results table"
+    grep -q "\"port\": \"$SPEC\"" "$OUT/scan.json" || fail "no wire port in the JSON"
+    grep -q '"contact_time_s": [0-9]' "$OUT/scan.json" || fail "the probe never reached contact"
+    ;;
+  seed_mismatch)
+    if "$EXE" scan --hal qla --port "$SPEC" --seconds 5 >/dev/null 2>"$OUT/scan.err"; then fail "accepted another seed's arm"; fi
+    grep -q "the board emulator's arm is not this run's (emulator seed 2, this run's seed 1)" "$OUT/scan.err" || fail "message: $(cat "$OUT/scan.err")"
+    ;;
+  realtime)
+    if "$EXE" scan --hal qla --port "$SPEC" --seconds 5 >/dev/null 2>"$OUT/scan.err"; then fail "accepted a real-time emulator"; fi
+    grep -q 'start it with --lockstep' "$OUT/scan.err" || fail "message: $(cat "$OUT/scan.err")"
+    ;;
+esac
+echo "wire.sh $CASE: ok"
