@@ -29,9 +29,25 @@ control::JointVector joints_of(const fw::SimTruth& t) {
 
 }  // namespace
 
+std::array<std::uint8_t, 2> psm_board_ids(const ArmLinkOptions& o) {
+  const auto ids = parse_board_ids(o.boards, "--boards");
+  if (ids.size() != 2) {
+    throw io::InputError("--boards " + o.boards + ": a Classic PSM has two boards (e.g. 6,7)");
+  }
+  return {ids[0], ids[1]};
+}
+
 void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o) {
   sub.add_option("--port", o.port, "With --hal qla: the boards' udp:IP[:PORT] (the board emulator's, on the bench)")
       ->check(parses_as("udp:IP[:PORT]", fw::parse_port_spec))
+      ->capture_default_str();
+  sub.add_option("--boards", o.boards, "With --hal qla: the PSM's two board ids (PSM1 6,7; PSM2 8,9; PSM3 10,11)")
+      ->check(parses_as("IDS",
+                        [](const std::string& t) {
+                          ArmLinkOptions x;
+                          x.boards = t;
+                          return psm_board_ids(x);
+                        }))
       ->capture_default_str();
   sub.add_option("--protocol", o.protocol,
                  "With --hal qla: sequential-read-broadcast-write (the dVRK default) | sequential-read-write")
@@ -50,10 +66,12 @@ std::unique_ptr<hal::qla::QlaArmIO> make_qla_arm_io(const std::string& what, con
   qo.protocol = fw::parse_protocol(options.protocol);
   qo.cycle_timeout_ns = static_cast<std::int64_t>(std::llround(options.cycle_timeout_us * 1e3));
   auto io = std::make_unique<hal::qla::QlaArmIO>(qo, clock);
-  std::fprintf(stderr, "%s: --hal qla: looking for the PSM's boards 6 and 7 on %s\n", what.c_str(),
-               options.port.c_str());
+  const auto ids = psm_board_ids(options);
+  std::fprintf(stderr, "%s: --hal qla: looking for the PSM's boards %u and %u on %s\n", what.c_str(),
+               static_cast<unsigned>(ids[0]), static_cast<unsigned>(ids[1]), options.port.c_str());
   hal::ArmIOConfig io_config;
   io_config.watchdog_ns = options.watchdog_ns;
+  io_config.board_ids.assign(ids.begin(), ids.end());
   if (Status s = io->configure(io_config); !s.is_ok()) {
     throw io::InputError(what + ": --hal qla: " + std::string(s.reason()));
   }

@@ -8,6 +8,7 @@
 //         is no side channel and no bench camera: the command says so.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -26,12 +27,16 @@ struct ArmLinkOptions {
   std::string hal = "mock";
   std::string port = "udp:169.254.0.100";
   std::string protocol = "sequential-read-broadcast-write";
+  std::string boards = "6,7";  ///< the PSM's two board ids (dVRK: PSM1 6,7, PSM2 8,9, PSM3 10,11)
   double cycle_timeout_us = 400.0;
   std::int64_t watchdog_ns = rates::kBoardWatchdog_ns;
   bool need_truth = true;  ///< the command needs the emulated plant (bench camera, errors)
 };
 
-/// Adds --port, --protocol and --cycle-timeout-us to a subcommand.
+/// The two board ids of --boards; throws io::InputError unless there are exactly two.
+[[nodiscard]] std::array<std::uint8_t, 2> psm_board_ids(const ArmLinkOptions& o);
+
+/// Adds --port, --boards, --protocol and --cycle-timeout-us to a subcommand.
 void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o);
 
 /// QlaArmIO over options.port, configured (boards 6 and 7, the watchdog); throws io::InputError

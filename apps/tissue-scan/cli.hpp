@@ -6,6 +6,7 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -44,6 +45,8 @@ CLI::Validator parses_as(const char* description, Parse parse) {
 /// A comma-separated list of distinct CANopen node ids (1..127), e.g. "1,2,3"; throws
 /// io::InputError naming `option` and the bad item.
 [[nodiscard]] std::vector<int> parse_node_ids(const std::string& text, const std::string& option);
+/// A comma-separated list of distinct FPGA board ids (0..15), e.g. "6,7"; throws io::InputError.
+[[nodiscard]] std::vector<std::uint8_t> parse_board_ids(const std::string& text, const std::string& option);
 
 /// Creates the output directory of `-o DIR` if missing; throws io::InputError naming it when that fails.
 void ensure_output_dir(const std::string& dir);

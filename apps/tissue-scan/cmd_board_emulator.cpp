@@ -18,26 +18,6 @@ namespace {
 std::atomic<bool> g_stop{false};
 extern "C" void on_stop_signal(int /*sig*/) { g_stop.store(true); }
 
-std::vector<std::uint8_t> parse_board_list(const std::string& text) {
-  std::vector<std::uint8_t> ids;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    std::size_t used = 0;
-    int v = -1;
-    try {
-      v = std::stoi(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != item.size() || v < 0 || v > 15) {
-      throw CLI::ValidationError("--boards", "'" + item + "' is not a board id 0..15 (example: --boards 6,7)");
-    }
-    ids.push_back(static_cast<std::uint8_t>(v));
-  }
-  return ids;
-}
-
 struct Options {
   std::string bind = "127.0.0.1";
   int port = fw::kUdpPort;
@@ -63,7 +43,7 @@ Subcommand board_emulator_subcommand() {
                 ->check(CLI::Range(0, 65535))
                 ->capture_default_str();
             sub.add_option("--boards", o->boards, "Board ids in bus order (comma separated)")
-                ->check(parses_as("IDS", parse_board_list))
+                ->check(parses_as("IDS", [](const std::string& t) { return parse_board_ids(t, "--boards"); }))
                 ->capture_default_str();
             sub.add_option("--firmware", o->firmware, "Firmware revision: 8 (Ethernet/Firewire bridge) or 9")
                 ->check(CLI::IsMember({7, 8, 9}))
@@ -83,7 +63,7 @@ Subcommand board_emulator_subcommand() {
             return [o] {
               fw::EmulatorConfig cfg;
               cfg.bind = {io::parse_ipv4(o->bind), static_cast<std::uint16_t>(o->port)};
-              cfg.boards = parse_board_list(o->boards);
+              cfg.boards = parse_board_ids(o->boards, "--boards");
               cfg.firmware = o->firmware;
               cfg.lockstep = o->lockstep;
               if (!o->fault.empty()) {

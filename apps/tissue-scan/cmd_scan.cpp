@@ -302,6 +302,7 @@ int run_scan(const ScanOptions& o) {
     }
   }
   control::PsmArmConfig arm_config;
+  if (link.is_qla()) arm_config.board_ids = psm_board_ids(o.link);
   arm_config.home_jp = arm.centre;
   arm_config.engage_tool = false;
   arm_config.jaw_effort_Nm = -0.1;  // the jaw holds the probe closed by effort

@@ -91,6 +91,7 @@ int run(const Options& o) {
     throw io::InputError("servo-bench: the arm's boards: " + std::string(st.reason()));
   }
   control::PsmArmConfig config;
+  if (wire) config.board_ids = psm_board_ids(o.link);
   config.home_jp = start_jp;
   config.engage_tool = false;
   control::PsmArm psm(arm_io, kin, 1.0 / o.rate, config);

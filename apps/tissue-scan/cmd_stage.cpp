@@ -56,26 +56,41 @@ std::array<int, 3> parse_nodes(const std::string& text) {
 
 }  // namespace
 
-std::vector<int> parse_node_ids(const std::string& text, const std::string& option) {
+namespace {
+
+std::vector<int> parse_id_list(const std::string& text, const std::string& option, int lo, int hi, const char* noun,
+                               const char* example) {
   std::vector<int> ids;
   std::stringstream ss(text);
   std::string item;
   while (std::getline(ss, item, ',')) {
     const int v = parse_int(item, option);
-    if (v < 1 || v > 127) {
-      throw io::InputError(option + ": node id " + item + " is outside 1..127");
+    if (v < lo || v > hi) {
+      throw io::InputError(option + ": " + noun + " id " + item + " is outside " + std::to_string(lo) + ".." +
+                           std::to_string(hi));
     }
     for (const int seen : ids) {
       if (seen == v) {
-        throw io::InputError(option + ": node id " + item + " is given twice");
+        throw io::InputError(option + ": " + noun + " id " + item + " is given twice");
       }
     }
     ids.push_back(v);
   }
   if (ids.empty()) {
-    throw io::InputError(option + ": no node ids (example: 1,2,3)");
+    throw io::InputError(option + ": no " + noun + " ids (example: " + example + ")");
   }
   return ids;
+}
+
+}  // namespace
+
+std::vector<int> parse_node_ids(const std::string& text, const std::string& option) {
+  return parse_id_list(text, option, 1, 127, "node", "1,2,3");
+}
+
+std::vector<std::uint8_t> parse_board_ids(const std::string& text, const std::string& option) {
+  const std::vector<int> ids = parse_id_list(text, option, 0, 15, "board", "6,7");
+  return {ids.begin(), ids.end()};
 }
 
 namespace {

@@ -534,7 +534,6 @@ Status PsmArm::servo_jp(const JointVector& goal, double jaw) noexcept {
     return s;
   }
   goal_kind_ = Goal::jp;
-  goal_jp_ = goal;
   goal_jaw_ = jaw;
   return Status::ok();
 }

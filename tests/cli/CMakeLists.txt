@@ -171,7 +171,7 @@ ts_cli_test(scan_plan_outside 1 ARGS scan --plan ${TS_CLI_DATA}/plan_outside.yam
 ts_cli_test(boards_no_board 1 ARGS boards --port udp:127.0.0.1:9 --timeout-ms 5 STDERR "udp:127.0.0.1:9: no board answered")
 ts_cli_test(boards_bad_port 2 ARGS boards --port tcp:1 STDERR "expected udp:IP")
 # Over the wire: a board emulator on an ephemeral loopback port, and a command against it.
-foreach(case boards scan seed_mismatch realtime)
+foreach(case boards scan seed_mismatch realtime wrong_ids vanish)
   add_test(NAME cli:wire_${case}
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/wire.sh $<TARGET_FILE:tissue-scan> ${case}
                    ${CMAKE_CURRENT_BINARY_DIR}/wire_${case})

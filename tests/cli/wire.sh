@@ -5,12 +5,15 @@
 #   scan           `scan --hal qla` against `board-emulator --lockstep` completes; the JSON has the wire
 #   seed_mismatch  the emulator's arm is another seed's: refused, naming the seed
 #   realtime       a real-time emulator under a virtual-time scan: refused, naming --lockstep
+#   wrong_ids      `scan --hal qla --boards 8,9` against boards 6 and 7: refused, naming board 8
+#   vanish         the emulator is killed mid-scan: the arm faults (amplifiers off), the results are
+#                  still written, exit 1
 set -euo pipefail
 EXE="$1"; CASE="$2"; OUT="$3"
 mkdir -p "$OUT"
 EMU_ARGS=(board-emulator --port 0 --seconds 300)
 case "$CASE" in
-  scan|boards) EMU_ARGS+=(--lockstep --seed 1) ;;
+  scan|boards|wrong_ids|vanish) EMU_ARGS+=(--lockstep --seed 1) ;;
   seed_mismatch) EMU_ARGS+=(--lockstep --seed 2) ;;
   realtime) EMU_ARGS+=(--seed 1) ;;
   *) echo "wire.sh: unknown case $CASE" >&2; exit 2 ;;
@@ -49,6 +52,21 @@ case "$CASE" in
   realtime)
     if "$EXE" scan --hal qla --port "$SPEC" --seconds 5 >/dev/null 2>"$OUT/scan.err"; then fail "accepted a real-time emulator"; fi
     grep -q 'start it with --lockstep' "$OUT/scan.err" || fail "message: $(cat "$OUT/scan.err")"
+    ;;
+  wrong_ids)
+    if "$EXE" scan --hal qla --port "$SPEC" --boards 8,9 --seconds 5 >/dev/null 2>"$OUT/scan.err"; then fail "accepted boards 8,9"; fi
+    grep -q "board 8 not found on $SPEC (found: 6, 7); check the board ids" "$OUT/scan.err" || fail "message: $(cat "$OUT/scan.err")"
+    ;;
+  vanish)
+    "$EXE" scan --hal qla --port "$SPEC" --task hold --seconds 20 --json "$OUT/scan.json" >"$OUT/scan.txt" 2>"$OUT/scan.err" &
+    SCAN=$!
+    for _ in $(seq 600); do grep -q 'approach\|contact\|task' "$OUT/scan.err" 2>/dev/null && break; sleep 0.05; done
+    sleep 1
+    kill -9 "$EMU"
+    rc=0; wait "$SCAN" || rc=$?
+    [[ $rc -eq 1 ]] || fail "exit $rc, expected 1: $(tail -3 "$OUT/scan.err")"
+    grep -q 'arm fault: no fresh data from the boards' "$OUT/scan.err" || fail "message: $(tail -3 "$OUT/scan.err")"
+    grep -q '"stop_reason": "arm fault' "$OUT/scan.json" || fail "the JSON was not written with the fault"
     ;;
 esac
 echo "wire.sh $CASE: ok"

@@ -193,7 +193,6 @@ class PsmArm {
   double step_s_ = 0.0;  ///< time since the previous cycle (>= the period)
   std::uint64_t stale_reads_total_ = 0;
   Goal goal_kind_ = Goal::hold;
-  JointVector goal_jp_{};
   double goal_jaw_ = 0.0;
   Pose goal_cp_ = Pose::Identity();
   int engage_leg_ = 0;
