@@ -134,6 +134,35 @@ TEST_CASE("QlaArmIO: configure finds the PSM's boards, programs the watchdog, st
   }
 }
 
+TEST_CASE("QlaArmIO: Rev 7 (5-quadlet blocks, broadcast slices by rank) and Rev 9 (Ethernet-only)", "[hal][qla]") {
+  for (const int rev : {7, 9}) {
+    test::FakePlant plant;
+    auto cfg = test::loopback_emulator_config();
+    cfg.firmware = rev;
+    fw::BoardEmulator emu(cfg, plant);
+    test::EmulatorThread run(emu);
+    hal::RealClock clock;
+    QlaArmIO io(options_for(run.endpoint()), clock);
+    REQUIRE(io.configure({}).is_ok());
+    CHECK(io.firmware() == rev);
+    CHECK(io.port().mode() == (rev == 9 ? fw::PortMode::ethernet_only : fw::PortMode::bridge));
+    CHECK(io.node(1) == (rev == 9 ? 7 : 1));
+    REQUIRE(io.activate().is_ok());
+    hal::ArmCommand cmd;
+    cmd.board_count = 2;
+    cmd.boards[0].board_id = 6;
+    cmd.boards[1].board_id = 7;
+    cmd.boards[1].board_power = hal::Switch::on;  // only board 7: its slice must reach board 7 alone
+    hal::ArmFeedback fb;
+    REQUIRE(io.read(fb).is_ok());
+    REQUIRE(io.write(cmd).is_ok());
+    REQUIRE(io.read(fb).is_ok());
+    CHECK((fb.boards[0].status & st::kBoardPowerEnable) == 0);
+    CHECK((fb.boards[1].status & st::kBoardPowerEnable) != 0);
+    io.finalize();
+  }
+}
+
 TEST_CASE("QlaArmIO: wrong board ids, no board, unsupported firmware and hardware are clear errors", "[hal][qla]") {
   hal::RealClock clock;
   {
