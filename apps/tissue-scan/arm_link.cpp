@@ -37,6 +37,18 @@ std::array<std::uint8_t, 2> psm_board_ids(const ArmLinkOptions& o) {
   return {ids[0], ids[1]};
 }
 
+control::PsmIoFile arm_io_of(const ArmLinkOptions& o) {
+  if (o.io_config.empty()) {
+    return {control::classic_psm_io(), psm_board_ids(o)};
+  }
+  control::PsmIoFile f = control::psm_io_from(io::read_dvrk_io_config(o.io_config), o.io_config);
+  if (o.boards != "6,7" && psm_board_ids(o) != f.board_ids) {
+    throw io::InputError("--boards " + o.boards + " disagrees with " + o.io_config + " (boards " +
+                         std::to_string(f.board_ids[0]) + "," + std::to_string(f.board_ids[1]) + "): give one of them");
+  }
+  return f;
+}
+
 void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o) {
   sub.add_option("--port", o.port, "With --hal qla: the boards' udp:IP[:PORT] (the board emulator's, on the bench)")
       ->check(parses_as("udp:IP[:PORT]", fw::parse_port_spec))
@@ -49,6 +61,10 @@ void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o) {
                           return psm_board_ids(x);
                         }))
       ->capture_default_str();
+  sub.add_option("--io-config", o.io_config,
+                 "The arm's dVRK IO configuration (sawRobotIO1394-PSM1-*.json, version 6): conversions, limits, pot "
+                 "calibration and board ids instead of the built-in Classic PSM values")
+      ->check(CLI::ExistingFile);
   sub.add_option("--protocol", o.protocol,
                  "With --hal qla: sequential-read-broadcast-write (the dVRK default) | sequential-read-write")
       ->check(parses_as("PROTOCOL", fw::parse_protocol))
@@ -66,7 +82,7 @@ std::unique_ptr<hal::qla::QlaArmIO> make_qla_arm_io(const std::string& what, con
   qo.protocol = fw::parse_protocol(options.protocol);
   qo.cycle_timeout_ns = static_cast<std::int64_t>(std::llround(options.cycle_timeout_us * 1e3));
   auto io = std::make_unique<hal::qla::QlaArmIO>(qo, clock);
-  const auto ids = psm_board_ids(options);
+  const auto ids = arm_io_of(options).board_ids;
   std::fprintf(stderr, "%s: --hal qla: looking for the PSM's boards %u and %u on %s\n", what.c_str(),
                static_cast<unsigned>(ids[0]), static_cast<unsigned>(ids[1]), options.port.c_str());
   hal::ArmIOConfig io_config;

@@ -16,6 +16,7 @@
 
 #include "cli.hpp"
 #include "sim_arm.hpp"
+#include "ts/control/psm_arm.hpp"
 #include "ts/hal/clock.hpp"
 #include "ts/hal/mock/mock_arm_io.hpp"
 #include "ts/hal/mock/psm_plant.hpp"
@@ -28,6 +29,7 @@ struct ArmLinkOptions {
   std::string port = "udp:169.254.0.100";
   std::string protocol = "sequential-read-broadcast-write";
   std::string boards = "6,7";  ///< the PSM's two board ids (dVRK: PSM1 6,7, PSM2 8,9, PSM3 10,11)
+  std::string io_config;       ///< a dVRK IO configuration file (sawRobotIO1394 JSON v6); empty: built-in
   double cycle_timeout_us = 400.0;
   std::int64_t watchdog_ns = rates::kBoardWatchdog_ns;
   bool need_truth = true;  ///< the command needs the emulated plant (bench camera, errors)
@@ -36,7 +38,11 @@ struct ArmLinkOptions {
 /// The two board ids of --boards; throws io::InputError unless there are exactly two.
 [[nodiscard]] std::array<std::uint8_t, 2> psm_board_ids(const ArmLinkOptions& o);
 
-/// Adds --port, --boards, --protocol and --cycle-timeout-us to a subcommand.
+/// The arm's IO conversions and board ids: from --io-config when given (its board ids must agree
+/// with an explicit --boards), else the built-in Classic PSM with --boards. Throws io::InputError.
+[[nodiscard]] control::PsmIoFile arm_io_of(const ArmLinkOptions& o);
+
+/// Adds --port, --boards, --io-config, --protocol and --cycle-timeout-us to a subcommand.
 void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o);
 
 /// QlaArmIO over options.port, configured (boards 6 and 7, the watchdog); throws io::InputError

@@ -91,7 +91,9 @@ int run(const Options& o) {
     throw io::InputError("servo-bench: the arm's boards: " + std::string(st.reason()));
   }
   control::PsmArmConfig config;
-  if (wire) config.board_ids = psm_board_ids(o.link);
+  const control::PsmIoFile io_file = arm_io_of(o.link);
+  config.io = io_file.io;
+  if (wire) config.board_ids = io_file.board_ids;
   config.home_jp = start_jp;
   config.engage_tool = false;
   control::PsmArm psm(arm_io, kin, 1.0 / o.rate, config);

@@ -6,6 +6,7 @@
 #include <numbers>
 
 #include "ts/io/errors.hpp"
+#include "ts/io/json_output.hpp"
 
 namespace ts::io {
 namespace {
@@ -70,15 +71,7 @@ std::array<double, 4> vector4(const json& j, const std::string& where) {
 
 DvrkToolFile read_dvrk_tool(const std::string& path) {
   const std::string text = read_text_file(path);
-  json doc;
-  try {
-    doc = json::parse(text, nullptr, true, /*ignore_comments=*/true);
-  } catch (const json::parse_error& e) {
-    throw InputError(path + ": not a dVRK tool JSON file: " + e.what());
-  }
-  if (!doc.is_object()) {
-    throw InputError(path + ": not a dVRK tool JSON file (expected an object with \"DH\", \"coupling\", ...)");
-  }
+  const json doc = parse_json_object(text, path, "dVRK tool", "an object with \"DH\", \"coupling\", ...");
   DvrkToolFile t;
   t.name = std::filesystem::path(path).stem().string();
   const auto dh = doc.find("DH");

@@ -177,3 +177,11 @@ foreach(case boards scan seed_mismatch realtime wrong_ids vanish)
                    ${CMAKE_CURRENT_BINARY_DIR}/wire_${case})
   set_tests_properties(cli:wire_${case} PROPERTIES TIMEOUT 300)
 endforeach()
+# The arm's dVRK IO configuration file instead of the built-in Classic PSM values.
+ts_cli_test(servo_bench_io_config 0 ARGS servo-bench --seconds 0.5 --watchdog-ms 300
+            --io-config ${TS_TEST_DATA_DIR}/dvrk/sawRobotIO1394-PSM1-bench.json --json
+            STDOUT "\"arm_state\":\"[a-z]+\"")
+ts_cli_test(servo_bench_bad_io_config 1 ARGS servo-bench --io-config ${TS_TEST_DATA_DIR}/dvrk/CADIERE_FORCEPS_400049.json
+            STDERR "CADIERE_FORCEPS_400049.json: \"\\$version\" is missing")
+ts_cli_test(scan_io_config_boards 1 ARGS scan --io-config ${TS_TEST_DATA_DIR}/dvrk/sawRobotIO1394-PSM1-bench.json
+            --boards 8,9 STDERR "--boards 8,9 disagrees with .*sawRobotIO1394-PSM1-bench.json \\(boards 6,7\\)")

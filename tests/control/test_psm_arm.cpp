@@ -352,3 +352,59 @@ TEST_CASE("PsmArm holds the probe in the jaws by effort while the wrist servos",
                                   }()),
                   std::invalid_argument);
 }
+
+TEST_CASE("PsmArm IO from a dVRK IO configuration file reproduces the built-in Classic PSM",
+          "[control][arm][dvrk_io]") {
+  const std::string path = std::string(TS_TEST_DATA_DIR) + "/dvrk/sawRobotIO1394-PSM1-bench.json";
+  const control::PsmIoFile f = control::psm_io_from(io::read_dvrk_io_config(path), path);
+  CHECK(f.board_ids[0] == 6);
+  CHECK(f.board_ids[1] == 7);
+  const auto& ref = control::classic_psm_io();
+  for (std::size_t i = 0; i < 7; ++i) {
+    INFO("actuator " << i);
+    const auto& a = f.io[i];
+    const auto& b = ref[i];
+    CHECK(std::string(a.name) == b.name);
+    CHECK(a.board == b.board);
+    CHECK(a.axis == b.axis);
+    // The generator writes its numbers with 4 to 15 decimals: equal to that precision.
+    CHECK(a.bits_to_position == Approx(b.bits_to_position).epsilon(1e-9));
+    CHECK(a.current_to_bits_scale == Approx(b.current_to_bits_scale).epsilon(1e-9));
+    CHECK(a.current_to_bits_offset == Approx(b.current_to_bits_offset));
+    CHECK(a.bits_to_current_scale == Approx(b.bits_to_current_scale).epsilon(1e-6));
+    CHECK(a.bits_to_current_offset == Approx(b.bits_to_current_offset).epsilon(1e-6));
+    CHECK(a.effort_to_current == Approx(b.effort_to_current).epsilon(1e-8));
+    CHECK(a.maximum_current == b.maximum_current);
+    CHECK(a.pot_bits_to_voltage == Approx(b.pot_bits_to_voltage));
+    CHECK(a.pot_voltage_to_position_scale == Approx(b.pot_voltage_to_position_scale).epsilon(1e-7));
+    CHECK(a.pot_voltage_to_position_offset == Approx(b.pot_voltage_to_position_offset).epsilon(1e-7));
+    CHECK(a.pot_tolerance == Approx(b.pot_tolerance));
+    CHECK(a.pot_latency_ns == b.pot_latency_ns);
+    CHECK(a.soft_min == Approx(b.soft_min));
+    CHECK(a.soft_max == Approx(b.soft_max));
+  }
+  // The arm starts up on the bench with the file's values as with the built-in ones.
+  Bench b;
+  control::PsmArmConfig cfg;
+  cfg.io = f.io;
+  cfg.board_ids = f.board_ids;
+  control::PsmArm arm(b.io, control::PsmKinematics{}, kPeriod_s, cfg);
+  REQUIRE(arm.enable().is_ok());
+  for (int i = 0; i < 15 * 1500 && arm.state() != ArmState::ready; ++i) {
+    (void)arm.cycle(b.clock.now_ns());
+    b.plant.advance(kPeriod);
+    b.clock.advance_ns(kPeriod);
+    REQUIRE(arm.state() != ArmState::fault);
+  }
+  CHECK(arm.state() == ArmState::ready);
+  // A file that is not a Classic PSM's is refused, naming the problem.
+  io::DvrkIoConfig bad = io::read_dvrk_io_config(path);
+  bad.actuators[5].board_id = 9;
+  CHECK_THROWS_WITH(control::psm_io_from(bad, path), Catch::Contains("actuator 5: a third board (9)"));
+  bad = io::read_dvrk_io_config(path);
+  bad.hardware_version = "dRA1";
+  CHECK_THROWS_WITH(control::psm_io_from(bad, path), Catch::Contains("Classic PSM on QLA1 boards"));
+  bad = io::read_dvrk_io_config(path);
+  bad.actuators[6].axis_id = 0;
+  CHECK_THROWS_WITH(control::psm_io_from(bad, path), Catch::Contains("actuators 4 and 6 are both on board 7 axis 0"));
+}

@@ -7,6 +7,7 @@
 #include <numbers>
 #include <string>
 
+#include "temp_file.hpp"
 #include "ts/io/dvrk_tool.hpp"
 #include "ts/io/errors.hpp"
 
@@ -15,11 +16,7 @@ namespace {
 using namespace ts;
 const std::string kTool = std::string(TS_TEST_DATA_DIR) + "/dvrk/CADIERE_FORCEPS_400049.json";
 
-std::string temp_file(const std::string& name, const std::string& text) {
-  const auto p = std::filesystem::temp_directory_path() / name;
-  std::ofstream(p) << text;
-  return p.string();
-}
+using test::temp_file;
 
 /// The fixture with one substitution.
 std::string variant(const std::string& from, const std::string& to) {

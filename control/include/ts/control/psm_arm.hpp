@@ -42,6 +42,7 @@
 
 #include "ts/control/psm_servo.hpp"
 #include "ts/hal/arm_io.hpp"
+#include "ts/io/dvrk_io_config.hpp"
 
 namespace ts::control {
 
@@ -66,6 +67,17 @@ struct ActuatorIO {
 /// per turn, gear ratios, Kt, maximum currents, soft limits, pot tolerances) and the bench PSM's
 /// potentiometer calibration. A lab's own files replace it (io issue).
 [[nodiscard]] const std::array<ActuatorIO, 7>& classic_psm_io() noexcept;
+
+/// A lab's own arm from its dVRK IO configuration file (io::read_dvrk_io_config): the seven
+/// actuators' conversions, limits and potentiometer tolerances, and the arm's two board ids (board
+/// A carries actuator 1). Throws io::InputError naming `path` and what does not fit a Classic PSM
+/// (not seven actuators 0-6, not two QLA1 boards, an axis outside 0-3, insertion not PRISMATIC,
+/// an actuator without a potentiometer, software velocity).
+struct PsmIoFile {
+  std::array<ActuatorIO, 7> io{};
+  std::array<std::uint8_t, 2> board_ids{};
+};
+[[nodiscard]] PsmIoFile psm_io_from(const io::DvrkIoConfig& config, const std::string& path);
 
 enum class ArmState : std::uint8_t { disabled, powering, enabling, homing, engaging, ready, fault };
 [[nodiscard]] const char* to_string(ArmState s) noexcept;

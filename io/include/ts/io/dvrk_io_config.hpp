@@ -1,0 +1,58 @@
+// A dVRK IO configuration file (sawRobotIO1394, JSON "$version" 6, as the dVRK's
+// dvrk-io-config-generator writes it from an arm's .cal file): per actuator its board and axis,
+// the drive's current/bit conversions, effort-to-current and maximum current, the encoder's
+// bits-to-position and soft limits, the potentiometer's bits-to-voltage and voltage-to-position;
+// and the potentiometer tolerances (distance, latency). Layout read:
+//   {"$version": 6, "robots": [{"name", "hardware_version", "serial_number",
+//     "actuators": [{"actuator_id", "board_id", "axis_id", "joint_type",
+//                    "drive": {"current_to_bits": {"scale", "offset"}, "bits_to_current": {...},
+//                              "effort_to_current": {"scale"}, "maximum_current"},
+//                    "encoder": {"bits_to_position": {"scale"}, "velocity_source",
+//                                "position_limits_soft": {"lower", "upper"}},
+//                    "potentiometer": {"bits_to_voltage": {...}, "voltage_to_position": {...}}}],
+//     "potentiometers": {"tolerances": [{"axis_id", "distance", "latency"}]}}]}
+// SI units (rad, m, A, V, s); // and /* */ comments allowed. Only what the controller uses is read.
+// The older XML (version 5) is not read: the error says so.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace ts::io {
+
+struct LinearConversion {
+  double scale = 0.0, offset = 0.0;
+};
+
+struct DvrkActuatorConfig {
+  int actuator_id = 0;
+  int board_id = 0;
+  int axis_id = 0;
+  std::string joint_type;  ///< "REVOLUTE" | "PRISMATIC"
+  LinearConversion current_to_bits, bits_to_current;
+  double effort_to_current = 0.0;  ///< A per Nm (or per N)
+  double maximum_current = 0.0;    ///< A
+  double bits_to_position = 0.0;   ///< rad (or m) per encoder count
+  std::string velocity_source;     ///< "FIRMWARE" | "SOFTWARE"
+  double soft_lower = 0.0, soft_upper = 0.0;
+  bool has_potentiometer = false;
+  LinearConversion bits_to_voltage, voltage_to_position;
+  double pot_distance = 0.0;   ///< tolerance: rad or m
+  double pot_latency_s = 0.0;  ///< tolerance: s
+};
+
+struct DvrkIoConfig {
+  int version = 0;
+  std::string name;  ///< e.g. "PSM1"
+  std::string hardware_version;
+  std::string serial_number;
+  std::vector<DvrkActuatorConfig> actuators;  ///< in actuator_id order
+};
+
+/// Reads the first robot of the file. Throws InputError naming the file and the field (and what
+/// it should be): not JSON, an XML file, a version other than 6, no robot, a missing number, an
+/// actuator id given twice or missing.
+[[nodiscard]] DvrkIoConfig read_dvrk_io_config(const std::string& path);
+
+}  // namespace ts::io

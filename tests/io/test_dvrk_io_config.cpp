@@ -1,0 +1,65 @@
+// dVRK IO configuration files (sawRobotIO1394 JSON version 6): the bench PSM's file, and a clear
+// error for each kind of bad file.
+#include <catch2/catch.hpp>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "temp_file.hpp"
+#include "ts/io/dvrk_io_config.hpp"
+#include "ts/io/errors.hpp"
+
+namespace {
+
+using namespace ts;
+const std::string kIo = std::string(TS_TEST_DATA_DIR) + "/dvrk/sawRobotIO1394-PSM1-bench.json";
+
+using test::temp_file;
+
+/// The fixture with one substitution, written to a temporary file.
+std::string variant(const std::string& name, const std::string& from, const std::string& to) {
+  std::string s = io::read_text_file(kIo);
+  const auto at = s.find(from);
+  REQUIRE(at != std::string::npos);
+  return temp_file(name, s.replace(at, from.size(), to));
+}
+
+}  // namespace
+
+TEST_CASE("dVRK IO configuration: the bench PSM1 file", "[io][dvrk_io]") {
+  const io::DvrkIoConfig c = io::read_dvrk_io_config(kIo);
+  CHECK(c.version == 6);
+  CHECK(c.name == "PSM1");
+  CHECK(c.hardware_version == "QLA1");
+  REQUIRE(c.actuators.size() == 7);
+  CHECK(c.actuators[2].joint_type == "PRISMATIC");
+  CHECK(c.actuators[4].board_id == 7);
+  CHECK(c.actuators[4].axis_id == 0);
+  CHECK(c.actuators[0].current_to_bits.scale == -5242.88);
+  CHECK(c.actuators[0].current_to_bits.offset == 32768.0);
+  CHECK(c.actuators[0].bits_to_current.offset == 6.25);
+  CHECK(c.actuators[2].effort_to_current == Approx(1.0 / (336.6 * 0.0438)).epsilon(1e-8));
+  CHECK(c.actuators[2].soft_upper == Approx(0.240));
+  CHECK(c.actuators[3].pot_latency_s == 0.01);
+  CHECK(c.actuators[0].has_potentiometer);
+}
+
+TEST_CASE("dVRK IO configuration: bad files name the file and the field", "[io][dvrk_io]") {
+  CHECK_THROWS_WITH(io::read_dvrk_io_config("/nonexistent/io.json"), Catch::Contains("/nonexistent/io.json"));
+  CHECK_THROWS_WITH(io::read_dvrk_io_config(temp_file("ts_io_xml.xml", "<?xml version=\"1.0\"?><Config/>")),
+                    Catch::Contains("an XML IO configuration (sawRobotIO1394 version 5)"));
+  CHECK_THROWS_WITH(io::read_dvrk_io_config(temp_file("ts_io_bad.json", "{ not json")),
+                    Catch::Contains("not a dVRK IO configuration JSON file"));
+  CHECK_THROWS_WITH(io::read_dvrk_io_config(variant("ts_io_v5.json", "\"$version\": 6", "\"$version\": 5")),
+                    Catch::Contains("\"$version\" 5: tissue-scan reads version 6"));
+  CHECK_THROWS_WITH(io::read_dvrk_io_config(variant("ts_io_nomax.json", "\"maximum_current\"", "\"max_current\"")),
+                    Catch::Contains("robots[0].actuators[0].drive: \"maximum_current\" is missing"));
+  CHECK_THROWS_WITH(io::read_dvrk_io_config(variant("ts_io_type.json", "\"PRISMATIC\"", "\"LINEAR\"")),
+                    Catch::Contains("actuators[2]: \"joint_type\" \"LINEAR\": expected REVOLUTE or PRISMATIC"));
+  CHECK_THROWS_WITH(io::read_dvrk_io_config(variant("ts_io_dup.json", "\"actuator_id\": 1,", "\"actuator_id\": 0,")),
+                    Catch::Contains("\"actuator_id\" 0 is given twice"));
+  CHECK_THROWS_WITH(
+      io::read_dvrk_io_config(variant("ts_io_lim.json", "\"lower\": -1.5882496193148399", "\"lower\": 2.0")),
+      Catch::Contains("\"lower\" must be below \"upper\""));
+}
