@@ -169,7 +169,8 @@ Status Port::await_reply(std::uint8_t node, std::uint8_t tl, TCode tcode, std::s
 
 Status Port::read_quadlet(std::uint8_t node, std::uint64_t address, std::uint32_t& value,
                           std::int64_t timeout_ns) noexcept {
-  (void)socket_.flush();  // as the dVRK: nothing left of an earlier request is taken for this reply
+  // As the dVRK: nothing left of an earlier request (a late or duplicate reply) is taken for this one.
+  stats_.discarded += static_cast<std::uint64_t>(socket_.flush());
   const std::uint8_t tl = next_tl();
   const std::int64_t deadline = monotonic_ns() + timeout_ns;
   if (Status s = send(encode_quadlet_read(out_, control(), node, tl, address), config_.target); !s.is_ok()) {
@@ -204,7 +205,7 @@ Status Port::read_block(std::uint8_t node, std::uint64_t address, std::span<std:
     return Status::error("node %u: block read of %zu quadlets is outside 1..%zu", static_cast<unsigned>(node),
                          out.size(), kMaxReadBlockBytes / 4);
   }
-  (void)socket_.flush();
+  stats_.discarded += static_cast<std::uint64_t>(socket_.flush());
   const std::uint8_t tl = next_tl();
   const std::int64_t deadline = monotonic_ns() + timeout_ns;
   const auto bytes = static_cast<std::uint16_t>(out.size() * 4);

@@ -82,6 +82,8 @@ void QlaBoard::tick(std::int64_t now_ns) noexcept {
       a.enable_requested = false;
     }
     ++events_.watchdog_expiries;
+    events_.last_expiry_ns = now_ns;
+    events_.write_before_expiry_ns = last_write_ns_;
   }
 }
 

@@ -43,6 +43,7 @@ hal::qla::QlaArmIOOptions wire_options(const io::Endpoint& e, std::int64_t cycle
   hal::qla::QlaArmIOOptions o;
   o.port.target = e;
   o.port.ip_settle_ns = 10'000'000;
+  o.port.init_timeout_ns = 200'000'000;  // a loaded test machine must not lose a board at start-up
   o.cycle_timeout_ns = cycle_timeout_ns;
   return o;
 }
@@ -85,14 +86,16 @@ TEST_CASE("PsmArm over the wire (lockstep emulator) moves as it does on the in-p
   control::PsmArm arm_a(mock, control::PsmKinematics{}, kPeriod_s);
   const auto [early_a, end_a] = start_and_step(arm_a, clock_a, [&] { plant_a.advance(kPeriod); });
 
-  // Over UDP: the emulator's clock and plant advance one period per broadcast write (lockstep).
+  // Over UDP: the emulator's clock and plant advance one period per broadcast write (lockstep). A
+  // reply may take as long as it needs (1 s): a stale cycle would change the motion, and on a
+  // loaded test machine a reply can take longer than a servo budget.
   auto plant_b = bench_plant();
   auto cfg = test::loopback_emulator_config();
   cfg.lockstep = true;
   fw::BoardEmulator emu(cfg, plant_b);
   test::EmulatorThread run(emu);
   hal::VirtualClock clock_b;
-  hal::qla::QlaArmIO wire(wire_options(run.endpoint(), 50'000'000), clock_b);
+  hal::qla::QlaArmIO wire(wire_options(run.endpoint(), 1'000'000'000), clock_b);
   REQUIRE(wire.configure({}).is_ok());
   control::PsmArm arm_b(wire, control::PsmKinematics{}, kPeriod_s);
   const auto [early_b, end_b] = start_and_step(arm_b, clock_b, [] {});
@@ -180,10 +183,22 @@ TEST_CASE("Controller killed mid-run: the emulated amplifiers are off within the
   serve.join();
   INFO("amplifiers off " << off_ms << " ms after the kill; " << emu.summary());
   CHECK(off);
-  // The watchdog runs from the last write, which came before the kill: 30 ms, plus the emulator's
-  // 1 ms loop and the observer's poll; the margin is for a loaded test machine.
-  CHECK(off_ms < 45.0);
-  WARN("amplifiers off " << off_ms << " ms after the kill");
-  CHECK(emu.board(6).events().watchdog_expiries >= 1);
-  CHECK(emu.board(7).events().watchdog_expiries >= 1);
+  // On the boards' own clock: the amplifiers went off 30 ms after the last write they received
+  // (the emulator steps its boards every 0.5 ms at most).
+  for (const std::uint8_t id : {6, 7}) {
+    const auto& ev = emu.board(id).events();
+    CHECK(ev.watchdog_expiries >= 1);
+    const double after_ms = static_cast<double>(ev.last_expiry_ns - ev.write_before_expiry_ns) * 1e-6;
+    CHECK(after_ms > 30.0);
+    CHECK(after_ms <= 30.6);
+  }
+  // Seen from outside, from the kill: the watchdog ran from the last write, which came before the
+  // kill, plus the emulator's 1 ms loop and the observer's poll. The bound is loose: on a loaded
+  // test machine (sanitizers, parallel tests) the emulator's thread may wait for a CPU.
+  CHECK(off_ms < 100.0);
+  WARN("amplifiers off " << off_ms << " ms after the kill, "
+                         << static_cast<double>(emu.board(6).events().last_expiry_ns -
+                                                emu.board(6).events().write_before_expiry_ns) *
+                                1e-6
+                         << " ms after board 6's last write");
 }

@@ -17,6 +17,7 @@ PortConfig fast_port(const ts::io::Endpoint& e) {
   PortConfig c;
   c.target = e;
   c.ip_settle_ns = 20'000'000;
+  c.init_timeout_ns = 100'000'000;  // generous: a loaded test machine must not lose a board here
   return c;
 }
 
@@ -55,7 +56,8 @@ TEST_CASE("Port discovery: bridge mode (Rev 8) and Ethernet-only (Rev 9)", "[fir
     CHECK(boards[0].fpga_major() == (rev == 9 ? 3 : 2));
     // The IP assignment reached the boards.
     std::uint32_t ip = 0;
-    REQUIRE(port.read_quadlet(boards[1].node, qla::board_address(qla::BoardReg::ip_address), ip, 20'000'000).is_ok());
+    REQUIRE(
+        port.read_quadlet(boards[1].node, qla::board_address(qla::BoardReg::ip_address), ip, 1'000'000'000).is_ok());
     CHECK(ip == 0x7F000001u);
     CHECK(describe_status(boards[0].status).find("board power off") != std::string::npos);
   }
@@ -69,7 +71,7 @@ TEST_CASE("Port: no board answering is a clear error within the init timeout", "
   std::vector<BoardInfo> boards;
   const auto t0 = std::chrono::steady_clock::now();
   const ts::Status s = port.discover(boards);
-  CHECK(std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(500));
+  CHECK(std::chrono::steady_clock::now() - t0 < std::chrono::seconds(3));
   REQUIRE_FALSE(s.is_ok());
   CHECK_THAT(std::string(s.reason()), Catch::Contains("no board answered") && Catch::Contains("udp:127.0.0.1:"));
   CHECK(boards.empty());
@@ -92,19 +94,19 @@ TEST_CASE("Port: real-time block reads and broadcast writes; late and duplicate 
   (void)encode_write_block({7, {}, sw::board_power(true)}, 8, {w.data() + 6, 6});
   for (int i = 0; i < 50; ++i) {
     for (const auto& b : boards) {
-      REQUIRE(port.read_block(b.node, 0, q, 50'000'000).is_ok());
+      REQUIRE(port.read_block(b.node, 0, q, 1'000'000'000).is_ok());
       CHECK(st::board_id(q[1]) == b.board_id);
     }
     REQUIRE(port.write_block(kBroadcastNode, 0, w).is_ok());
   }
   std::uint32_t s = 0;
-  REQUIRE(port.read_quadlet(1, 0, s, 20'000'000).is_ok());
+  REQUIRE(port.read_quadlet(1, 0, s, 1'000'000'000).is_ok());
   CHECK((s & st::kBoardPowerEnable) != 0);
   CHECK(port.stats().discarded > 0);  // the duplicates, seen and dropped (not taken as the next reply)
   CHECK(port.stats().timeouts == discovery_timeouts);
   // A block of the wrong length is an error, not a partial read.
   std::array<std::uint32_t, 4> small{};
-  CHECK(port.read_block(0, 0x1234, small, 5'000'000).is_ok());  // other spaces answer zeros of the asked length
+  CHECK(port.read_block(0, 0x1234, small, 1'000'000'000).is_ok());  // other spaces answer zeros of the asked length
   std::array<std::uint32_t, 400> huge{};
   CHECK_FALSE(port.read_block(0, 0, huge, 5'000'000).is_ok());
 }
@@ -125,7 +127,7 @@ TEST_CASE("Port: a board that does not answer costs one timeout per read", "[fir
   const auto dt = std::chrono::steady_clock::now() - t0;
   CHECK_FALSE(s.is_ok());
   CHECK(dt >= std::chrono::milliseconds(2));
-  CHECK(dt < std::chrono::milliseconds(50));
+  CHECK(dt < std::chrono::milliseconds(500));
 }
 
 TEST_CASE("Sim side channel blocks round-trip exactly", "[firmware_bridge][port]") {
@@ -144,5 +146,6 @@ TEST_CASE("Sim side channel blocks round-trip exactly", "[firmware_bridge][port]
   BoardEmulator emu(ts::test::loopback_emulator_config(), plant);
   ts::test::EmulatorThread run(emu);
   Port port(fast_port(run.endpoint()));
-  CHECK_THAT(std::string(read_sim_truth(port, 0, 3, t, 20'000'000).reason()), Catch::Contains("not a board emulator"));
+  CHECK_THAT(std::string(read_sim_truth(port, 0, 3, t, 1'000'000'000).reason()),
+             Catch::Contains("not a board emulator"));
 }

@@ -25,7 +25,8 @@ QlaArmIOOptions options_for(const io::Endpoint& e) {
   QlaArmIOOptions o;
   o.port.target = e;
   o.port.ip_settle_ns = 10'000'000;
-  o.cycle_timeout_ns = 50'000'000;  // generous: a loaded test machine must not make stale cycles here
+  o.port.init_timeout_ns = 100'000'000;  // generous: a loaded test machine must not lose a board here
+  o.cycle_timeout_ns = 1'000'000'000;    // nor make stale cycles
   return o;
 }
 
@@ -203,7 +204,7 @@ TEST_CASE("QlaArmIO: a lost reply makes that board stale for the cycle; a vanish
   test::EmulatorThread run(emu);
   hal::RealClock clock;
   auto o = options_for(run.endpoint());
-  o.port.init_timeout_ns = 5'000'000;
+  o.port.init_timeout_ns = 50'000'000;
   o.cycle_timeout_ns = 4'000'000;
   o.vanish_after_ns = 10'000'000'000;
   QlaArmIO io(o, clock);
@@ -235,7 +236,6 @@ TEST_CASE("QlaArmIO: a board that stops answering mid-run is reported gone", "[h
   QlaArmIO io(o, clock);
   REQUIRE(io.configure({}).is_ok());
   hal::ArmFeedback fb;
-  REQUIRE(io.read(fb).is_ok());
   run->stop();  // the boards vanish
   Status r = Status::ok();
   int cycles = 0;

@@ -43,6 +43,8 @@ struct QlaBoardTiming {
 /// Counters a test or summary can read.
 struct QlaBoardEvents {
   std::uint64_t watchdog_expiries = 0;
+  std::int64_t last_expiry_ns = -1;          ///< board time of the latest watchdog expiry
+  std::int64_t write_before_expiry_ns = -1;  ///< board time of the last write before it
   std::uint64_t safety_trips = 0;
   std::uint64_t refused_amp_enables = 0;  ///< enable requests while board power was off
   std::uint64_t unsupported_reads = 0;    ///< reads of registers the emulator does not model (answered 0)
