@@ -49,7 +49,12 @@ control::PsmIoFile arm_io_of(const ArmLinkOptions& o) {
   return f;
 }
 
-void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o) {
+void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o, const std::string& qla_bench) {
+  sub.add_option(
+         "--hal", o.hal,
+         "mock (the bench world's boards in process) | qla (the FPGA1394/QLA boards over UDP; " + qla_bench + ")")
+      ->check(CLI::IsMember({"mock", "qla"}))
+      ->capture_default_str();
   sub.add_option("--port", o.port, "With --hal qla: the boards' udp:IP[:PORT] (the board emulator's, on the bench)")
       ->check(parses_as("udp:IP[:PORT]", fw::parse_port_spec))
       ->capture_default_str();

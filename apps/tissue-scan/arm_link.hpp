@@ -42,8 +42,9 @@ struct ArmLinkOptions {
 /// with an explicit --boards), else the built-in Classic PSM with --boards. Throws io::InputError.
 [[nodiscard]] control::PsmIoFile arm_io_of(const ArmLinkOptions& o);
 
-/// Adds --port, --boards, --io-config, --protocol and --cycle-timeout-us to a subcommand.
-void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o);
+/// Adds --hal (`qla_bench` says what answers on the bench), --port, --boards, --io-config,
+/// --protocol and --cycle-timeout-us to a subcommand.
+void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o, const std::string& qla_bench);
 
 /// QlaArmIO over options.port, configured (boards 6 and 7, the watchdog); throws io::InputError
 /// naming `what` and what the port found.

@@ -28,6 +28,7 @@ struct Options {
   double seconds = 0.0;
   std::uint64_t seed = 1;
   std::string tool;
+  std::string kinematics;
 };
 
 }  // namespace
@@ -60,6 +61,8 @@ Subcommand board_emulator_subcommand() {
                 ->capture_default_str();
             sub.add_option("--tool", o->tool,
                            "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
+            sub.add_option("--kinematics", o->kinematics, "The arm's dVRK kinematics file (default: the Classic PSM's)")
+                ->check(CLI::ExistingFile);
             return [o] {
               fw::EmulatorConfig cfg;
               cfg.bind = {io::parse_ipv4(o->bind), static_cast<std::uint16_t>(o->port)};
@@ -72,7 +75,7 @@ Subcommand board_emulator_subcommand() {
               const std::uint8_t board_a = cfg.boards.front();
               const std::uint8_t board_b = cfg.boards.size() > 1 ? cfg.boards[1] : static_cast<std::uint8_t>(0xFF);
               // The bench PSM of this seed (actuators, coupling, backlash, model errors), as in-process.
-              hal::mock::PsmPlant plant(model_of(control::PsmKinematics(load_tool(o->tool))),
+              hal::mock::PsmPlant plant(model_of(load_kinematics(o->tool, o->kinematics)),
                                         hal::mock::seeded_model_errors(o->seed), o->seed, board_a, board_b);
               fw::BoardEmulator emulator(cfg, plant);
               emulator.open();

@@ -39,6 +39,7 @@ struct CalibrateOptions {
   std::string out;
   bool json = false;
   std::string tool;
+  std::string kinematics;
 };
 
 double median(std::vector<double> v) {
@@ -52,11 +53,11 @@ int run_calibrate(const CalibrateOptions& o) {
                          ": the hand-eye collection watches the marker with a camera, and on the real boards that is "
                          "a real camera (the io issue, not built yet); use --hal mock");
   }
-  const control::ToolModel tool = load_tool(o.tool);
+  const control::PsmKinematics kinematics = load_kinematics(o.tool, o.kinematics);
   std::vector<MockHandEye> trials;
   for (int k = 0; k < o.trials; ++k) {
     const std::uint64_t seed = o.seed + static_cast<std::uint64_t>(k);
-    trials.push_back(run_mock_hand_eye(seed, o.poses, o.model_errors, tool));
+    trials.push_back(run_mock_hand_eye(seed, o.poses, o.model_errors, kinematics));
     const auto& t = trials.back();
     std::fprintf(stderr,
                  "calibrate hand-eye: trial %d/%d (seed %llu): %zu poses (%d visited, %d without the marker), C_T_B "
@@ -140,6 +141,8 @@ Subcommand calibrate_subcommand() {
                 ->capture_default_str();
             he->add_option("--tool", o->tool,
                            "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
+            he->add_option("--kinematics", o->kinematics, "The arm's dVRK kinematics file (default: the Classic PSM's)")
+                ->check(CLI::ExistingFile);
             he->add_option("-o,--output", o->out, "Write the result to this YAML file (read by the scan)");
             he->add_flag("--json", o->json, "Print one JSON object on stdout");
             return [o] { return run_calibrate(*o); };

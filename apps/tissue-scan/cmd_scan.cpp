@@ -88,6 +88,7 @@ struct ScanOptions {
   std::string out;
   std::vector<std::string> faults;
   std::string tool;
+  std::string kinematics;
   std::string report;
   bool view = false;
 };
@@ -261,8 +262,9 @@ int run_scan(const ScanOptions& o) {
     spacing_m = mm_to_m(pf.spacing_mm);
   }
 
-  const control::ToolModel tool = load_tool(o.tool);
-  const MockArm arm = make_mock_arm(cfg, o.seed, true, tool);
+  const control::PsmKinematics kinematics = load_kinematics(o.tool, o.kinematics);
+  const control::ToolModel& tool = kinematics.tool();
+  const MockArm arm = make_mock_arm(cfg, o.seed, true, kinematics);
   const control::ProbeGeometry probe = control::plate_probe_geometry(cfg.probe.marker, cfg.probe.body_height_m);
 
   // Start-up: the arm, driven through the boards: the mock boards (MockArmIO: the register-level QLA
@@ -421,7 +423,7 @@ int run_scan(const ScanOptions& o) {
   // Start-up: the hand-eye calibration of this arm, the probe picked up and its marker watched (once
   // the plan is known to be good).
   std::fprintf(stderr, "scan: start-up: hand-eye calibration on the mock (15 poses)\n");
-  const MockHandEye he = run_mock_hand_eye(o.seed, 15, true, tool);
+  const MockHandEye he = run_mock_hand_eye(o.seed, 15, true, kinematics);
   std::fprintf(stderr, "scan: hand-eye E_T_M error %.3f deg / %.3f mm against the truth\n",
                rad_to_deg(he.E_T_M.rotation_rad), m_to_mm(he.E_T_M.translation_m));
   control::PbvsController pbvs(he.solution.E_T_M, probe);
@@ -979,57 +981,56 @@ int run_scan(const ScanOptions& o) {
 }  // namespace
 
 Subcommand scan_subcommand() {
-  return {"scan", "The autonomous ultrasound scan under tissue motion (bench world by default)",
-          [](CLI::App& sub) -> Action {
-            auto o = std::make_shared<ScanOptions>();
-            sub.add_option("--hal", o->link.hal,
-                           "mock (the bench world's boards in process) | qla (the FPGA1394/QLA boards over UDP: on "
-                           "the bench, `tissue-scan board-emulator --lockstep`)")
-                ->check(CLI::IsMember({"mock", "qla"}))
-                ->capture_default_str();
-            add_arm_link_options(sub, o->link);
-            sub.add_option("--motion", o->motion, "static | profile1 | profile2 | profile3 | free-form | in-hand")
-                ->check(parses_as("MOTION", hal::parse_motion_kind))
-                ->capture_default_str();
-            sub.add_option("--axis", o->axis,
-                           "Axis of the profiles (xyz: on all three at once, seeded shares and phases)")
-                ->check(CLI::IsMember({"x", "y", "z", "xyz"}))
-                ->capture_default_str();
-            sub.add_option("--seconds", o->seconds, "Duration of the scan (simulated)")
-                ->check(CLI::Range(1.0, 3600.0))
-                ->capture_default_str();
-            sub.add_option("--seed", o->seed, "Seed of the motion, the arm's model errors and the sensors")
-                ->capture_default_str();
-            sub.add_option("--texture", o->texture, "Phantom texture image (default: the in-vivo frame)");
-            sub.add_option("--task", o->task, "hold (one point) | sweep (along the plan at its speed)")
-                ->check(CLI::IsMember({"hold", "sweep"}))
-                ->capture_default_str()
-                ->each([o](const std::string&) { o->task_given = true; });
-            sub.add_option("--plan", o->plan, "Plan file from `tissue-scan plan` (default: a 20 mm line, 3 mm/s)");
-            sub.add_flag("--no-mc", o->no_mc, "Motion compensation off: the tissue transform frozen at identity");
-            sub.add_flag("--realtime", o->realtime, "Pace the simulation to the wall clock");
-            sub.add_flag("--no-predict", o->no_predict,
-                         "Use the newest tissue transform as it is (the paper's zero-order hold) instead of moving "
-                         "the plan point on to the current time at constant velocity");
-            sub.add_option("--json", o->json, "Write the results as one JSON object to this file");
-            sub.add_option("-o,--output", o->out,
-                           "Also write, once a second, the left view with the plan and the ultrasound frame here "
-                           "(and arm_log.csv if the arm faults)");
-            sub.add_option("--report", o->report,
-                           "Write a report here: index.html, the plots (tracking, servoing, NCC over time), the "
-                           "ROIs and ultrasound-on-endoscope snapshots, the time series as CSV, the JSON");
-            sub.add_flag("--view", o->view,
-                         "A live window with the view, the tracker's ROIs, the plan and the ultrasound frame (Esc "
-                         "retreats, as Ctrl-C); without a display the scan says so and continues");
-            sub.add_option("--tool", o->tool,
-                           "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
-            sub.add_option("--fault", o->faults,
-                           "Bench fault (repeatable): marker_hidden@START:DURATION, instrument@START:DURATION, or an "
-                           "arm fault KIND@SECONDS[:BOARD[:AXIS[:MAGNITUDE]]] (read_failure, write_failure, "
-                           "link_lost, encoder_freeze, encoder_glitch, pot_offset, watchdog_starve, amplifier_fault)")
-                ->check(parses_as("FAULT", parse_scan_fault));
-            return [o] { return run_scan(*o); };
-          }};
+  return {
+      "scan", "The autonomous ultrasound scan under tissue motion (bench world by default)",
+      [](CLI::App& sub) -> Action {
+        auto o = std::make_shared<ScanOptions>();
+        add_arm_link_options(sub, o->link, "on the bench, `tissue-scan board-emulator --lockstep`");
+        sub.add_option("--motion", o->motion, "static | profile1 | profile2 | profile3 | free-form | in-hand")
+            ->check(parses_as("MOTION", hal::parse_motion_kind))
+            ->capture_default_str();
+        sub.add_option("--axis", o->axis, "Axis of the profiles (xyz: on all three at once, seeded shares and phases)")
+            ->check(CLI::IsMember({"x", "y", "z", "xyz"}))
+            ->capture_default_str();
+        sub.add_option("--seconds", o->seconds, "Duration of the scan (simulated)")
+            ->check(CLI::Range(1.0, 3600.0))
+            ->capture_default_str();
+        sub.add_option("--seed", o->seed, "Seed of the motion, the arm's model errors and the sensors")
+            ->capture_default_str();
+        sub.add_option("--texture", o->texture, "Phantom texture image (default: the in-vivo frame)");
+        sub.add_option("--task", o->task, "hold (one point) | sweep (along the plan at its speed)")
+            ->check(CLI::IsMember({"hold", "sweep"}))
+            ->capture_default_str()
+            ->each([o](const std::string&) { o->task_given = true; });
+        sub.add_option("--plan", o->plan, "Plan file from `tissue-scan plan` (default: a 20 mm line, 3 mm/s)");
+        sub.add_flag("--no-mc", o->no_mc, "Motion compensation off: the tissue transform frozen at identity");
+        sub.add_flag("--realtime", o->realtime, "Pace the simulation to the wall clock");
+        sub.add_flag("--no-predict", o->no_predict,
+                     "Use the newest tissue transform as it is (the paper's zero-order hold) instead of moving "
+                     "the plan point on to the current time at constant velocity");
+        sub.add_option("--json", o->json, "Write the results as one JSON object to this file");
+        sub.add_option("-o,--output", o->out,
+                       "Also write, once a second, the left view with the plan and the ultrasound frame here "
+                       "(and arm_log.csv if the arm faults)");
+        sub.add_option("--report", o->report,
+                       "Write a report here: index.html, the plots (tracking, servoing, NCC over time), the "
+                       "ROIs and ultrasound-on-endoscope snapshots, the time series as CSV, the JSON");
+        sub.add_flag("--view", o->view,
+                     "A live window with the view, the tracker's ROIs, the plan and the ultrasound frame (Esc "
+                     "retreats, as Ctrl-C); without a display the scan says so and continues");
+        sub.add_option("--tool", o->tool,
+                       "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
+        sub.add_option("--kinematics", o->kinematics,
+                       "The arm's dVRK kinematics file (share/kinematic/PSM.json layout: outer yaw, pitch, insertion; "
+                       "default: the Classic PSM's)")
+            ->check(CLI::ExistingFile);
+        sub.add_option("--fault", o->faults,
+                       "Bench fault (repeatable): marker_hidden@START:DURATION, instrument@START:DURATION, or an "
+                       "arm fault KIND@SECONDS[:BOARD[:AXIS[:MAGNITUDE]]] (read_failure, write_failure, "
+                       "link_lost, encoder_freeze, encoder_glitch, pot_offset, watchdog_starve, amplifier_fault)")
+            ->check(parses_as("FAULT", parse_scan_fault));
+        return [o] { return run_scan(*o); };
+      }};
 }
 
 }  // namespace ts::app

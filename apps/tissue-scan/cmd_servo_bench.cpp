@@ -40,6 +40,7 @@ struct Options {
   std::vector<std::string> faults;
   std::string out;
   std::string tool;
+  std::string kinematics;
 };
 
 int run(const Options& o) {
@@ -49,7 +50,7 @@ int run(const Options& o) {
   // encoder preload from the pots, amplifiers, homing to this pose; then it holds the tip pose
   // through servo_cp, so each cycle converts the board words, checks, runs inverse kinematics, the
   // coupling and the actuator-space PID, and writes the DAC words.
-  const control::PsmKinematics kin(load_tool(o.tool));
+  const control::PsmKinematics kin = load_kinematics(o.tool, o.kinematics);
   const control::JointVector start_jp{0.0, 0.0, 0.12, 0.0, 0.0, 0.0};
   const auto start = kin.joint_to_actuator({0.0, 0.0, 0.12, 0.0, 0.0, 0.0, 0.0});
   for (int i = 0; i < 7; ++i) {
@@ -201,12 +202,7 @@ Subcommand servo_bench_subcommand() {
       "servo-bench", "Run the servo loop in real time against the mock PSM plant and report its timing",
       [](CLI::App& sub) -> Action {
         auto o = std::make_shared<Options>();
-        sub.add_option("--hal", o->link.hal,
-                       "mock (the mock boards in process) | qla (the boards over UDP; on the bench, "
-                       "`tissue-scan board-emulator` in real time)")
-            ->check(CLI::IsMember({"mock", "qla"}))
-            ->capture_default_str();
-        add_arm_link_options(sub, o->link);
+        add_arm_link_options(sub, o->link, "on the bench, `tissue-scan board-emulator` in real time");
         sub.add_option("--rate", o->rate, "Servo rate in Hz")->check(CLI::Range(10.0, 10000.0))->capture_default_str();
         sub.add_option("--seconds", o->seconds, "Duration")->check(CLI::Range(0.01, 3600.0))->capture_default_str();
         sub.add_option("--watchdog-ms", o->watchdog_ms,
@@ -224,6 +220,8 @@ Subcommand servo_bench_subcommand() {
             }));
         sub.add_option("--tool", o->tool,
                        "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
+        sub.add_option("--kinematics", o->kinematics, "The arm's dVRK kinematics file (default: the Classic PSM's)")
+            ->check(CLI::ExistingFile);
         sub.add_option("-o,--output", o->out, "Directory for arm_log.csv (the last second of servo cycles)");
         sub.add_flag("--json", o->json, "Print the statistics as one JSON object on stdout");
         return [o] { return run(*o); };

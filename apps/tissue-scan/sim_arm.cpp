@@ -44,10 +44,16 @@ control::ToolModel load_tool(const std::string& path) {
   return t;
 }
 
+control::PsmKinematics load_kinematics(const std::string& tool_path, const std::string& arm_path) {
+  const control::ToolModel tool = load_tool(tool_path);
+  if (arm_path.empty()) return control::PsmKinematics(tool);
+  return control::PsmKinematics(io::read_dvrk_psm_kinematics(arm_path).rows, tool);
+}
+
 MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, bool model_errors,
-                      const control::ToolModel& tool) {
+                      const control::PsmKinematics& kin) {
   MockArm arm;
-  arm.kin = control::PsmKinematics(tool);
+  arm.kin = kin;
   if (model_errors) arm.errors = hal::mock::seeded_model_errors(seed);
   arm.truth = hal::mock::PsmTrueArm(model_of(arm.kin), arm.errors);
   arm.E_T_M = marker_T_tip(cfg.probe).inverse();
@@ -55,13 +61,12 @@ MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, boo
   return arm;
 }
 
-MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, const control::ToolModel& tool) {
+MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, const control::PsmKinematics& kin) {
   hal::mock::BenchConfig cfg;
   cfg.motion = {hal::MotionKind::still, hal::Axis::x, seed};
   cfg.seed = seed;
   hal::mock::BenchWorld world(cfg);
-  const MockArm arm = make_mock_arm(cfg, seed, model_errors, tool);
-  const control::PsmKinematics& kin = arm.kin;
+  const MockArm arm = make_mock_arm(cfg, seed, model_errors, kin);
   const control::JointVector centre = arm.centre;
   control::JointVector q = centre;
   world.set_probe_source([&](double) { return arm.marker_in_camera(q); });

@@ -24,6 +24,10 @@ namespace ts::app {
 /// 400049 (the paper's) for an empty path. Throws io::InputError naming the file on a bad one, and
 /// for a tooltip offset with a translation (the kinematics take its rotation only).
 [[nodiscard]] control::ToolModel load_tool(const std::string& path);
+/// The PSM's kinematics: the arm's rows from a dVRK arm kinematics file (`--kinematics`, default the
+/// Classic PSM's) and the tool from its file (`--tool`, default the Cadiere forceps). Throws
+/// io::InputError naming the file.
+[[nodiscard]] control::PsmKinematics load_kinematics(const std::string& tool_path, const std::string& arm_path);
 
 /// The nominal PSM model of the controller's kinematics, as the bench world's plant takes it.
 [[nodiscard]] hal::mock::PsmArmModel model_of(const control::PsmKinematics& kin);
@@ -44,7 +48,7 @@ struct MockArm {
 /// The arm of seed `seed` (SplitMix64 model errors, identical everywhere), placed so that at
 /// `centre` the marker is at cfg.C_T_M.
 [[nodiscard]] MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, bool model_errors,
-                                    const control::ToolModel& tool = control::cadiere_forceps_400049());
+                                    const control::PsmKinematics& kin = control::PsmKinematics{});
 
 struct MockHandEye {
   control::HandEyeResult solution;
@@ -55,6 +59,6 @@ struct MockHandEye {
 /// (reaching each exactly: the plant is not in this loop), the marker tracker watches the rendered
 /// probe, Shah's method solves. Throws io::InputError when too few poses show the marker.
 [[nodiscard]] MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors,
-                                            const control::ToolModel& tool = control::cadiere_forceps_400049());
+                                            const control::PsmKinematics& kin = control::PsmKinematics{});
 
 }  // namespace ts::app

@@ -41,10 +41,20 @@ ToolModel cadiere_forceps_400049() {
   return t;
 }
 
-PsmKinematics::PsmKinematics(ToolModel tool) : tool_(std::move(tool)) {
-  rows_[0] = {kHalfPi, 0.0, 0.0, kHalfPi, false, -1.588, 1.588};    // outer yaw
-  rows_[1] = {-kHalfPi, 0.0, 0.0, -kHalfPi, false, -0.925, 0.925};  // outer pitch
-  rows_[2] = {kHalfPi, 0.0, 0.0, -0.4318, true, 0.0, 0.24};         // insertion
+std::array<DhRow, 3> PsmKinematics::classic_arm_rows() noexcept {
+  return {{
+      {kHalfPi, 0.0, 0.0, kHalfPi, false, -1.588, 1.588},    // outer yaw
+      {-kHalfPi, 0.0, 0.0, -kHalfPi, false, -0.925, 0.925},  // outer pitch
+      {kHalfPi, 0.0, 0.0, -0.4318, true, 0.0, 0.24},         // insertion
+  }};
+}
+
+PsmKinematics::PsmKinematics(ToolModel tool) : PsmKinematics(classic_arm_rows(), std::move(tool)) {}
+
+PsmKinematics::PsmKinematics(const std::array<DhRow, 3>& arm_rows, ToolModel tool) : tool_(std::move(tool)) {
+  for (int i = 0; i < 3; ++i) {
+    rows_[static_cast<std::size_t>(i)] = arm_rows[static_cast<std::size_t>(i)];
+  }
   for (int i = 0; i < 3; ++i) {
     rows_[static_cast<std::size_t>(3 + i)] = tool_.rows[static_cast<std::size_t>(i)];
   }

@@ -67,36 +67,32 @@ std::array<double, 4> vector4(const json& j, const std::string& where) {
   return v;
 }
 
-}  // namespace
-
-DvrkToolFile read_dvrk_tool(const std::string& path) {
-  const std::string text = read_text_file(path);
-  const json doc = parse_json_object(text, path, "dVRK tool", "an object with \"DH\", \"coupling\", ...");
-  DvrkToolFile t;
-  t.name = std::filesystem::path(path).stem().string();
+/// The "DH" rows of a dVRK kinematics file (both layouts), modified convention; prismatic[i] says
+/// what row i must be.
+void read_dh_rows(const json& doc, const std::string& path, const char* what, const char* names,
+                  const std::array<bool, 3>& prismatic, std::array<kernels::geometry::DhRow, 3>& rows) {
   const auto dh = doc.find("DH");
   if (dh == doc.end() || !dh->is_object()) {
-    throw InputError(path + ": \"DH\" is missing (the tool's modified-DH rows)");
+    throw InputError(path + ": \"DH\" is missing (" + what + ")");
   }
-  const json* links = nullptr;
+  const bool has_joints = dh->contains("joints");
+  if (!has_joints && !dh->contains("links")) {
+    throw InputError(path + ": \"DH\" has neither \"joints\" nor \"links\"");
+  }
   std::string top_convention;
-  if (dh->contains("joints")) {
-    links = &(*dh)["joints"];
+  if (has_joints) {
     if (!dh->contains("convention") || !(*dh)["convention"].is_string()) {
       throw InputError(path + ": \"DH\": \"convention\" is missing (\"modified\")");
     }
     top_convention = (*dh)["convention"].get<std::string>();
-  } else if (dh->contains("links")) {
-    links = &(*dh)["links"];
-  } else {
-    throw InputError(path + ": \"DH\" has neither \"joints\" nor \"links\"");
   }
-  if (!links->is_array() || links->size() != 3) {
-    throw InputError(path + ": \"DH\" must list exactly 3 rows (roll, wrist pitch, wrist yaw); it lists " +
-                     std::to_string(links->is_array() ? links->size() : 0));
+  const json& links = dh->at(has_joints ? "joints" : "links");
+  if (!links.is_array() || links.size() != 3) {
+    throw InputError(path + ": \"DH\" must list exactly 3 rows " + names + "; it lists " +
+                     std::to_string(links.is_array() ? links.size() : 0));
   }
   for (std::size_t i = 0; i < 3; ++i) {
-    const json& l = (*links)[i];
+    const json& l = links[i];
     const std::string where = path + ": DH row " + std::to_string(i + 1);
     if (!l.is_object()) {
       throw InputError(where + " is not an object");
@@ -107,21 +103,46 @@ DvrkToolFile read_dvrk_tool(const std::string& path) {
       throw InputError(where + ": convention '" + convention + "' is not supported (only \"modified\")");
     }
     const std::string type = l.contains("type") && l["type"].is_string() ? l["type"].get<std::string>() : "";
-    if (type != "revolute") {
-      throw InputError(where + ": type '" + type + "': a PSM tool's rows are revolute");
+    const char* expected = prismatic[i] ? "prismatic" : "revolute";
+    if (type != expected) {
+      throw InputError(where + ": type '" + type + "': this row is " + expected + " " + names);
     }
-    kernels::geometry::DhRow& r = t.rows[i];
+    kernels::geometry::DhRow& r = rows[i];
     r.alpha = snap_half_pi(number(l, "alpha", where));
     r.a = number(l, "A", where);
     r.d = number(l, "D", where);
-    r.offset = snap_half_pi(number(l, "offset", where)) + snap_half_pi(number(l, "theta", where));
-    r.prismatic = false;
+    r.prismatic = prismatic[i];
+    const double theta = snap_half_pi(number(l, "theta", where));
+    if (r.prismatic && theta != 0.0) {
+      throw InputError(where + ": a prismatic row with theta " + std::to_string(theta) + " is not supported (0 only)");
+    }
+    r.offset = r.prismatic ? number(l, "offset", where) : snap_half_pi(number(l, "offset", where)) + theta;
     r.q_min = number(l, "qmin", where);
     r.q_max = number(l, "qmax", where);
     if (!(r.q_min < r.q_max)) {
       throw InputError(where + ": qmin must be below qmax");
     }
   }
+}
+
+}  // namespace
+
+DvrkArmFile read_dvrk_psm_kinematics(const std::string& path) {
+  const json doc = parse_json_object(read_text_file(path), path, "dVRK PSM kinematics", "an object with \"DH\"");
+  DvrkArmFile a;
+  a.name = std::filesystem::path(path).stem().string();
+  read_dh_rows(doc, path, "the arm's modified-DH rows", "(outer yaw, outer pitch, insertion)", {false, false, true},
+               a.rows);
+  return a;
+}
+
+DvrkToolFile read_dvrk_tool(const std::string& path) {
+  const std::string text = read_text_file(path);
+  json doc = parse_json_object(text, path, "dVRK tool", "an object with \"DH\", \"coupling\", ...");
+  DvrkToolFile t;
+  t.name = std::filesystem::path(path).stem().string();
+  read_dh_rows(doc, path, "the tool's modified-DH rows", "(roll, wrist pitch, wrist yaw)", {false, false, false},
+               t.rows);
   const auto jaw = doc.find("jaw");
   if (jaw == doc.end() || !jaw->is_object()) {
     throw InputError(path + ": \"jaw\" is missing (its qmin and qmax)");
@@ -146,12 +167,13 @@ DvrkToolFile read_dvrk_tool(const std::string& path) {
   if (std::abs(t.actuator_to_joint.determinant()) < 1e-9) {
     throw InputError(path + ": \"coupling\": \"ActuatorToJointPosition\" is singular");
   }
-  if (const auto engage = doc.find("tool-engage-position"); engage != doc.end()) {
-    if (!engage->is_object() || !engage->contains("lower") || !engage->contains("upper")) {
+  if (doc.contains("tool-engage-position")) {
+    const json& engage = doc.at("tool-engage-position");
+    if (!engage.is_object() || !engage.contains("lower") || !engage.contains("upper")) {
       throw InputError(path + ": \"tool-engage-position\" needs \"lower\" and \"upper\"");
     }
-    t.engage_lower = vector4((*engage)["lower"], path + ": \"tool-engage-position\": \"lower\"");
-    t.engage_upper = vector4((*engage)["upper"], path + ": \"tool-engage-position\": \"upper\"");
+    t.engage_lower = vector4(engage.at("lower"), path + ": \"tool-engage-position\": \"lower\"");
+    t.engage_upper = vector4(engage.at("upper"), path + ": \"tool-engage-position\": \"upper\"");
     t.has_engage = true;
   }
   return t;

@@ -185,3 +185,8 @@ ts_cli_test(servo_bench_bad_io_config 1 ARGS servo-bench --io-config ${TS_TEST_D
             STDERR "CADIERE_FORCEPS_400049.json: \"\\$version\" is missing")
 ts_cli_test(scan_io_config_boards 1 ARGS scan --io-config ${TS_TEST_DATA_DIR}/dvrk/sawRobotIO1394-PSM1-bench.json
             --boards 8,9 STDERR "--boards 8,9 disagrees with .*sawRobotIO1394-PSM1-bench.json \\(boards 6,7\\)")
+# The arm's dVRK kinematics file instead of the built-in Classic PSM rows.
+ts_cli_test(servo_bench_kinematics 0 ARGS servo-bench --seconds 0.5 --watchdog-ms 300
+            --kinematics ${TS_TEST_DATA_DIR}/dvrk/PSM-classic.json --json STDOUT "\"arm_state\":\"[a-z]+\"")
+ts_cli_test(scan_bad_kinematics 1 ARGS scan --kinematics ${TS_TEST_DATA_DIR}/dvrk/CADIERE_FORCEPS_400049.json
+            STDERR "CADIERE_FORCEPS_400049.json: DH row 3: type 'revolute': this row is prismatic")

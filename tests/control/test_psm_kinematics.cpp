@@ -5,6 +5,7 @@
 #include <random>
 
 #include "ts/control/psm_kinematics.hpp"
+#include "ts/io/dvrk_tool.hpp"
 
 using namespace ts;
 using control::JointVector;
@@ -104,5 +105,24 @@ TEST_CASE("The tool coupling maps actuators to joints and back", "[control][kine
   const auto back = k.joint_to_actuator(j);
   for (std::size_t i = 0; i < 7; ++i) {
     CHECK(back[i] == Approx(a[i]).margin(1e-12));
+  }
+}
+
+TEST_CASE("A dVRK arm kinematics file written from the digest reproduces the built-in kinematics",
+          "[control][kinematics][dvrk_io]") {
+  const auto file = ts::io::read_dvrk_psm_kinematics(std::string(TS_TEST_DATA_DIR) + "/dvrk/PSM-classic.json");
+  const ts::control::PsmKinematics from_file(file.rows, ts::control::cadiere_forceps_400049());
+  const ts::control::PsmKinematics built_in;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-0.8, 0.8), ins(0.05, 0.2);
+  for (int k = 0; k < 50; ++k) {
+    const ts::control::JointVector q{u(rng), u(rng), ins(rng), u(rng), u(rng), u(rng)};
+    const ts::Pose a = from_file.forward(q), b = built_in.forward(q);
+    CHECK((a.matrix() - b.matrix()).cwiseAbs().maxCoeff() < 1e-12);
+  }
+  for (std::size_t i = 0; i < 3; ++i) {
+    CHECK(from_file.rows()[i].q_min == built_in.rows()[i].q_min);
+    CHECK(from_file.rows()[i].q_max == built_in.rows()[i].q_max);
+    CHECK(from_file.rows()[i].prismatic == built_in.rows()[i].prismatic);
   }
 }

@@ -79,3 +79,22 @@ TEST_CASE("dVRK tool: bad files are refused naming the file and the field", "[io
   refused(variant("\"jaw\"", "\"claw\""), "\"jaw\" is missing");
   CHECK_THROWS_AS(io::read_dvrk_tool("/nonexistent/tool.json"), io::InputError);
 }
+
+TEST_CASE("dVRK PSM arm kinematics: the Classic PSM file, and bad rows", "[io][dvrk_tool]") {
+  const std::string path = std::string(TS_TEST_DATA_DIR) + "/dvrk/PSM-classic.json";
+  const io::DvrkArmFile a = io::read_dvrk_psm_kinematics(path);
+  CHECK(a.name == "PSM-classic");
+  CHECK(a.rows[0].alpha == std::numbers::pi / 2);  // 1.5708 snapped
+  CHECK(a.rows[0].offset == std::numbers::pi / 2);
+  CHECK_FALSE(a.rows[1].prismatic);
+  CHECK(a.rows[2].prismatic);
+  CHECK(a.rows[2].offset == -0.4318);  // not snapped: a length
+  CHECK(a.rows[2].q_max == 0.240);
+  std::string s = io::read_text_file(path);
+  s.replace(s.find("\"prismatic\""), 11, "\"revolute\"");
+  CHECK_THROWS_WITH(
+      io::read_dvrk_psm_kinematics(temp_file("ts_psm_rev.json", s)),
+      Catch::Contains("DH row 3: type 'revolute': this row is prismatic (outer yaw, outer pitch, insertion)"));
+  CHECK_THROWS_WITH(io::read_dvrk_psm_kinematics(kTool),
+                    Catch::Contains("DH row 3: type 'revolute': this row is prismatic"));
+}

@@ -47,6 +47,11 @@ class PsmKinematics {
   static constexpr double kMinShaftInside_m = 0.047;
 
   explicit PsmKinematics(ToolModel tool = cadiere_forceps_400049());
+  /// With the arm's own three rows (outer yaw, outer pitch, insertion; e.g. from the lab's dVRK
+  /// kinematics file, io::read_dvrk_psm_kinematics) instead of the Classic PSM's.
+  PsmKinematics(const std::array<DhRow, 3>& arm_rows, ToolModel tool);
+  /// The Classic PSM's arm rows (dvrk_protocol.md section 7).
+  [[nodiscard]] static std::array<DhRow, 3> classic_arm_rows() noexcept;
 
   /// B_T_tip for joint positions q.
   [[nodiscard]] Pose forward(const JointVector& q) const;

@@ -29,6 +29,16 @@ struct DvrkToolFile {
   std::array<double, 4> engage_lower{}, engage_upper{};
 };
 
+/// A dVRK PSM arm kinematics file (sawIntuitiveResearchKit share/kinematic/PSM.json): the arm's
+/// three modified-DH rows (outer yaw and pitch revolute, insertion prismatic), in either "DH"
+/// layout; the tool comes from its own file.
+struct DvrkArmFile {
+  std::string name;
+  std::array<kernels::geometry::DhRow, 3> rows{};  ///< outer yaw, outer pitch, insertion
+};
+/// Throws InputError naming the file and the row and field on any problem.
+[[nodiscard]] DvrkArmFile read_dvrk_psm_kinematics(const std::string& path);
+
 /// Throws InputError naming the file and the field (and what it should be) on any problem: not
 /// JSON, a convention other than "modified", not exactly three DH rows, a missing number, a
 /// singular coupling, a tooltip offset whose rotation is not a rotation.
