@@ -81,13 +81,12 @@ void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o, const std::string& q
 }
 
 std::unique_ptr<hal::qla::QlaArmIO> make_qla_arm_io(const std::string& what, const ArmLinkOptions& options,
-                                                    const hal::Clock& clock) {
+                                                    const std::array<std::uint8_t, 2>& ids, const hal::Clock& clock) {
   hal::qla::QlaArmIOOptions qo;
   qo.port.target = fw::parse_port_spec(options.port);
   qo.protocol = fw::parse_protocol(options.protocol);
   qo.cycle_timeout_ns = static_cast<std::int64_t>(std::llround(options.cycle_timeout_us * 1e3));
   auto io = std::make_unique<hal::qla::QlaArmIO>(qo, clock);
-  const auto ids = arm_io_of(options).board_ids;
   std::fprintf(stderr, "%s: --hal qla: looking for the PSM's boards %u and %u on %s\n", what.c_str(),
                static_cast<unsigned>(ids[0]), static_cast<unsigned>(ids[1]), options.port.c_str());
   hal::ArmIOConfig io_config;
@@ -101,7 +100,7 @@ std::unique_ptr<hal::qla::QlaArmIO> make_qla_arm_io(const std::string& what, con
 
 ArmLink::ArmLink(const std::string& what, const ArmLinkOptions& options, const MockArm& arm, std::uint64_t seed,
                  const hal::Clock& clock, const control::JointVector& place_at, bool grasp)
-    : what_(what) {
+    : what_(what), arm_io_(arm_io_of(options)) {
   hal::ArmIOConfig io_config;
   io_config.watchdog_ns = options.watchdog_ns;
   if (options.hal == "mock") {
@@ -115,7 +114,7 @@ ArmLink::ArmLink(const std::string& what, const ArmLinkOptions& options, const M
     return;
   }
   port_text_ = options.port;
-  qla_ = make_qla_arm_io(what_, options, clock);
+  qla_ = make_qla_arm_io(what_, options, arm_io_.board_ids, clock);
   if (!options.need_truth) return;
   fw::SimTruth t;
   if (!read_truth(t)) {

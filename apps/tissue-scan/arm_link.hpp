@@ -46,10 +46,11 @@ struct ArmLinkOptions {
 /// --protocol and --cycle-timeout-us to a subcommand.
 void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o, const std::string& qla_bench);
 
-/// QlaArmIO over options.port, configured (boards 6 and 7, the watchdog); throws io::InputError
-/// naming `what` and what the port found.
+/// QlaArmIO over options.port, configured (the arm's two boards `board_ids`, the watchdog); throws
+/// io::InputError naming `what` and what the port found.
 [[nodiscard]] std::unique_ptr<hal::qla::QlaArmIO> make_qla_arm_io(const std::string& what,
                                                                   const ArmLinkOptions& options,
+                                                                  const std::array<std::uint8_t, 2>& board_ids,
                                                                   const hal::Clock& clock);
 
 class ArmLink {
@@ -60,6 +61,8 @@ class ArmLink {
           const hal::Clock& clock, const control::JointVector& place_at, bool grasp);
 
   [[nodiscard]] hal::ArmIO& io() noexcept;
+  /// The arm's IO conversions and board ids (arm_io_of, read once).
+  [[nodiscard]] const control::PsmIoFile& arm_io() const noexcept { return arm_io_; }
   [[nodiscard]] bool is_qla() const noexcept { return qla_ != nullptr; }
   /// The mock boards (fault scheduling); nullptr over the wire.
   [[nodiscard]] hal::mock::MockArmIO* mock() noexcept { return mock_.get(); }
@@ -78,6 +81,7 @@ class ArmLink {
   [[nodiscard]] bool read_truth(fw::SimTruth& t);
 
   std::string what_;
+  control::PsmIoFile arm_io_;
   std::unique_ptr<hal::mock::PsmPlant> plant_;
   std::unique_ptr<hal::mock::MockArmIO> mock_;
   std::unique_ptr<hal::qla::QlaArmIO> qla_;

@@ -304,9 +304,8 @@ int run_scan(const ScanOptions& o) {
     }
   }
   control::PsmArmConfig arm_config;
-  const control::PsmIoFile arm_io = arm_io_of(o.link);
-  arm_config.io = arm_io.io;
-  if (link.is_qla()) arm_config.board_ids = arm_io.board_ids;
+  arm_config.io = link.arm_io().io;
+  if (link.is_qla()) arm_config.board_ids = link.arm_io().board_ids;
   arm_config.home_jp = arm.centre;
   arm_config.engage_tool = false;
   arm_config.jaw_effort_Nm = -0.1;  // the jaw holds the probe closed by effort

@@ -62,6 +62,7 @@ int run(const Options& o) {
   hal::mock::MockArmIO board_io(plant, clock);
   hal::ArmIOConfig io_config;
   io_config.watchdog_ns = static_cast<std::int64_t>(std::llround(o.watchdog_ms * 1e6));
+  const control::PsmIoFile io_file = arm_io_of(o.link);  // the arm's conversions and board ids
   // --hal qla: the boards over UDP (on the bench, `tissue-scan board-emulator` in real time: its own
   // plant moves with the wall clock).
   std::unique_ptr<hal::qla::QlaArmIO> wire;
@@ -73,7 +74,7 @@ int run(const Options& o) {
     }
     ArmLinkOptions lo = o.link;
     lo.watchdog_ns = io_config.watchdog_ns;
-    wire = make_qla_arm_io("servo-bench", lo, clock);
+    wire = make_qla_arm_io("servo-bench", lo, io_file.board_ids, clock);
   }
   hal::ArmIO& arm_io = wire ? static_cast<hal::ArmIO&>(*wire) : board_io;
   for (const std::string& spec : o.faults) {
@@ -92,7 +93,6 @@ int run(const Options& o) {
     throw io::InputError("servo-bench: the arm's boards: " + std::string(st.reason()));
   }
   control::PsmArmConfig config;
-  const control::PsmIoFile io_file = arm_io_of(o.link);
   config.io = io_file.io;
   if (wire) config.board_ids = io_file.board_ids;
   config.home_jp = start_jp;

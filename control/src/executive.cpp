@@ -12,14 +12,10 @@
 #include <stdexcept>
 #include <thread>
 
+#include "ts/core/monotonic.hpp"
+
 namespace ts::control {
 namespace {
-
-std::int64_t monotonic_ns() noexcept {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
 
 void sleep_until_abs(std::int64_t t_ns) noexcept {
   timespec ts{};

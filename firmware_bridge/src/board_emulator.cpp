@@ -8,6 +8,7 @@
 #include <set>
 #include <sstream>
 
+#include "ts/core/monotonic.hpp"
 #include "ts/firmware_bridge/port.hpp"
 #include "ts/io/errors.hpp"
 
@@ -17,12 +18,6 @@ namespace {
 constexpr std::uint8_t kBusGeneration = 1;
 constexpr std::int64_t kMaxPlantStep_ns = 500'000;
 constexpr std::size_t kMaxPending = 256;
-
-std::int64_t monotonic_ns() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
 
 double parse_probability(const std::string& key, const std::string& value) {
   std::size_t used = 0;

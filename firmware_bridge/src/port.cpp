@@ -6,17 +6,12 @@
 #include <ctime>
 #include <thread>
 
+#include "ts/core/monotonic.hpp"
 #include "ts/firmware_bridge/qla_registers.hpp"
 #include "ts/io/errors.hpp"
 
 namespace ts::fw {
 namespace {
-
-std::int64_t monotonic_ns() noexcept {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
 
 constexpr std::uint16_t reg(qla::BoardReg r) noexcept { return qla::board_address(r); }
 

@@ -3,13 +3,11 @@
 #include <cerrno>
 #include <ctime>
 
+#include "ts/core/monotonic.hpp"
+
 namespace ts::hal {
 
-std::int64_t RealClock::now_ns() const noexcept {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
+std::int64_t RealClock::now_ns() const noexcept { return monotonic_ns(); }
 
 void RealClock::sleep_until_ns(std::int64_t deadline_ns) noexcept {
   timespec ts{};

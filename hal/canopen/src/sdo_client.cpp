@@ -6,17 +6,10 @@
 #include <stdexcept>
 #include <string>
 
+#include "ts/core/monotonic.hpp"
+
 namespace ts::hal::canopen {
 namespace co = io::canopen;
-namespace {
-
-std::int64_t monotonic_ns() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
-
-}  // namespace
 
 SdoClient::SdoClient(io::CanSocket& bus, int node, std::int64_t timeout_ns)
     : bus_(bus), node_(node), timeout_ns_(timeout_ns) {
