@@ -39,7 +39,11 @@ case "$CASE" in
     grep -q '"board_id":7' "$OUT/boards.json" && grep -q '"mode":"bridge"' "$OUT/boards.json" || fail "JSON: $(cat "$OUT/boards.json")"
     ;;
   scan)
-    "$EXE" scan --hal qla --port "$SPEC" --task hold --seconds 5 --json "$OUT/scan.json" \
+    # The scan runs in virtual time against the lockstep emulator; the read budget only bounds how
+    # long a reply may take in wall time. Parallel tests on a 2-core machine can keep the emulator
+    # off a CPU for milliseconds, so this contract test gives replies 20 ms (the servo budget's
+    # behaviour is tested in test_hal/test_control and measured by perf/bench_wire).
+    "$EXE" scan --hal qla --port "$SPEC" --task hold --seconds 5 --cycle-timeout-us 20000 --json "$OUT/scan.json" \
       >"$OUT/scan.txt" 2>"$OUT/scan.err" || fail "scan exited $?: $(tail -5 "$OUT/scan.err")"
     grep -q 'tissue-scan scan: qla' "$OUT/scan.txt" || fail "no results table"
     grep -q "\"port\": \"$SPEC\"" "$OUT/scan.json" || fail "no wire port in the JSON"
