@@ -2,7 +2,6 @@
 # layouts, the board model and the UDP board emulator (the plant interface it drives is declared
 # here and implemented by hal/mock). May use io (UDP) and std only.
 add_library(ts_firmware_bridge STATIC
-  src/crc.cpp
   src/codec.cpp
   src/block_layout.cpp
   src/qla_board.cpp

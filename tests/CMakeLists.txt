@@ -31,7 +31,7 @@ ts_add_test_suite(test_firmware_bridge
           firmware_bridge/test_board_emulator.cpp firmware_bridge/test_fuzz_regressions.cpp firmware_bridge/test_port.cpp
   LIBS ts_firmware_bridge ts_hal_mock)
 ts_add_test_suite(test_io
-  SOURCES io/test_io_basics.cpp io/test_image_files.cpp io/test_calibration.cpp io/test_can.cpp io/test_canopen.cpp io/test_csv.cpp io/test_hand_eye_file.cpp io/test_plan_file.cpp io/test_dvrk_tool.cpp io/test_dvrk_io_config.cpp io/test_report.cpp
+  SOURCES io/test_io_basics.cpp io/test_image_files.cpp io/test_calibration.cpp io/test_can.cpp io/test_canopen.cpp io/test_csv.cpp io/test_hand_eye_file.cpp io/test_plan_file.cpp io/test_dvrk_tool.cpp io/test_dvrk_io_config.cpp io/test_report.cpp io/test_recording.cpp
   LIBS ts_io)
 ts_add_test_suite(test_hal
   SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp hal/test_motion.cpp hal/mock/test_actuator_plant.cpp hal/mock/test_bench_world.cpp hal/mock/test_ultrasound_sim.cpp hal/mock/test_mock_arm_io.cpp hal/mock/test_psm_plant.cpp

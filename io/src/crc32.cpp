@@ -1,8 +1,8 @@
-#include "ts/firmware_bridge/crc.hpp"
+#include "ts/io/crc32.hpp"
 
 #include <array>
 
-namespace ts::fw {
+namespace ts::io {
 namespace {
 
 constexpr std::array<std::uint32_t, 256> make_table() {
@@ -20,12 +20,12 @@ constexpr auto kTable = make_table();
 
 }  // namespace
 
-std::uint32_t crc32_ieee1394(std::span<const std::uint8_t> bytes) noexcept {
-  std::uint32_t crc = 0xFFFFFFFFu;
+std::uint32_t crc32_bzip2(std::span<const std::uint8_t> bytes, std::uint32_t crc) noexcept {
+  crc ^= 0xFFFFFFFFu;
   for (const std::uint8_t b : bytes) {
     crc = (crc << 8) ^ kTable[((crc >> 24) ^ b) & 0xFFu];
   }
   return crc ^ 0xFFFFFFFFu;
 }
 
-}  // namespace ts::fw
+}  // namespace ts::io
