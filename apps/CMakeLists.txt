@@ -12,6 +12,8 @@ add_executable(tissue-scan
   tissue-scan/cmd_board_emulator.cpp
   tissue-scan/cmd_boards.cpp
   tissue-scan/arm_link.cpp
+  tissue-scan/vision_pipeline.cpp
+  tissue-scan/cmd_replay.cpp
   tissue-scan/cmd_disparity.cpp
   tissue-scan/cmd_cloud.cpp
   tissue-scan/cmd_stage.cpp

@@ -54,11 +54,13 @@
 #include "ts/io/image_files.hpp"
 #include "ts/io/plan_file.hpp"
 #include "ts/io/report.hpp"
+#include "ts/io/scan_record.hpp"
 #include "ts/kernels/color.hpp"
 #include "ts/kernels/dispatch.hpp"
 #include "ts/kernels/geometry/cloud.hpp"
 #include "ts/kernels/stereo/elas.hpp"
 #include "ts/kernels/tracking/appearance.hpp"
+#include "vision_pipeline.hpp"
 
 namespace ts::app {
 namespace {
@@ -90,6 +92,7 @@ struct ScanOptions {
   std::string tool;
   std::string kinematics;
   std::string report;
+  std::string record;
   bool view = false;
 };
 
@@ -204,14 +207,11 @@ double wall_ms(std::chrono::steady_clock::time_point a) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count();
 }
 
-ImageView<const std::uint8_t> view_of(const cv::Mat& m) {
-  return {m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step), m.channels()};
-}
-
 /// A stereo pair with the truth at its exposure.
 struct Exposure {
   hal::mock::RenderedPair pair;
   std::int64_t t_ns = 0;
+  std::uint64_t sequence = 0;
   Pose C_T_M_true = Pose::Identity();
   Pose C_T_T_true = Pose::Identity();
 };
@@ -230,6 +230,35 @@ std::vector<Eigen::Vector2d> default_polyline(const hal::mock::BenchWorld& world
   return px;
 }
 
+/// The recording's metadata: what ran, on which build, with which camera geometry (the
+/// rectification in use) and vision settings; `tissue-scan replay` rebuilds the pipeline from it.
+nlohmann::json recording_meta(const ScanOptions& o, const hal::mock::BenchConfig& cfg,
+                              const hal::mock::BenchWorld& world) {
+  const auto& cam = cfg.rig.camera;
+  return {{"kind", "tissue-scan scan"},
+          {"build", version_line()},
+          {"cpu_target", kernels::active_target()},
+          {"seed", o.seed},
+          {"hal", o.link.hal},
+          {"motion", world.motion().describe()},
+          {"task", o.task},
+          {"motion_compensation", !o.no_mc},
+          {"camera",
+           {{"width_px", cfg.rig.width_px},
+            {"height_px", cfg.rig.height_px},
+            {"rate_hz", cfg.camera_rate_hz},
+            {"latency_ns", cfg.camera_latency_ns},
+            {"rectified", true},
+            {"f_px", cam.f_px},
+            {"cx", cam.cx},
+            {"cy", cam.cy},
+            {"baseline_m", cam.baseline_m},
+            {"doffs", cam.doffs},
+            {"source", "bench world, seed " + std::to_string(o.seed)}}},
+          {"vision", {{"elas_preset", kScanElasPreset}, {"max_disparity", kScanMaxDisparity}, {"normal_step", 2}}},
+          {"servo_period_ns", rates::kServo.period_ns}};
+}
+
 int run_scan(const ScanOptions& o) {
   const auto wall0 = std::chrono::steady_clock::now();
   hal::mock::BenchConfig cfg;
@@ -244,6 +273,9 @@ int run_scan(const ScanOptions& o) {
   hal::mock::BenchWorld world(cfg);
   const auto& cam = cfg.rig.camera;
   const int w = cfg.rig.width_px, h = cfg.rig.height_px;
+  // --record: opened first, so that a path that cannot be written stops the scan before anything moves.
+  std::unique_ptr<io::ScanRecorder> rec;
+  if (!o.record.empty()) rec = std::make_unique<io::ScanRecorder>(o.record, recording_meta(o, cfg, world));
 
   // The plan: from the file, or the built-in line; the task from --task, else the file's.
   std::vector<Eigen::Vector2d> polyline = default_polyline(world);
@@ -362,28 +394,37 @@ int run_scan(const ScanOptions& o) {
   Pose goal = psm.measured_cp();
   control::PoseHistory history;
 
-  // Vision.
-  kernels::stereo::Elas elas(elas_params_of(ElasOptions{"robotics", 128}), w, h);
-  Image<std::uint8_t> gl(w, h), gr(w, h);
-  Image<float> disparity(w, h), cloud(w, h, 3), normals(w, h, 3);
-  control::TissueTracker tissue(cam);
-  control::MarkerTracker marker(cam);
+  // Vision (the same pipeline `tissue-scan replay` runs on a recording).
+  VisionPipeline vision(cam, w, h);
+  const control::TissueTracker& tissue = vision.tissue();
   hal::mock::UltrasoundSimulator us(world.phantom(), o.seed);
   Image<std::uint8_t> us_frame, us_reference;
   Stats t_recon, t_track, t_marker, t_servo, t_us;
-  auto reconstruct = [&](const hal::mock::RenderedPair& p) {
-    const auto a = std::chrono::steady_clock::now();
-    kernels::bgr_to_gray(view_of(p.left), gl.view());
-    kernels::bgr_to_gray(view_of(p.right), gr.view());
-    const Status s = elas.compute(gl.cview(), gr.cview(), disparity.view());
-    if (!s.is_ok()) throw io::InputError(std::string("scan: ELAS failed: ") + std::string(s.reason()));
-    kernels::reproject(disparity.cview(), cam, cloud.view());
-    t_recon.add(wall_ms(a));
+  auto reconstruct = [&](const hal::mock::RenderedPair& p, bool with_normals) {
+    try {
+      vision.reconstruct(p.left, p.right, with_normals);
+    } catch (const std::runtime_error& e) {
+      throw io::InputError(std::string("scan: ") + e.what());
+    }
+    t_recon.add(vision.last_reconstruction_ms());
+  };
+  auto record_stereo = [&](std::int64_t t_ns, const Exposure& ex) {
+    if (rec) (void)rec->stereo(t_ns, {ex.sequence, ex.t_ns, true, ex.pair.left, ex.pair.right});
+  };
+  auto record_tissue = [&](std::int64_t t_ns, io::ScanRecordType type, std::uint64_t sequence,
+                           const control::TissueEstimate& e) {
+    if (!rec) return;
+    (void)rec->tissue(
+        t_ns, type,
+        {sequence, static_cast<std::uint8_t>(e.state), e.T_now_init.has_value(),
+         e.T_now_init.value_or(Pose::Identity()), e.active, e.stopped, e.reinitialised, e.inliers, e.rms_m, e.reason});
+  };
+  auto record_event = [&](std::int64_t t_ns, const std::string& text) {
+    if (rec) (void)rec->event(t_ns, text);
   };
 
   // The reference frame (t = 0): the plan lifted onto the reconstructed surface; the tracker starts.
   std::array<Exposure, 2> exposures;
-  cv::Mat grey;  // the probe loop's grey left image, reused
   const Pose C_T_T0 = world.tissue_pose(0.0);
   // The reference frame is taken before the probe is brought into view (as the operator would draw
   // the plan on it): the plan and the tracker's ROIs on unoccluded tissue.
@@ -393,15 +434,15 @@ int run_scan(const ScanOptions& o) {
     world.renderer().render(s0, 0, exposures[0].pair);
   }
   exposures[0].t_ns = 0;
+  exposures[0].sequence = 0;
   exposures[0].C_T_M_true = world.marker_pose(0.0);
   exposures[0].C_T_T_true = C_T_T0;
-  reconstruct(exposures[0].pair);
-  kernels::normals(cloud.cview(), 2, normals.view());
+  reconstruct(exposures[0].pair, true);
   std::vector<control::Waypoint> plan;
   try {
     control::ScanPlanParams pp;
     pp.spacing_m = spacing_m;
-    plan = control::build_scan_plan(polyline, cloud.cview(), normals.cview(), cam, pp);
+    plan = control::build_scan_plan(polyline, vision.cloud().cview(), vision.normals().cview(), cam, pp);
   } catch (const std::invalid_argument& e) {
     throw io::InputError(std::string("scan: the plan") + (o.plan.empty() ? "" : " '" + o.plan + "'") +
                          " does not lie on the reconstructed tissue: " + e.what());
@@ -414,7 +455,9 @@ int run_scan(const ScanOptions& o) {
   Pose T_prev = Pose::Identity();
   std::int64_t T_prev_ns = -1, T_now_ns = 0;
   {
-    const auto e = tissue.init(view_of(exposures[0].pair.left), cloud.cview());
+    const auto e = vision.init_tissue(exposures[0].pair.left);
+    record_stereo(0, exposures[0]);
+    record_tissue(0, io::ScanRecordType::tissue_init, 0, e);
     if (!e.T_now_init)
       throw io::InputError("scan: the tissue tracker could not start on the reference frame: " + e.reason);
   }
@@ -461,6 +504,7 @@ int run_scan(const ScanOptions& o) {
                m_to_mm(plan_length), plan.size(), o.no_mc ? "off" : "on");
   int interrupts_seen = 0;
   bool finished = false;
+  std::size_t recorded_phases = 0;
 
   // The left view with the tracker's ROIs (active blue, stopped red, re-initialised green), the plan
   // moved with the tissue (green dots) and the marker's state.
@@ -524,16 +568,22 @@ int run_scan(const ScanOptions& o) {
       newest_delivered = static_cast<int>(next_delivery % 2);
       ++next_delivery;
       ++probe_cycles;
+      record_stereo(t_ns, ex);
       const auto a = std::chrono::steady_clock::now();
-      cv::cvtColor(ex.pair.left, grey, cv::COLOR_BGR2GRAY);
       const std::optional<Pose> B_T_E_capture = history.at(ex.t_ns);
       if (marker_lost && seen_B_T_E && B_T_E_capture) {
         // Re-acquiring: the last marker pose seen, moved on by the arm's motion since (kinematics
         // and the calibrated E_T_M), stands in for the tracker's last pose.
         const Pose& E_T_M = he.solution.E_T_M;
-        marker.predict(seen_C_T_M * (*seen_B_T_E * E_T_M).inverse() * (*B_T_E_capture * E_T_M));
+        const Pose prior = seen_C_T_M * (*seen_B_T_E * E_T_M).inverse() * (*B_T_E_capture * E_T_M);
+        vision.predict_marker(prior);
+        if (rec) (void)rec->marker_predict(t_ns, prior);
       }
-      const control::MarkerEstimate me = marker.update(view_of(grey), ex.t_ns);
+      const control::MarkerEstimate me = vision.update_marker(ex.pair.left, ex.t_ns);
+      if (rec) {
+        (void)rec->marker(
+            t_ns, {ex.sequence, ex.t_ns, me.found, me.C_T_M, me.reprojection_rms_px, me.circles_used, me.reason});
+      }
       marker_lost = !me.found;
       if (me.found && B_T_E_capture) {
         seen_C_T_M = me.C_T_M;
@@ -545,6 +595,17 @@ int run_scan(const ScanOptions& o) {
       const Pose T_T_P = ex.C_T_T_true.inverse() * ex.C_T_M_true * probe.M_T_P;
       const auto contact = us.render(T_T_P, static_cast<std::uint64_t>(ex.t_ns / camera_ns), us_frame);
       t_us.add(wall_ms(au));
+      if (rec) {
+        const cv::Mat us_mat(us_frame.height(), us_frame.width(), CV_8UC1, us_frame.data(),
+                             static_cast<std::size_t>(us_frame.view().stride_bytes()));
+        (void)rec->ultrasound(t_ns, {ex.sequence, ex.t_ns, contact.in_contact, us_mat});
+        if (!rec->ok() && sequence.stop_reason().empty()) {
+          // The run's record is part of the run: without it, stop (retreat) and say why.
+          std::fprintf(stderr, "\nscan: %s: retreating\n", rec->error().c_str());
+          sequence.stop(t, rec->error());
+          timeline.emplace_back(sequence.phase(), t);
+        }
+      }
       const double cycle_ms = wall_ms(a);
       if (cycle_ms > 1e-6 * static_cast<double>(rates::kProbe.period_ns)) ++overruns;
       if (!me.found || !B_T_E_capture) {
@@ -670,6 +731,7 @@ int run_scan(const ScanOptions& o) {
     if (static_cast<std::int64_t>(next_exposure) * camera_ns <= t_ns) {
       Exposure& ex = exposures[next_exposure % 2];
       ex.t_ns = static_cast<std::int64_t>(next_exposure) * camera_ns;
+      ex.sequence = next_exposure;
       const double te = 1e-9 * static_cast<double>(ex.t_ns);
       world.render(te, next_exposure, ex.pair);
       ex.C_T_M_true = world.marker_pose(te);
@@ -684,10 +746,11 @@ int run_scan(const ScanOptions& o) {
         const Exposure& ex = exposures[static_cast<std::size_t>(newest_delivered)];
         ++tissue_cycles;
         const auto a = std::chrono::steady_clock::now();
-        reconstruct(ex.pair);
+        reconstruct(ex.pair, false);
         const auto b = std::chrono::steady_clock::now();
-        const control::TissueEstimate e = tissue.update(view_of(ex.pair.left), cloud.cview());
+        const control::TissueEstimate e = vision.update_tissue(ex.pair.left);
         t_track.add(wall_ms(b));
+        record_tissue(t_ns, io::ScanRecordType::tissue_estimate, ex.sequence, e);
         if (wall_ms(a) > 1e-6 * static_cast<double>(tissue_ns)) ++overruns;
         // Plausibility gate: the tissue moves at most kMaxTissueSpeed / kMaxTissueTurn from the last
         // accepted estimate; a larger jump is a wrong registration, not motion.
@@ -737,6 +800,11 @@ int run_scan(const ScanOptions& o) {
     if (!psm.servo_cp(goal, 0.0).is_ok()) ++refused;
     const Status sc = psm.cycle(arm_clock.now_ns());  // boards read, converted, checked, servoed, written
     history.push(t_ns, psm.measured_cp());
+    if (rec) {
+      const control::ArmCycleRecord& lc = psm.last_cycle();
+      (void)rec->arm(t_ns, {static_cast<std::uint8_t>(psm.state()), static_cast<std::uint8_t>(sc.code()), lc.fresh,
+                            psm.measured_jp(), psm.measured_cp(), goal, lc.effort});
+    }
     const double sms = wall_ms(a);
     t_servo.add(sms);
     if (sms > 1e-6 * static_cast<double>(servo_ns)) ++overruns;
@@ -747,6 +815,10 @@ int run_scan(const ScanOptions& o) {
       break;
     }
     if (!sc.is_ok()) ++refused;
+    for (; recorded_phases < timeline.size(); ++recorded_phases) {
+      record_event(t_ns, std::string("phase ") + control::to_string(timeline[recorded_phases].first) +
+                             (sequence.stop_reason().empty() ? "" : " (" + sequence.stop_reason() + ")"));
+    }
     link.advance(servo_ns);
     arm_clock.advance_ns(servo_ns);
   }
@@ -767,10 +839,26 @@ int run_scan(const ScanOptions& o) {
                tissue_hz = per_second(tissue_cycles);
   const double contact_fraction =
       us_frames > 0 ? static_cast<double>(us_contact_frames) / static_cast<double>(us_frames) : std::nan("");
+  nlohmann::json recording = nullptr;
+  std::string record_error;
+  if (rec) {
+    record_event(static_cast<std::int64_t>(servo_cycles) * servo_ns,
+                 "end: " + (stop.empty() ? std::string("completed") : stop) + (interrupted ? " (interrupted)" : ""));
+    if (!rec->close()) record_error = rec->error();
+    recording = {{"path", o.record},
+                 {"records", rec->records()},
+                 {"bytes", rec->bytes_written()},
+                 {"producer_waits", rec->waits()},
+                 {"error", record_error.empty() ? nlohmann::json(nullptr) : nlohmann::json(record_error)}};
+    std::fprintf(stderr, "scan: recorded %llu records, %.1f MB, in %s%s%s\n",
+                 static_cast<unsigned long long>(rec->records()), 1e-6 * static_cast<double>(rec->bytes_written()),
+                 o.record.c_str(), record_error.empty() ? "" : "; ", record_error.c_str());
+  }
 
   const nlohmann::json result = {
       {"hal", o.link.hal},
       {"wire", link.wire_json()},
+      {"recording", recording},
       {"motion", hal::to_string(cfg.motion.kind)},
       {"axis", o.axis},
       {"task", task == control::ScanTask::hold ? "hold" : "sweep"},
@@ -959,12 +1047,17 @@ int run_scan(const ScanOptions& o) {
   std::printf("  %.1f s simulated in %.1f s wall, SIMD target %s%s%s\n", sim_s, wall_s,
               kernels::active_target().c_str(), stop.empty() ? "" : "; stopped: ", stop.c_str());
   if (!o.json.empty()) std::printf("  written: %s\n", o.json.c_str());
+  if (rec) std::printf("  recorded: %s (replay: tissue-scan replay %s)\n", o.record.c_str(), o.record.c_str());
   std::fflush(stdout);
   if (!fault.empty()) {
     std::fprintf(stderr, "scan: %s (amplifiers off)\n", fault.c_str());
     return interrupted ? 130 : kExitFailure;
   }
   if (interrupted) return 130;
+  if (!record_error.empty()) {
+    std::fprintf(stderr, "scan: the recording is incomplete: %s\n", record_error.c_str());
+    return kExitFailure;
+  }
   if (!stop.empty()) {
     std::fprintf(stderr, "scan: stopped early: %s\n", stop.c_str());
     return kExitFailure;
@@ -1014,6 +1107,10 @@ Subcommand scan_subcommand() {
         sub.add_option("--report", o->report,
                        "Write a report here: index.html, the plots (tracking, servoing, NCC over time), the "
                        "ROIs and ultrasound-on-endoscope snapshots, the time series as CSV, the JSON");
+        sub.add_option("--record", o->record,
+                       "Record the run here (stereo and ultrasound frames, the arm at the servo rate, the "
+                       "estimates, events): a chunked file that survives a crash; `tissue-scan replay FILE` "
+                       "runs the vision pipeline on it again");
         sub.add_flag("--view", o->view,
                      "A live window with the view, the tracker's ROIs, the plan and the ultrasound frame (Esc "
                      "retreats, as Ctrl-C); without a display the scan says so and continues");

@@ -11,7 +11,7 @@ endfunction()
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, boards, disparity, cloud, stage, sim, servo-bench, track, calibrate, plan, scan, eval\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, boards, disparity, cloud, stage, sim, servo-bench, track, calibrate, plan, scan, replay, eval\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
@@ -190,3 +190,20 @@ ts_cli_test(servo_bench_kinematics 0 ARGS servo-bench --seconds 0.5 --watchdog-m
             --kinematics ${TS_TEST_DATA_DIR}/dvrk/PSM-classic.json --json STDOUT "\"arm_state\":\"[a-z]+\"")
 ts_cli_test(scan_bad_kinematics 1 ARGS scan --kinematics ${TS_TEST_DATA_DIR}/dvrk/CADIERE_FORCEPS_400049.json
             STDERR "CADIERE_FORCEPS_400049.json: DH row 3: type 'revolute': this row is prismatic")
+# Recording and replay: one short recorded scan (the fixture), then replay, cut, corrupt and
+# reference-kernel cases on it; a scan killed mid-run replays too.
+foreach(case record replay cut killed reference corrupt)
+  add_test(NAME cli:record_${case}
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/record.sh $<TARGET_FILE:tissue-scan> ${case}
+                   ${CMAKE_CURRENT_BINARY_DIR}/record_${case})
+  set_tests_properties(cli:record_${case} PROPERTIES TIMEOUT 600)
+endforeach()
+set_tests_properties(cli:record_record PROPERTIES FIXTURES_SETUP scan_recording)
+set_tests_properties(cli:record_replay cli:record_cut cli:record_reference cli:record_corrupt
+                     PROPERTIES FIXTURES_REQUIRED scan_recording)
+set_tests_properties(cli:record_killed cli:record_reference PROPERTIES RUN_SERIAL TRUE)
+ts_cli_test(scan_bad_record 1 ARGS scan --record /nonexistent/dir/run.tsrec
+            STDERR "recording '/nonexistent/dir/run.tsrec': cannot create it: No such file or directory")
+ts_cli_test(replay_not_recording 1 ARGS replay ${TS_CLI_DATA}/plan_outside.yaml
+            STDERR "plan_outside.yaml': not a tissue-scan recording")
+ts_cli_test(replay_missing 2 ARGS replay /nonexistent/run.tsrec STDERR "/nonexistent/run.tsrec")

@@ -167,6 +167,10 @@ class PsmArm {
   [[nodiscard]] const JointVector& setpoint_jp() const noexcept { return servo_.setpoint_jp(); }
   [[nodiscard]] const PsmKinematics& kinematics() const noexcept { return kin_; }
   [[nodiscard]] std::uint64_t stale_reads() const noexcept { return stale_reads_total_; }
+  /// The newest cycle of the ring log (zeros before the first cycle).
+  [[nodiscard]] const ArmCycleRecord& last_cycle() const noexcept {
+    return log_[(log_next_ + log_.size() - 1) % log_.size()];
+  }
 
   /// The ring log, oldest first (at most kLogCycles), as CSV; not for the servo thread. Returns
   /// false with `error` set when the file cannot be written.

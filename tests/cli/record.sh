@@ -1,0 +1,86 @@
+#!/usr/bin/env bash
+# Command-line tests of recording and replay.   record.sh EXE CASE OUTDIR
+#   record     `scan --record` writes a recording (the fixture of the cases below) and its JSON says so
+#   replay     `replay --json` reruns the vision pipeline: bit-identical (max_pose_difference_mm 0)
+#   cut        the recording cut in the middle of a chunk replays up to its last complete chunk
+#   killed     a scan killed (SIGKILL) mid-run leaves a recording without index that replays
+#   reference  replayed with the reference kernels (TS_KERNELS=reference) the float kernels round
+#              differently: the replay finds the differences and exits 1 (the comparison can fail)
+#   corrupt    one byte flipped inside a chunk: a clear CRC error naming the chunk, exit 1
+set -euo pipefail
+EXE="$1"; CASE="$2"; OUT="$3"
+DIR="$(dirname "$OUT")/record_fixture"
+REC="$DIR/scan.tsrec"
+mkdir -p "$OUT" "$DIR"
+fail() { echo "record.sh $CASE: $*" >&2; exit 1; }
+field() { grep -o "\"$1\":[^,}]*" "$2" | head -1 | cut -d: -f2; }
+case "$CASE" in
+  record)
+    rm -f "$REC"
+    "$EXE" scan --task hold --seconds 4 --seed 3 --record "$REC" --json "$DIR/scan.json" >"$OUT/scan.out" 2>"$OUT/scan.err" ||
+      fail "scan exited $?: $(tail -3 "$OUT/scan.err")"
+    grep -q "recorded: $REC" "$OUT/scan.out" || fail "no 'recorded:' line: $(cat "$OUT/scan.out")"
+    grep -q '"records": [1-9]' "$DIR/scan.json" || fail "the JSON has no recording object"
+    ;;
+  replay)
+    "$EXE" replay "$REC" --json >"$OUT/replay.json" 2>"$OUT/replay.err" || fail "replay exited $?: $(cat "$OUT/replay.err")"
+    [[ "$(field identical "$OUT/replay.json")" == true ]] || fail "not identical: $(cat "$OUT/replay.json")"
+    [[ "$(field max_pose_difference_mm "$OUT/replay.json")" == 0.0 ]] || fail "$(cat "$OUT/replay.json")"
+    (( $(field frames "$OUT/replay.json") >= 90 )) || fail "too few frames: $(cat "$OUT/replay.json")"
+    (( $(field tissue_estimates "$OUT/replay.json") >= 30 )) || fail "too few tissue estimates"
+    (( $(field marker_estimates "$OUT/replay.json") >= 90 )) || fail "too few marker estimates"
+    [[ "$(field recovered "$OUT/replay.json")" == false ]] || fail "a closed recording was recovered"
+    ;;
+  cut)
+    cp "$REC" "$OUT/cut.tsrec"
+    size=$(stat -c %s "$OUT/cut.tsrec")
+    truncate -s $((size * 6 / 10)) "$OUT/cut.tsrec"
+    "$EXE" replay "$OUT/cut.tsrec" --json >"$OUT/replay.json" 2>"$OUT/replay.err" || fail "replay exited $?: $(cat "$OUT/replay.err")"
+    [[ "$(field recovered "$OUT/replay.json")" == true ]] || fail "not recovered: $(cat "$OUT/replay.json")"
+    (( $(field lost_bytes "$OUT/replay.json") > 0 )) || fail "no bytes lost in a cut chunk"
+    [[ "$(field identical "$OUT/replay.json")" == true ]] || fail "not identical: $(cat "$OUT/replay.json")"
+    frames=$(field frames "$OUT/replay.json")
+    (( frames > 20 && frames < 90 )) || fail "$frames frames from 60 % of the file"
+    grep -q "no index" "$OUT/replay.err" || fail "the recovery is not reported: $(cat "$OUT/replay.err")"
+    rm -f "$OUT/cut.tsrec"
+    ;;
+  killed)
+    rm -f "$OUT/killed.tsrec"
+    "$EXE" scan --task hold --seconds 30 --seed 3 --record "$OUT/killed.tsrec" >"$OUT/scan.out" 2>"$OUT/scan.err" &
+    pid=$!
+    for _ in $(seq 600); do
+      [[ -f "$OUT/killed.tsrec" ]] && (( $(stat -c %s "$OUT/killed.tsrec") > 60000000 )) && break
+      kill -0 "$pid" 2>/dev/null || break
+      sleep 0.1
+    done
+    kill -9 "$pid" 2>/dev/null || fail "the scan ended before it was killed: $(tail -3 "$OUT/scan.err")"
+    wait "$pid" 2>/dev/null || true
+    "$EXE" replay "$OUT/killed.tsrec" --json >"$OUT/replay.json" 2>"$OUT/replay.err" || fail "replay exited $?: $(cat "$OUT/replay.err")"
+    [[ "$(field recovered "$OUT/replay.json")" == true ]] || fail "not recovered: $(cat "$OUT/replay.json")"
+    [[ "$(field identical "$OUT/replay.json")" == true ]] || fail "not identical: $(cat "$OUT/replay.json")"
+    (( $(field frames "$OUT/replay.json") > 20 )) || fail "too few frames: $(cat "$OUT/replay.json")"
+    rm -f "$OUT/killed.tsrec"
+    ;;
+  reference)
+    set +e
+    TS_KERNELS=reference "$EXE" replay "$REC" --json >"$OUT/replay.json" 2>"$OUT/replay.err"
+    rc=$?
+    set -e
+    [[ $rc == 1 ]] || fail "exit $rc, expected 1: $(cat "$OUT/replay.json")"
+    [[ "$(field identical "$OUT/replay.json")" == false ]] || fail "identical with the reference kernels?"
+    grep -q "differ from the recorded ones" "$OUT/replay.err" || fail "$(cat "$OUT/replay.err")"
+    ;;
+  corrupt)
+    cp "$REC" "$OUT/corrupt.tsrec"
+    size=$(stat -c %s "$OUT/corrupt.tsrec")
+    printf '\x5a' | dd of="$OUT/corrupt.tsrec" bs=1 seek=$((size / 2)) conv=notrunc status=none
+    set +e
+    "$EXE" replay "$OUT/corrupt.tsrec" >"$OUT/replay.out" 2>"$OUT/replay.err"
+    rc=$?
+    set -e
+    [[ $rc == 1 ]] || fail "exit $rc, expected 1"
+    grep -q "corrupt.tsrec': chunk [0-9]* at byte [0-9]*: the CRC does not match" "$OUT/replay.err" || fail "$(cat "$OUT/replay.err")"
+    rm -f "$OUT/corrupt.tsrec"
+    ;;
+  *) echo "record.sh: unknown case $CASE" >&2; exit 2 ;;
+esac
