@@ -1,16 +1,20 @@
 // `tissue-scan cloud LEFT RIGHT --calib CALIB.yaml -o OUT.ply`: raw (or rectified) pair ->
-// rectification -> ELAS -> organised point cloud + normals -> PLY of the valid points.
+// rectification -> ELAS -> organised point cloud + normals -> PLY of the valid points. The pair may
+// come from a stereo source instead (`--stereo v4l2:... | video:... | images:... | record:...`,
+// hal/sources), its frame `--frame N`; a recording carries its rectified camera (no --calib).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "cli.hpp"
 #include "stereo_options.hpp"
+#include "ts/hal/sources/stereo_sources.hpp"
 #include "ts/io/calibration.hpp"
 #include "ts/io/errors.hpp"
 #include "ts/io/image_files.hpp"
@@ -22,7 +26,8 @@ namespace ts::app {
 namespace {
 
 struct Options {
-  std::string left, right, calib, out;
+  std::string left, right, calib, out, stereo;
+  int frame = 0;
   bool rectified = false;
   std::string units = "mm";
   ElasOptions elas{"middlebury", 128};
@@ -30,16 +35,75 @@ struct Options {
   bool json = false;
 };
 
-int run(const Options& o) {
-  const cv::Mat raw_l = io::load_bgr(o.left);
-  const cv::Mat raw_r = io::load_bgr(o.right);
-  if (raw_l.size() != raw_r.size()) {
-    throw io::InputError("LEFT '" + o.left + "' and RIGHT '" + o.right + "' differ in size");
+/// Frame `o.frame` of the stereo source `o.stereo`, and the source's rectified camera if it has one.
+struct SourcePair {
+  cv::Mat left, right;
+  bool rectified = false;
+  std::optional<kernels::RectifiedCamera> camera;
+};
+SourcePair grab_from_source(const Options& o) {
+  hal::sources::StereoSourceOptions so;
+  so.rectified = o.rectified;
+  auto src = hal::sources::open_stereo_source(o.stereo, so);
+  if (const Status s = src->configure(); !s.is_ok())
+    throw io::InputError("cloud: --stereo: " + std::string(s.reason()));
+  if (const Status s = src->activate(); !s.is_ok()) throw io::InputError("cloud: --stereo: " + std::string(s.reason()));
+  const hal::CameraInfo info = src->info();
+  hal::StereoFrame f;
+  f.left.reset(info.width_px, info.height_px, 3);
+  f.right.reset(info.width_px, info.height_px, 3);
+  for (int k = 0; k <= o.frame; ++k) {
+    const Status s = src->grab(f, 2'000'000'000);
+    if (!s.is_ok()) {
+      src->finalize();
+      throw io::InputError("cloud: --stereo: frame " + std::to_string(k) +
+                           (k < o.frame ? " (on the way to --frame " + std::to_string(o.frame) + ")" : "") + ": " +
+                           std::string(s.reason()));
+    }
   }
-  const auto calib = io::read_stereo_calibration(o.calib, o.units == "m" ? io::LengthUnit::m : io::LengthUnit::mm);
-  const auto rect = io::compute_rectification(calib, raw_l.size());
+  src->finalize();
+  auto mat = [](Image<std::uint8_t>& im) {
+    return cv::Mat(im.height(), im.width(), CV_8UC3, im.data(), static_cast<std::size_t>(im.view().stride_bytes()))
+        .clone();
+  };
+  std::fprintf(stderr, "cloud: %s: pair %llu (%dx%d%s)\n", o.stereo.c_str(),
+               static_cast<unsigned long long>(f.sequence), info.width_px, info.height_px,
+               f.rectified ? ", rectified" : "");
+  return {mat(f.left), mat(f.right), f.rectified, src->rectified_camera()};
+}
+
+int run(const Options& o) {
+  const bool from_source = !o.stereo.empty();
+  if (from_source == !o.left.empty()) {
+    throw io::InputError(from_source ? "cloud: give LEFT RIGHT or --stereo, not both"
+                                     : "cloud: give LEFT RIGHT images or a --stereo source");
+  }
+  if (!from_source && o.right.empty()) throw io::InputError("cloud: RIGHT is missing");
+  SourcePair sp;
+  if (from_source) {
+    sp = grab_from_source(o);
+  } else {
+    sp.left = io::load_bgr(o.left);
+    sp.right = io::load_bgr(o.right);
+    sp.rectified = o.rectified;
+    if (sp.left.size() != sp.right.size()) {
+      throw io::InputError("LEFT '" + o.left + "' and RIGHT '" + o.right + "' differ in size");
+    }
+  }
+  const cv::Mat& raw_l = sp.left;
+  const cv::Mat& raw_r = sp.right;
+  io::Rectification rect;
+  if (!o.calib.empty()) {
+    const auto calib = io::read_stereo_calibration(o.calib, o.units == "m" ? io::LengthUnit::m : io::LengthUnit::mm);
+    rect = io::compute_rectification(calib, raw_l.size());
+  } else if (sp.camera) {
+    rect.size = raw_l.size();
+    rect.camera = *sp.camera;  // the recording's rectified camera (its pairs are rectified)
+  } else {
+    throw io::InputError("cloud: --calib is required (only a recording carries its rectified camera)");
+  }
   cv::Mat l = raw_l, r = raw_r;
-  if (!o.rectified) {
+  if (!sp.rectified) {
     io::rectify(rect, raw_l, raw_r, l, r);
   }
   cv::Mat gl, gr;
@@ -50,7 +114,8 @@ int run(const Options& o) {
   Image<float> disparity(l.cols, l.rows), xyz(l.cols, l.rows, 3), nrm(l.cols, l.rows, 3);
   const Status s = elas.compute(io::view_of(gl), io::view_of(gr), disparity);
   if (!s.is_ok()) {
-    throw io::InputError(std::string(s.reason()) + " (LEFT '" + o.left + "', RIGHT '" + o.right + "')");
+    throw io::InputError(std::string(s.reason()) + (from_source ? " (--stereo " + o.stereo + ")"
+                                                                : " (LEFT '" + o.left + "', RIGHT '" + o.right + "')"));
   }
   kernels::reproject(disparity.cview(), rect.camera, xyz);
   kernels::normals(xyz.cview(), o.normal_step, nrm);
@@ -98,9 +163,17 @@ Subcommand cloud_subcommand() {
   return {"cloud", "Point cloud with normals (PLY) from a stereo pair and its calibration",
           [](CLI::App& sub) -> Action {
             auto o = std::make_shared<Options>();
-            sub.add_option("LEFT", o->left, "Left image (raw unless --rectified)")->required();
-            sub.add_option("RIGHT", o->right, "Right image")->required();
-            sub.add_option("--calib", o->calib, "OpenCV FileStorage stereo calibration (M1 D1 M2 D2 R T)")->required();
+            sub.add_option("LEFT", o->left, "Left image (raw unless --rectified)");
+            sub.add_option("RIGHT", o->right, "Right image");
+            sub.add_option("--stereo", o->stereo,
+                           "A stereo source instead of LEFT RIGHT: v4l2:DEV[,DEV2], video:FILE[,FILE2], "
+                           "images:LEFT_PATTERN,RIGHT_PATTERN (printf, e.g. left_%04d.png) or record:FILE");
+            sub.add_option("--frame", o->frame, "With --stereo: the pair to use (0 = the first)")
+                ->check(CLI::Range(0, 1000000))
+                ->capture_default_str();
+            sub.add_option("--calib", o->calib,
+                           "OpenCV FileStorage stereo calibration (M1 D1 M2 D2 R T); required except for a "
+                           "record: source");
             sub.add_option("-o,--output", o->out, "Output PLY (binary little endian)")->required();
             sub.add_flag("--rectified", o->rectified, "The images are already rectified");
             sub.add_option("--calib-units", o->units, "Unit of T in the calibration file")

@@ -408,8 +408,12 @@ int run_scan(const ScanOptions& o) {
     }
     t_recon.add(vision.last_reconstruction_ms());
   };
+  // Each pair once (the reference pair is also the first one delivered).
+  std::optional<std::uint64_t> recorded_pair;
   auto record_stereo = [&](std::int64_t t_ns, const Exposure& ex) {
-    if (rec) (void)rec->stereo(t_ns, {ex.sequence, ex.t_ns, true, ex.pair.left, ex.pair.right});
+    if (!rec || recorded_pair == ex.sequence) return;
+    (void)rec->stereo(t_ns, {ex.sequence, ex.t_ns, true, ex.pair.left, ex.pair.right});
+    recorded_pair = ex.sequence;
   };
   auto record_tissue = [&](std::int64_t t_ns, io::ScanRecordType type, std::uint64_t sequence,
                            const control::TissueEstimate& e) {

@@ -35,6 +35,15 @@ ts_cli_test(cloud_invivo 0 ARGS cloud ${TS_INVIVO}/left_0000.png ${TS_INVIVO}/ri
             STDOUT "\"median_depth_mm\":[5-9][0-9]\\.")
 ts_cli_test(cloud_wrong_calib 1 ARGS cloud ${TS_STEREO}/tsukuba/imL.png ${TS_STEREO}/tsukuba/imR.png
             --calib ${TS_INVIVO}/calibration_720x576.yaml -o x.ply STDERR "made for 720x576 images but the frames are 384x288")
+# The pair from a stereo source (hal/sources): an image sequence; a missing device; a bad spec.
+ts_cli_test(cloud_stereo_images 0 ARGS cloud --stereo "images:${TS_INVIVO}/left_%04d.png,${TS_INVIVO}/right_%04d.png"
+            --calib ${TS_INVIVO}/calibration_720x576.yaml -o ${CMAKE_CURRENT_BINARY_DIR}/invivo_images.ply --json
+            STDOUT "\"median_depth_mm\":[5-9][0-9]\\.")
+ts_cli_test(cloud_stereo_no_device 1 ARGS cloud --stereo v4l2:/dev/video_ts_none --calib ${TS_INVIVO}/calibration_720x576.yaml
+            -o x.ply STDERR "no device '/dev/video_ts_none'")
+ts_cli_test(cloud_stereo_bad_spec 1 ARGS cloud --stereo webcam:0 -o x.ply STDERR "unknown kind 'webcam'")
+ts_cli_test(cloud_stereo_end 1 ARGS cloud --stereo "images:${TS_INVIVO}/left_%04d.png,${TS_INVIVO}/right_%04d.png"
+            --frame 3 --calib ${TS_INVIVO}/calibration_720x576.yaml -o x.ply STDERR "frame 1 \\(on the way to --frame 3\\).*end of the sequence")
 ts_cli_test(cloud_bad_calib 1 ARGS cloud ${TS_INVIVO}/left_0000.png ${TS_INVIVO}/right_0000.png
             --calib ${CMAKE_SOURCE_DIR}/CMakePresets.json -o x.ply STDERR "calibration")
 
@@ -192,14 +201,14 @@ ts_cli_test(scan_bad_kinematics 1 ARGS scan --kinematics ${TS_TEST_DATA_DIR}/dvr
             STDERR "CADIERE_FORCEPS_400049.json: DH row 3: type 'revolute': this row is prismatic")
 # Recording and replay: one short recorded scan (the fixture), then replay, cut, corrupt and
 # reference-kernel cases on it; a scan killed mid-run replays too.
-foreach(case record replay cut killed reference corrupt)
+foreach(case record replay cut killed reference corrupt cloud)
   add_test(NAME cli:record_${case}
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/record.sh $<TARGET_FILE:tissue-scan> ${case}
                    ${CMAKE_CURRENT_BINARY_DIR}/record_${case})
   set_tests_properties(cli:record_${case} PROPERTIES TIMEOUT 600)
 endforeach()
 set_tests_properties(cli:record_record PROPERTIES FIXTURES_SETUP scan_recording)
-set_tests_properties(cli:record_replay cli:record_cut cli:record_reference cli:record_corrupt
+set_tests_properties(cli:record_replay cli:record_cut cli:record_reference cli:record_corrupt cli:record_cloud
                      PROPERTIES FIXTURES_REQUIRED scan_recording)
 set_tests_properties(cli:record_killed cli:record_reference PROPERTIES RUN_SERIAL TRUE)
 ts_cli_test(scan_bad_record 1 ARGS scan --record /nonexistent/dir/run.tsrec

@@ -7,6 +7,7 @@
 #   reference  replayed with the reference kernels (TS_KERNELS=reference) the float kernels round
 #              differently: the replay finds the differences and exits 1 (the comparison can fail)
 #   corrupt    one byte flipped inside a chunk: a clear CRC error naming the chunk, exit 1
+#   cloud      the recording as a stereo source: `cloud --stereo record:FILE --frame 5` (its own camera)
 set -euo pipefail
 EXE="$1"; CASE="$2"; OUT="$3"
 DIR="$(dirname "$OUT")/record_fixture"
@@ -81,6 +82,12 @@ case "$CASE" in
     [[ $rc == 1 ]] || fail "exit $rc, expected 1"
     grep -q "corrupt.tsrec': chunk [0-9]* at byte [0-9]*: the CRC does not match" "$OUT/replay.err" || fail "$(cat "$OUT/replay.err")"
     rm -f "$OUT/corrupt.tsrec"
+    ;;
+  cloud)
+    "$EXE" cloud --stereo "record:$REC" --frame 5 -o "$OUT/frame5.ply" --json >"$OUT/cloud.json" 2>"$OUT/cloud.err" ||
+      fail "cloud exited $?: $(cat "$OUT/cloud.err")"
+    grep -q '"median_depth_mm":[5-8][0-9]\.' "$OUT/cloud.json" || fail "$(cat "$OUT/cloud.json")"
+    grep -q "pair 5 (720x576, rectified)" "$OUT/cloud.err" || fail "$(cat "$OUT/cloud.err")"
     ;;
   *) echo "record.sh: unknown case $CASE" >&2; exit 2 ;;
 esac
