@@ -172,8 +172,8 @@ Subcommand cloud_subcommand() {
                 ->check(CLI::Range(0, 1000000))
                 ->capture_default_str();
             sub.add_option("--calib", o->calib,
-                           "OpenCV FileStorage stereo calibration (M1 D1 M2 D2 R T); required except for a "
-                           "record: source");
+                           "OpenCV FileStorage stereo calibration (M1 D1 M2 D2 R T), or a ROS camera_info pair "
+                           "LEFT.yaml,RIGHT.yaml; required except for a record: source");
             sub.add_option("-o,--output", o->out, "Output PLY (binary little endian)")->required();
             sub.add_flag("--rectified", o->rectified, "The images are already rectified");
             sub.add_option("--calib-units", o->units, "Unit of T in the calibration file")

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "ts/io/calibration.hpp"
@@ -89,5 +90,73 @@ TEST_CASE("Reconstruction of the real in-vivo pair: dense and at a plausible dep
     CHECK(z.size() >= 720u * 576u / 2);
     std::nth_element(z.begin(), z.begin() + static_cast<std::ptrdiff_t>(z.size() / 2), z.end());
     CHECK(z[z.size() / 2] == Approx(0.075).margin(0.01));  // OpenCV SGBM: about 75 mm
+  }
+}
+
+namespace {
+
+/// A ROS camera_info YAML file (camera_calibration_parsers' layout) for one camera.
+std::string camera_info_text(const std::string& name, cv::Size size, const cv::Mat& K, const cv::Mat& D,
+                             const cv::Mat& R, const cv::Mat& P) {
+  auto block = [](const char* key, const cv::Mat& m) {
+    std::string s = std::string(key) + ":\n  rows: " + std::to_string(m.rows) + "\n  cols: " + std::to_string(m.cols) +
+                    "\n  data: [";
+    for (int i = 0; i < static_cast<int>(m.total()); ++i) {
+      char b[40];
+      std::snprintf(b, sizeof b, "%s%.17g", i ? ", " : "", m.at<double>(i));
+      s += b;
+    }
+    return s + "]\n";
+  };
+  return "image_width: " + std::to_string(size.width) + "\nimage_height: " + std::to_string(size.height) +
+         "\ncamera_name: " + name + "\n" + block("camera_matrix", K) + "distortion_model: plumb_bob\n" +
+         block("distortion_coefficients", D.reshape(1, 1)) + block("rectification_matrix", R) +
+         block("projection_matrix", P);
+}
+
+}  // namespace
+
+TEST_CASE("ROS camera_info pair: the same camera as its FileStorage file, the same maps", "[io][calibration]") {
+  const auto fsc = ts::io::read_stereo_calibration(kInvivo + "calibration_720x576.yaml", ts::io::LengthUnit::mm);
+  const cv::Size size(720, 576);
+  // The camera_info files ROS's camera_calibration would write for this calibration (metres).
+  cv::Mat R1, R2, P1, P2, Q;
+  cv::stereoRectify(cv::Mat(fsc.M1), fsc.D1, cv::Mat(fsc.M2), fsc.D2, size, cv::Mat(fsc.R), cv::Mat(fsc.T_m), R1, R2,
+                    P1, P2, Q, cv::CALIB_ZERO_DISPARITY, 0.0, size);
+  const std::string left =
+      write_tmp("ts_ci_left.yaml", camera_info_text("left", size, cv::Mat(fsc.M1), fsc.D1, R1, P1));
+  const std::string right =
+      write_tmp("ts_ci_right.yaml", camera_info_text("right", size, cv::Mat(fsc.M2), fsc.D2, R2, P2));
+  const auto ci = ts::io::read_stereo_calibration(left + "," + right);
+  CHECK(ci.image_size == size);
+  CHECK(cv::norm(ci.R - fsc.R) < 1e-6);  // stereoRectify's R1, R2 round through Rodrigues
+  CHECK(cv::norm(ci.T_m - fsc.T_m) < 1e-9);
+  const auto a = ts::io::compute_rectification(fsc, size);
+  const auto b = ts::io::compute_rectification(ci, size);
+  for (const auto& [x, y] : {std::pair{&a.map1x, &b.map1x}, std::pair{&a.map1y, &b.map1y},
+                             std::pair{&a.map2x, &b.map2x}, std::pair{&a.map2y, &b.map2y}}) {
+    CHECK(cv::norm(*x, *y, cv::NORM_INF) < 1e-3);  // pixels
+  }
+  CHECK(b.camera.f_px == Approx(a.camera.f_px).epsilon(1e-9));
+  CHECK(b.camera.baseline_m == Approx(a.camera.baseline_m).epsilon(1e-6));
+
+  // One camera_info file alone; two sizes; millimetres; the pair given right first.
+  CHECK_THROWS_WITH(ts::io::read_stereo_calibration(left),
+                    Catch::Contains("holds one camera") && Catch::Contains("LEFT.yaml,RIGHT.yaml"));
+  const std::string small =
+      write_tmp("ts_ci_small.yaml", camera_info_text("right", {640, 480}, cv::Mat(fsc.M2), fsc.D2, R2, P2));
+  CHECK_THROWS_WITH(ts::io::read_stereo_calibration(left + "," + small), Catch::Contains("different image sizes"));
+  cv::Mat P2mm = P2.clone();
+  P2mm.at<double>(0, 3) *= 1000.0;
+  const std::string mm = write_tmp("ts_ci_mm.yaml", camera_info_text("right", size, cv::Mat(fsc.M2), fsc.D2, R2, P2mm));
+  CHECK_THROWS_WITH(ts::io::read_stereo_calibration(left + "," + mm), Catch::Contains("in millimetres?"));
+  CHECK_THROWS_WITH(ts::io::read_stereo_calibration(right + "," + left), Catch::Contains("LEFT,RIGHT in that order"));
+  const std::string cut = write_tmp("ts_ci_cut.yaml",
+                                    "image_width: 720\nimage_height: 576\ncamera_matrix:\n  rows: 3\n"
+                                    "  cols: 3\n  data: [1, 0, 0]\n");
+  CHECK_THROWS_WITH(ts::io::read_stereo_calibration(cut + "," + right),
+                    Catch::Contains("ts_ci_cut.yaml': field 'camera_matrix' is 3x3 with 3 values"));
+  for (const char* f : {"ts_ci_left.yaml", "ts_ci_right.yaml", "ts_ci_small.yaml", "ts_ci_mm.yaml", "ts_ci_cut.yaml"}) {
+    std::remove(f);
   }
 }

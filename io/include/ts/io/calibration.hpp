@@ -1,6 +1,6 @@
 // Stereo calibration files and rectification: the one reader every part of tissue-scan uses.
 //
-// Format: OpenCV FileStorage (YAML or XML) with M1, D1, M2, D2 (intrinsics and distortion of the
+// Formats: OpenCV FileStorage (YAML or XML) with M1, D1, M2, D2 (intrinsics and distortion of the
 // left and right cameras), R and T (right camera from left: x_right = R x_left + T), T stored 1x3
 // or 3x1, and optionally image_width / image_height. T is in millimetres unless told otherwise
 // (the usual unit of OpenCV calibrations); everything returned is in metres.
@@ -25,8 +25,12 @@ struct StereoCalibration {
   std::string source;  ///< the file it came from
 };
 
-/// Reads a stereo calibration. Throws InputError naming the file and the missing or malformed
-/// field (and what is expected) on any problem.
+/// Reads a stereo calibration: an OpenCV FileStorage file, or a pair of ROS camera_info YAML files
+/// given as "LEFT.yaml,RIGHT.yaml" (camera_matrix, distortion_coefficients, rectification_matrix,
+/// projection_matrix of a rectified stereo pair, as ROS's camera_calibration writes them; R and T
+/// are recovered from the rectifications and the right projection's baseline, in metres as ROS
+/// has them, whatever `t_unit` says). Throws InputError naming the file and the missing or
+/// malformed field (and what is expected) on any problem.
 [[nodiscard]] StereoCalibration read_stereo_calibration(const std::string& path, LengthUnit t_unit = LengthUnit::mm);
 
 struct Rectification {
