@@ -14,6 +14,7 @@ add_executable(tissue-scan
   tissue-scan/arm_link.cpp
   tissue-scan/vision_pipeline.cpp
   tissue-scan/cmd_replay.cpp
+  tissue-scan/cmd_capture.cpp
   tissue-scan/cmd_disparity.cpp
   tissue-scan/cmd_cloud.cpp
   tissue-scan/cmd_stage.cpp

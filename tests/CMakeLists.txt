@@ -35,7 +35,7 @@ ts_add_test_suite(test_io
   LIBS ts_io)
 ts_add_test_suite(test_hal
   SOURCES hal/test_clock.cpp hal/test_lifecycle.cpp hal/test_motion.cpp hal/mock/test_actuator_plant.cpp hal/mock/test_bench_world.cpp hal/mock/test_ultrasound_sim.cpp hal/mock/test_mock_arm_io.cpp hal/mock/test_psm_plant.cpp
-          hal/canopen/test_sdo_client.cpp hal/canopen/test_stage.cpp hal/qla/test_qla_arm_io.cpp hal/sources/test_stereo_sources.cpp
+          hal/canopen/test_sdo_client.cpp hal/canopen/test_stage.cpp hal/qla/test_qla_arm_io.cpp hal/sources/test_stereo_sources.cpp hal/sources/test_ultrasound_sources.cpp
   LIBS ts_hal ts_hal_mock ts_hal_canopen ts_hal_qla ts_hal_sources)
 ts_add_test_suite(test_control
   SOURCES control/test_executive.cpp control/test_joint_pid.cpp control/test_psm_kinematics.cpp control/test_psm_servo.cpp control/test_vision_supervisor.cpp control/test_tissue_tracker.cpp control/test_marker_tracker.cpp control/test_hand_eye.cpp control/test_pose_history.cpp control/test_servoing.cpp control/test_scan_sequence.cpp control/test_psm_arm.cpp control/test_psm_arm_wire.cpp

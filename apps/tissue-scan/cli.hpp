@@ -67,6 +67,7 @@ Subcommand calibrate_subcommand();
 Subcommand plan_subcommand();
 Subcommand scan_subcommand();
 Subcommand replay_subcommand();
+Subcommand capture_subcommand();
 Subcommand eval_subcommand();
 /// Adds `sim track` to the sim subcommand; the action returns -1 when `track` was not chosen.
 Action add_sim_track(CLI::App& sim);

@@ -10,13 +10,11 @@
 namespace {
 
 std::vector<ts::app::Subcommand> all_subcommands() {
-  return {ts::app::info_subcommand(),   ts::app::board_emulator_subcommand(),
-          ts::app::boards_subcommand(), ts::app::disparity_subcommand(),
-          ts::app::cloud_subcommand(),  ts::app::stage_subcommand(),
-          ts::app::sim_subcommand(),    ts::app::servo_bench_subcommand(),
-          ts::app::track_subcommand(),  ts::app::calibrate_subcommand(),
-          ts::app::plan_subcommand(),   ts::app::scan_subcommand(),
-          ts::app::replay_subcommand(), ts::app::eval_subcommand()};
+  return {ts::app::info_subcommand(),      ts::app::board_emulator_subcommand(), ts::app::boards_subcommand(),
+          ts::app::disparity_subcommand(), ts::app::cloud_subcommand(),          ts::app::stage_subcommand(),
+          ts::app::sim_subcommand(),       ts::app::servo_bench_subcommand(),    ts::app::track_subcommand(),
+          ts::app::calibrate_subcommand(), ts::app::plan_subcommand(),           ts::app::scan_subcommand(),
+          ts::app::replay_subcommand(),    ts::app::capture_subcommand(),        ts::app::eval_subcommand()};
 }
 
 std::string subcommand_names(const std::vector<ts::app::Subcommand>& subs) {

@@ -371,4 +371,22 @@ std::size_t RecordingReader::chunk_at(std::int64_t t_ns) const noexcept {
   return chunks_.size();
 }
 
+const Record* RecordCursor::next(std::uint16_t type) {
+  for (;;) {
+    while (next_record_ < records_.size()) {
+      const Record& r = records_[next_record_++];
+      if (type == 0 || r.type == type) return &r;
+    }
+    if (next_chunk_ >= reader_->chunks().size()) return nullptr;
+    reader_->read_chunk(next_chunk_++, records_);
+    next_record_ = 0;
+  }
+}
+
+void RecordCursor::rewind(std::size_t first_chunk) noexcept {
+  records_.clear();
+  next_chunk_ = first_chunk;
+  next_record_ = 0;
+}
+
 }  // namespace ts::io

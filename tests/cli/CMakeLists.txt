@@ -11,7 +11,7 @@ endfunction()
 ts_cli_test(help 0 ARGS --help STDOUT "Subcommands:.*info")
 ts_cli_test(version 0 ARGS --version STDOUT "^tissue-scan [0-9]+\\.[0-9]+\\.[0-9]+ \\(git ")
 ts_cli_test(no_subcommand 2 STDERR "no subcommand given")
-ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, boards, disparity, cloud, stage, sim, servo-bench, track, calibrate, plan, scan, replay, eval\\)")
+ts_cli_test(unknown_subcommand 2 ARGS frobnicate STDERR "unknown subcommand 'frobnicate' \\(available: info, board-emulator, boards, disparity, cloud, stage, sim, servo-bench, track, calibrate, plan, scan, replay, capture, eval\\)")
 ts_cli_test(unknown_option 2 ARGS --frobnicate STDERR "frobnicate")
 ts_cli_test(unknown_sub_option 2 ARGS info --bogus STDERR "--bogus")
 ts_cli_test(info_help 0 ARGS info --help STDOUT "--json")
@@ -201,7 +201,7 @@ ts_cli_test(scan_bad_kinematics 1 ARGS scan --kinematics ${TS_TEST_DATA_DIR}/dvr
             STDERR "CADIERE_FORCEPS_400049.json: DH row 3: type 'revolute': this row is prismatic")
 # Recording and replay: one short recorded scan (the fixture), then replay, cut, corrupt and
 # reference-kernel cases on it; a scan killed mid-run replays too.
-foreach(case record replay cut killed reference corrupt cloud)
+foreach(case record replay cut killed reference corrupt cloud capture)
   add_test(NAME cli:record_${case}
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/record.sh $<TARGET_FILE:tissue-scan> ${case}
                    ${CMAKE_CURRENT_BINARY_DIR}/record_${case})
@@ -209,6 +209,7 @@ foreach(case record replay cut killed reference corrupt cloud)
 endforeach()
 set_tests_properties(cli:record_record PROPERTIES FIXTURES_SETUP scan_recording)
 set_tests_properties(cli:record_replay cli:record_cut cli:record_reference cli:record_corrupt cli:record_cloud
+                     cli:record_capture
                      PROPERTIES FIXTURES_REQUIRED scan_recording)
 set_tests_properties(cli:record_killed cli:record_reference PROPERTIES RUN_SERIAL TRUE)
 ts_cli_test(scan_bad_record 1 ARGS scan --record /nonexistent/dir/run.tsrec
@@ -216,3 +217,8 @@ ts_cli_test(scan_bad_record 1 ARGS scan --record /nonexistent/dir/run.tsrec
 ts_cli_test(replay_not_recording 1 ARGS replay ${TS_CLI_DATA}/plan_outside.yaml
             STDERR "plan_outside.yaml': not a tissue-scan recording")
 ts_cli_test(replay_missing 2 ARGS replay /nonexistent/run.tsrec STDERR "/nonexistent/run.tsrec")
+ts_cli_test(capture_no_source 1 ARGS capture -o x STDERR "give --stereo SPEC, --ultrasound SPEC or both")
+ts_cli_test(capture_no_grabber 1 ARGS capture --ultrasound v4l2:/dev/video_ts_none -o ${CMAKE_CURRENT_BINARY_DIR}/capture_none
+            STDERR "no device '/dev/video_ts_none'")
+ts_cli_test(capture_bad_crop 1 ARGS capture --ultrasound video:x.mkv --crop 1,2,3 -o ${CMAKE_CURRENT_BINARY_DIR}/capture_none
+            STDERR "crop '1,2,3': expected X,Y,WxH")

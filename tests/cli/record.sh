@@ -8,6 +8,8 @@
 #              differently: the replay finds the differences and exits 1 (the comparison can fail)
 #   corrupt    one byte flipped inside a chunk: a clear CRC error naming the chunk, exit 1
 #   cloud      the recording as a stereo source: `cloud --stereo record:FILE --frame 5` (its own camera)
+#   capture    `capture` from the recording (pairs and ultrasound) into image sequences, and those
+#              read back as an images: source; the PNGs are the recorded pixels
 set -euo pipefail
 EXE="$1"; CASE="$2"; OUT="$3"
 DIR="$(dirname "$OUT")/record_fixture"
@@ -88,6 +90,20 @@ case "$CASE" in
       fail "cloud exited $?: $(cat "$OUT/cloud.err")"
     grep -q '"median_depth_mm":[5-8][0-9]\.' "$OUT/cloud.json" || fail "$(cat "$OUT/cloud.json")"
     grep -q "pair 5 (720x576, rectified)" "$OUT/cloud.err" || fail "$(cat "$OUT/cloud.err")"
+    ;;
+  capture)
+    rm -rf "$OUT/seq" "$OUT/seq2"
+    "$EXE" capture --stereo "record:$REC" --ultrasound "record:$REC" --crop 0,0,200x300 --frames 6 -o "$OUT/seq" --json \
+      >"$OUT/capture.json" 2>"$OUT/capture.err" || fail "capture exited $?: $(cat "$OUT/capture.err")"
+    grep -q '"stereo":{"dropped":0,[^}]*"frames":6' "$OUT/capture.json" || fail "$(cat "$OUT/capture.json")"
+    grep -q '"ultrasound":{"dropped":0,[^}]*"frames":6' "$OUT/capture.json" || fail "$(cat "$OUT/capture.json")"
+    [[ -f "$OUT/seq/left_0005.png" && -f "$OUT/seq/right_0005.png" && -f "$OUT/seq/us_0005.png" ]] || fail "missing images"
+    [[ $(wc -l <"$OUT/seq/frames.csv") == 13 ]] || fail "frames.csv: $(cat "$OUT/seq/frames.csv")"
+    "$EXE" capture --stereo "images:$OUT/seq/left_%04d.png,$OUT/seq/right_%04d.png" --frames 10 -o "$OUT/seq2" --json \
+      >"$OUT/capture2.json" 2>/dev/null || fail "capture from images failed"
+    grep -q '"frames":6' "$OUT/capture2.json" && grep -q 'end of the sequence at 6' "$OUT/capture2.json" || fail "$(cat "$OUT/capture2.json")"
+    cmp -s "$OUT/seq/left_0003.png" "$OUT/seq2/left_0003.png" || fail "the images changed on the way"
+    rm -rf "$OUT/seq" "$OUT/seq2"
     ;;
   *) echo "record.sh: unknown case $CASE" >&2; exit 2 ;;
 esac

@@ -264,3 +264,22 @@ TEST_CASE("scan recorder: records land in order from its worker; the file replay
   }
   CHECK(n == 24);
 }
+
+TEST_CASE("record cursor: records of one type across chunks, from a chunk on, rewound", "[io][recording]") {
+  const std::string path = write_sample("ts_rec_cursor.tsrec", true);
+  const io::RecordingReader r(path);
+  io::RecordCursor c(r);
+  int n = 0;
+  while (const io::Record* rec = c.next(3)) {
+    CHECK(rec->type == 3);
+    CHECK(rec->t_ns == std::int64_t{3 + 5 * n} * 100'000'000);
+    CHECK(c.chunk() == static_cast<std::size_t>((3 + 5 * n) / 10));
+    ++n;
+  }
+  CHECK(n == 10);
+  CHECK(c.next() == nullptr);
+  c.rewind(r.chunk_at(4'000'000'000));
+  const io::Record* first = c.next();
+  REQUIRE(first != nullptr);
+  CHECK(first->t_ns == 4'000'000'000);
+}

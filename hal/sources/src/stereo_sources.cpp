@@ -10,7 +10,7 @@
 #include <thread>
 #include <vector>
 
-#include "ts/core/monotonic.hpp"
+#include "capture_thread.hpp"
 #include "ts/io/errors.hpp"
 #include "ts/io/recording.hpp"
 #include "ts/io/scan_record.hpp"
@@ -287,9 +287,9 @@ class V4l2Source final : public CvSource {
         first_(std::move(first)),
         second_(std::move(second)),
         o_(o),
-        queue_(o.queue_pairs) {}
+        capture_(o.queue_pairs, [this](Pair& p) { return read_pair(p.l, p.r); }) {}
   ~V4l2Source() override { stop(); }
-  [[nodiscard]] std::uint64_t dropped() const noexcept override { return queue_.dropped(); }
+  [[nodiscard]] std::uint64_t dropped() const noexcept override { return capture_.queue().dropped(); }
 
  protected:
   Status open() override {
@@ -321,18 +321,14 @@ class V4l2Source final : public CvSource {
     return Status::ok();
   }
   Status start() override {
-    running_ = true;
-    thread_ = std::thread([this] { capture(); });
+    capture_.start();
     return Status::ok();
   }
-  void stop() noexcept override {
-    running_ = false;
-    if (thread_.joinable()) thread_.join();
-  }
+  void stop() noexcept override { capture_.stop(); }
   Status next(cv::Mat& l, cv::Mat& r, std::int64_t& t, std::uint64_t& seq, std::int64_t timeout_ns) override {
     Pair p;
-    if (!queue_.pop(p, timeout_ns)) {
-      if (queue_.closed())
+    if (!capture_.queue().pop(p, timeout_ns)) {
+      if (capture_.queue().closed())
         return Status::deactivate("%s: the device stopped giving frames (unplugged?)", what_.c_str());
       return Status::error("%s: no pair within %.0f ms", what_.c_str(), 1e-6 * static_cast<double>(timeout_ns));
     }
@@ -362,29 +358,10 @@ class V4l2Source final : public CvSource {
     l = f;
     return b_.retrieve(r) && !r.empty() && r.size() == l.size();
   }
-  void capture() {
-    int failures = 0;
-    std::uint64_t seq = 0;
-    while (running_) {
-      Pair p;
-      if (!read_pair(p.l, p.r)) {
-        if (++failures >= 50) break;  // about 2 s of nothing at 25 Hz: gone
-        continue;
-      }
-      failures = 0;
-      p.t = monotonic_ns();
-      p.seq = seq++;
-      queue_.push(std::move(p));
-    }
-    queue_.close();
-  }
-
   std::string first_, second_;
   StereoSourceOptions o_;
   cv::VideoCapture a_, b_;
-  DropOldestQueue<Pair> queue_;
-  std::atomic<bool> running_{false};
-  std::thread thread_;
+  CaptureThread<Pair> capture_;
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -401,6 +378,7 @@ class RecordingSource final : public CvSource {
     } catch (const io::InputError& e) {
       return Status::error("%s", e.what());
     }
+    cursor_ = std::make_unique<io::RecordCursor>(*reader_);
     const nlohmann::json& m = reader_->meta();
     if (!m.contains("camera") || !m.at("camera").is_object()) {
       return Status::error("%s: the recording's metadata has no camera (not a scan recording?)", what_.c_str());
@@ -421,33 +399,24 @@ class RecordingSource final : public CvSource {
     return Status::ok();
   }
   Status next(cv::Mat& l, cv::Mat& r, std::int64_t& t, std::uint64_t& seq, std::int64_t) override {
-    for (;;) {
-      if (record_ >= records_.size()) {
-        if (chunk_ >= reader_->chunks().size()) {
-          return Status::deactivate("%s: end of the recording%s", what_.c_str(),
-                                    reader_->recovered() ? " (its last complete chunk)" : "");
-        }
-        reader_->read_chunk(chunk_++, records_);
-        record_ = 0;
-        continue;
-      }
-      const io::Record& rec = records_[record_++];
-      if (rec.type != static_cast<std::uint16_t>(io::ScanRecordType::stereo)) continue;
-      io::StereoRecord s = io::decode_stereo(rec.bytes, file_ + " chunk " + std::to_string(chunk_ - 1));
-      l = std::move(s.left);
-      r = std::move(s.right);
-      t = s.capture_ns;
-      seq = s.sequence;
-      return Status::ok();
+    const io::Record* rec = cursor_->next(static_cast<std::uint16_t>(io::ScanRecordType::stereo));
+    if (rec == nullptr) {
+      return Status::deactivate("%s: end of the recording%s", what_.c_str(),
+                                reader_->recovered() ? " (its last complete chunk)" : "");
     }
+    io::StereoRecord s = io::decode_stereo(rec->bytes, file_ + " chunk " + std::to_string(cursor_->chunk()));
+    l = std::move(s.left);
+    r = std::move(s.right);
+    t = s.capture_ns;
+    seq = s.sequence;
+    return Status::ok();
   }
 
  private:
   std::string file_;
   std::unique_ptr<io::RecordingReader> reader_;
+  std::unique_ptr<io::RecordCursor> cursor_;
   std::optional<kernels::RectifiedCamera> camera_;
-  std::vector<io::Record> records_;
-  std::size_t chunk_ = 0, record_ = 0;
 };
 
 }  // namespace

@@ -140,4 +140,23 @@ class RecordingReader {
   std::string lost_reason_;
 };
 
+/// Walks a reader's records in file order, one chunk in memory at a time.
+class RecordCursor {
+ public:
+  /// `reader` must outlive the cursor. Starts at chunk `first_chunk` (see chunk_at for seeking).
+  explicit RecordCursor(const RecordingReader& reader, std::size_t first_chunk = 0)
+      : reader_(&reader), next_chunk_(first_chunk) {}
+  /// The next record of `type` (0: of any type), or nullptr at the end. Valid until the next call.
+  /// Throws InputError as read_chunk does for a corrupt chunk.
+  const Record* next(std::uint16_t type = 0);
+  /// The chunk of the record next() returned last.
+  [[nodiscard]] std::size_t chunk() const noexcept { return next_chunk_ == 0 ? 0 : next_chunk_ - 1; }
+  void rewind(std::size_t first_chunk = 0) noexcept;
+
+ private:
+  const RecordingReader* reader_;
+  std::vector<Record> records_;
+  std::size_t next_chunk_ = 0, next_record_ = 0;
+};
+
 }  // namespace ts::io
