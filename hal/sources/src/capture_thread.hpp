@@ -1,6 +1,7 @@
-// A capture thread for live devices (internal to hal/sources): runs `read` in a loop, stamps each
-// item with the monotonic clock, and pushes it into a drop-oldest queue; `kGoneAfter` failed reads
-// in a row (about 2 s at 25 Hz) mean the device is gone, and the queue is closed.
+// Internal to hal/sources: the lifecycle half every source shares (SourceLifecycle), and the
+// capture thread of the live devices (CaptureThread: runs `read` in a loop, stamps each item with
+// the monotonic clock, and pushes it into a drop-oldest queue; `kGoneAfter` failed reads in a row,
+// about 2 s at 25 Hz, mean the device is gone, and the queue is closed).
 #pragma once
 
 #include <atomic>
@@ -11,6 +12,35 @@
 #include "ts/hal/sources/stereo_sources.hpp"
 
 namespace ts::hal::sources {
+
+/// activate / deactivate / finalize / state for a source interface `Base` (StereoSource,
+/// UltrasoundSource): streaming starts in start() and stops in stop() (idempotent).
+template <typename Base>
+class SourceLifecycle : public Base {
+ public:
+  Status activate() override {
+    if (const Status s = lifecycle_.can_activate(); !s) return s;
+    if (const Status s = start(); !s.is_ok()) return s;
+    lifecycle_.commit(LifecycleState::active);
+    return Status::ok();
+  }
+  Status deactivate() noexcept override {
+    if (const Status s = lifecycle_.can_deactivate(); !s) return s;
+    stop();
+    lifecycle_.commit(LifecycleState::inactive);
+    return Status::ok();
+  }
+  void finalize() noexcept override {
+    stop();
+    lifecycle_.commit(LifecycleState::finalized);
+  }
+  [[nodiscard]] LifecycleState state() const noexcept override { return lifecycle_.state(); }
+
+ protected:
+  virtual Status start() { return Status::ok(); }
+  virtual void stop() noexcept {}
+  Lifecycle lifecycle_;
+};
 
 template <typename Item>
 class CaptureThread {

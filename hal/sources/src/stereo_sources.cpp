@@ -75,7 +75,7 @@ std::string format_index(const IndexPattern& p, int k) {
 }
 
 /// The common part: lifecycle, geometry checks, copying into the caller's buffers.
-class CvSource : public StereoSource {
+class CvSource : public SourceLifecycle<StereoSource> {
  public:
   explicit CvSource(std::string what) : what_(std::move(what)) {}
 
@@ -92,23 +92,6 @@ class CvSource : public StereoSource {
     lifecycle_.commit(LifecycleState::inactive);
     return Status::ok();
   }
-  Status activate() override {
-    if (const Status s = lifecycle_.can_activate(); !s) return s;
-    if (const Status s = start(); !s.is_ok()) return s;
-    lifecycle_.commit(LifecycleState::active);
-    return Status::ok();
-  }
-  Status deactivate() noexcept override {
-    if (const Status s = lifecycle_.can_deactivate(); !s) return s;
-    stop();
-    lifecycle_.commit(LifecycleState::inactive);
-    return Status::ok();
-  }
-  void finalize() noexcept override {
-    stop();
-    lifecycle_.commit(LifecycleState::finalized);
-  }
-  [[nodiscard]] LifecycleState state() const noexcept override { return lifecycle_.state(); }
   [[nodiscard]] CameraInfo info() const override { return info_; }
   [[nodiscard]] std::uint64_t dropped() const noexcept override { return 0; }
 
@@ -143,8 +126,6 @@ class CvSource : public StereoSource {
 
  protected:
   virtual Status open() = 0;
-  virtual Status start() { return Status::ok(); }
-  virtual void stop() noexcept {}
   virtual Status next(cv::Mat& l, cv::Mat& r, std::int64_t& capture_ns, std::uint64_t& seq,
                       std::int64_t timeout_ns) = 0;
   /// Splits a side-by-side frame (an even width) into its halves.
@@ -156,7 +137,6 @@ class CvSource : public StereoSource {
 
   std::string what_;
   CameraInfo info_;
-  Lifecycle lifecycle_;
 };
 
 // ---------------------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ namespace ts::hal::sources {
 namespace {
 
 /// The common part: lifecycle, crop, grey conversion, copying into the caller's image.
-class UsSource : public UltrasoundSource {
+class UsSource : public SourceLifecycle<UltrasoundSource> {
  public:
   UsSource(std::string what, const UltrasoundSourceOptions& o) : what_(std::move(what)), o_(o) {}
 
@@ -42,23 +42,6 @@ class UsSource : public UltrasoundSource {
     lifecycle_.commit(LifecycleState::inactive);
     return Status::ok();
   }
-  Status activate() override {
-    if (const Status s = lifecycle_.can_activate(); !s) return s;
-    start();
-    lifecycle_.commit(LifecycleState::active);
-    return Status::ok();
-  }
-  Status deactivate() noexcept override {
-    if (const Status s = lifecycle_.can_deactivate(); !s) return s;
-    stop();
-    lifecycle_.commit(LifecycleState::inactive);
-    return Status::ok();
-  }
-  void finalize() noexcept override {
-    stop();
-    lifecycle_.commit(LifecycleState::finalized);
-  }
-  [[nodiscard]] LifecycleState state() const noexcept override { return lifecycle_.state(); }
   [[nodiscard]] UltrasoundInfo info() const override { return info_; }
 
   Status grab(UltrasoundFrame& out, std::int64_t timeout_ns) noexcept override {
@@ -99,15 +82,12 @@ class UsSource : public UltrasoundSource {
 
  protected:
   virtual Status open(cv::Size& frame, double& rate_hz) = 0;
-  virtual void start() {}
-  virtual void stop() noexcept {}
   virtual Status next(cv::Mat& f, std::int64_t& t, std::uint64_t& seq, std::int64_t timeout_ns) = 0;
 
   std::string what_;
   UltrasoundSourceOptions o_;
   UltrasoundInfo info_;
   cv::Rect crop_;
-  Lifecycle lifecycle_;
 };
 
 class UsVideoSource final : public UsSource {
@@ -171,7 +151,10 @@ class UsV4l2Source final : public UsSource {
     rate = fps > 0.0 ? fps : 30.0;
     return Status::ok();
   }
-  void start() override { capture_.start(); }
+  Status start() override {
+    capture_.start();
+    return Status::ok();
+  }
   void stop() noexcept override { capture_.stop(); }
   Status next(cv::Mat& f, std::int64_t& t, std::uint64_t& seq, std::int64_t timeout_ns) override {
     Frame fr;
