@@ -39,7 +39,7 @@ ts_add_test_suite(test_hal
   LIBS ts_hal ts_hal_mock ts_hal_canopen ts_hal_qla ts_hal_sources)
 ts_add_test_suite(test_control
   SOURCES control/test_executive.cpp control/test_joint_pid.cpp control/test_psm_kinematics.cpp control/test_psm_servo.cpp control/test_vision_supervisor.cpp control/test_tissue_tracker.cpp control/test_marker_tracker.cpp control/test_hand_eye.cpp control/test_pose_history.cpp control/test_servoing.cpp control/test_scan_sequence.cpp control/test_psm_arm.cpp control/test_psm_arm_wire.cpp
-  LIBS ts_control ts_hal_mock ts_hal_qla)
+  LIBS ts_control ts_hal_mock ts_hal_qla ts_apps_dvrk)
 
 add_subdirectory(cli)
 

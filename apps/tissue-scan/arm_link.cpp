@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "cli.hpp"
+#include "dvrk_files.hpp"
 #include "ts/io/errors.hpp"
 
 namespace ts::app {
@@ -41,12 +42,18 @@ control::PsmIoFile arm_io_of(const ArmLinkOptions& o) {
   if (o.io_config.empty()) {
     return {control::classic_psm_io(), psm_board_ids(o)};
   }
-  control::PsmIoFile f = control::psm_io_from(io::read_dvrk_io_config(o.io_config), o.io_config);
+  control::PsmIoFile f = psm_io_from(io::read_dvrk_io_config(o.io_config), o.io_config);
   if (o.boards != "6,7" && psm_board_ids(o) != f.board_ids) {
     throw io::InputError("--boards " + o.boards + " disagrees with " + o.io_config + " (boards " +
                          std::to_string(f.board_ids[0]) + "," + std::to_string(f.board_ids[1]) + "): give one of them");
   }
   return f;
+}
+
+std::array<control::PidGains, 7> arm_gains_of(const ArmLinkOptions& o, const control::PsmIoFile& io) {
+  if (o.pid.empty()) return psm_gains_from(io.io, nullptr, "the built-in gains");
+  const io::DvrkPidConfig pid = io::read_dvrk_pid(o.pid);
+  return psm_gains_from(io.io, &pid, o.pid);
 }
 
 void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o, const std::string& qla_bench) {
@@ -69,6 +76,10 @@ void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o, const std::string& q
   sub.add_option("--io-config", o.io_config,
                  "The arm's dVRK IO configuration (sawRobotIO1394-PSM1-*.json, version 6): conversions, limits, pot "
                  "calibration and board ids instead of the built-in Classic PSM values")
+      ->check(CLI::ExistingFile);
+  sub.add_option("--pid", o.pid,
+                 "The arm's dVRK PID file (sawControllersPID-PSM.json, version 1): gains, tolerances and output "
+                 "limits instead of the built-in Classic PSM gains")
       ->check(CLI::ExistingFile);
   sub.add_option("--protocol", o.protocol,
                  "With --hal qla: sequential-read-broadcast-write (the dVRK default) | sequential-read-write")

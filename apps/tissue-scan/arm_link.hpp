@@ -30,6 +30,7 @@ struct ArmLinkOptions {
   std::string protocol = "sequential-read-broadcast-write";
   std::string boards = "6,7";  ///< the PSM's two board ids (dVRK: PSM1 6,7, PSM2 8,9, PSM3 10,11)
   std::string io_config;       ///< a dVRK IO configuration file (sawRobotIO1394 JSON v6); empty: built-in
+  std::string pid;             ///< a dVRK PID file (sawControllersPID JSON v1); empty: built-in gains
   double cycle_timeout_us = 400.0;
   std::int64_t watchdog_ns = rates::kBoardWatchdog_ns;
   bool need_truth = true;  ///< the command needs the emulated plant (bench camera, errors)
@@ -42,7 +43,11 @@ struct ArmLinkOptions {
 /// with an explicit --boards), else the built-in Classic PSM with --boards. Throws io::InputError.
 [[nodiscard]] control::PsmIoFile arm_io_of(const ArmLinkOptions& o);
 
-/// Adds --hal (`qla_bench` says what answers on the bench), --port, --boards, --io-config,
+/// The arm's PID gains: from --pid when given, else the built-in ones; efforts clamped to the
+/// maximum currents of `io` (psm_gains_from). Throws io::InputError.
+[[nodiscard]] std::array<control::PidGains, 7> arm_gains_of(const ArmLinkOptions& o, const control::PsmIoFile& io);
+
+/// Adds --hal (`qla_bench` says what answers on the bench), --port, --boards, --io-config, --pid,
 /// --protocol and --cycle-timeout-us to a subcommand.
 void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o, const std::string& qla_bench);
 

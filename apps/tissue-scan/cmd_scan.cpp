@@ -337,6 +337,7 @@ int run_scan(const ScanOptions& o) {
   }
   control::PsmArmConfig arm_config;
   arm_config.io = link.arm_io().io;
+  arm_config.gains = arm_gains_of(o.link, link.arm_io());
   if (link.is_qla()) arm_config.board_ids = link.arm_io().board_ids;
   arm_config.home_jp = arm.centre;
   arm_config.engage_tool = false;

@@ -94,6 +94,7 @@ int run(const Options& o) {
   }
   control::PsmArmConfig config;
   config.io = io_file.io;
+  config.gains = arm_gains_of(o.link, io_file);
   if (wire) config.board_ids = io_file.board_ids;
   config.home_jp = start_jp;
   config.engage_tool = false;

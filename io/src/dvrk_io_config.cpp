@@ -153,3 +153,61 @@ DvrkIoConfig read_dvrk_io_config(const std::string& path) {
 }
 
 }  // namespace ts::io
+
+namespace ts::io {
+
+DvrkPidConfig read_dvrk_pid(const std::string& path) {
+  const json doc = parse_json_object(read_text_file(path), path, "dVRK PID configuration",
+                                     "an object with \"$version\" and \"pid\"");
+  DvrkPidConfig cfg;
+  const json& v = member(doc, "$version", path);
+  cfg.version = v.is_string() ? v.get<std::string>() : v.is_number_integer() ? std::to_string(v.get<int>()) : "?";
+  if (cfg.version != "1") {
+    throw InputError(path + ": \"$version\" " + v.dump() +
+                     ": tissue-scan reads the sawControllersPID JSON version \"1\" (dVRK 2.x share/pid)");
+  }
+  const json& list = member(doc, "pid", path);
+  if (!list.is_array() || list.empty()) throw InputError(path + ": \"pid\" is not a list of joints");
+  cfg.joints.resize(list.size());
+  std::vector<bool> seen(list.size(), false);
+  for (std::size_t k = 0; k < list.size(); ++k) {
+    const json& j = list[k];
+    const std::string entry = path + ": pid[" + std::to_string(k) + "]";
+    if (!j.is_object()) throw InputError(entry + " is not an object");
+    DvrkPidJoint p;
+    p.index = integer(j, "index", entry);
+    if (p.index < 0 || static_cast<std::size_t>(p.index) >= list.size() || seen[static_cast<std::size_t>(p.index)]) {
+      throw InputError(entry + ": \"index\" " + std::to_string(p.index) + " is outside 0-" +
+                       std::to_string(list.size() - 1) + " or given twice");
+    }
+    seen[static_cast<std::size_t>(p.index)] = true;
+    p.name = text(j, "name", entry);
+    const std::string here = entry + " (" + p.name + ")";
+    p.type = text(j, "type", here);
+    if (p.type != "REVOLUTE" && p.type != "PRISMATIC") {
+      throw InputError(here + ": \"type\" " + p.type + " (expected REVOLUTE or PRISMATIC)");
+    }
+    p.p_gain = number(j, "p_gain", here);
+    p.d_gain = number(j, "d_gain", here);
+    p.i_gain = number(j, "i_gain", here);
+    p.max_output = number(j, "pid_max_output", here);
+    p.tolerance = number(j, "p_measured_setpoint_tolerance", here);
+    if (j.contains("i_limit")) p.i_limit = number(j, "i_limit", here);
+    if (j.contains("i_forget_rate")) p.i_forget_rate = number(j, "i_forget_rate", here);
+    if (j.contains("offset")) p.offset = number(j, "offset", here);
+    if (j.contains("p_deadband")) p.p_deadband = number(j, "p_deadband", here);
+    if (j.contains("use_disturbance_observer")) {
+      const json& d = j.at("use_disturbance_observer");
+      if (!d.is_boolean()) throw InputError(here + ": \"use_disturbance_observer\" is not true or false");
+      p.disturbance_observer = d.get<bool>();
+    }
+    if (p.p_gain < 0.0 || p.d_gain < 0.0 || p.i_gain < 0.0 || p.tolerance < 0.0 || p.i_forget_rate < 0.0 ||
+        p.i_forget_rate > 1.0) {
+      throw InputError(here + ": negative gains or tolerance, or an i_forget_rate outside 0-1");
+    }
+    cfg.joints[static_cast<std::size_t>(p.index)] = p;
+  }
+  return cfg;
+}
+
+}  // namespace ts::io

@@ -222,3 +222,8 @@ ts_cli_test(capture_no_grabber 1 ARGS capture --ultrasound v4l2:/dev/video_ts_no
             STDERR "no device '/dev/video_ts_none'")
 ts_cli_test(capture_bad_crop 1 ARGS capture --ultrasound video:x.mkv --crop 1,2,3 -o ${CMAKE_CURRENT_BINARY_DIR}/capture_none
             STDERR "crop '1,2,3': expected X,Y,WxH")
+# The arm's dVRK PID file instead of the built-in gains.
+ts_cli_test(servo_bench_pid 0 ARGS servo-bench --seconds 0.5 --watchdog-ms 300
+            --pid ${TS_TEST_DATA_DIR}/dvrk/sawControllersPID-PSM.json --json STDOUT "\"arm_state\":\"[a-z]+\"")
+ts_cli_test(scan_bad_pid 1 ARGS scan --pid ${TS_TEST_DATA_DIR}/dvrk/PSM-classic.json
+            STDERR "PSM-classic.json: \"\\$version\" is missing")

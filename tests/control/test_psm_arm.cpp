@@ -8,6 +8,7 @@
 #include <limits>
 #include <string>
 
+#include "dvrk_files.hpp"
 #include "ts/control/psm_arm.hpp"
 #include "ts/hal/mock/actuator_plant.hpp"
 #include "ts/hal/mock/mock_arm_io.hpp"
@@ -356,7 +357,7 @@ TEST_CASE("PsmArm holds the probe in the jaws by effort while the wrist servos",
 TEST_CASE("PsmArm IO from a dVRK IO configuration file reproduces the built-in Classic PSM",
           "[control][arm][dvrk_io]") {
   const std::string path = std::string(TS_TEST_DATA_DIR) + "/dvrk/sawRobotIO1394-PSM1-bench.json";
-  const control::PsmIoFile f = control::psm_io_from(io::read_dvrk_io_config(path), path);
+  const control::PsmIoFile f = app::psm_io_from(io::read_dvrk_io_config(path), path);
   CHECK(f.board_ids[0] == 6);
   CHECK(f.board_ids[1] == 7);
   const auto& ref = control::classic_psm_io();
@@ -400,11 +401,48 @@ TEST_CASE("PsmArm IO from a dVRK IO configuration file reproduces the built-in C
   // A file that is not a Classic PSM's is refused, naming the problem.
   io::DvrkIoConfig bad = io::read_dvrk_io_config(path);
   bad.actuators[5].board_id = 9;
-  CHECK_THROWS_WITH(control::psm_io_from(bad, path), Catch::Contains("actuator 5: a third board (9)"));
+  CHECK_THROWS_WITH(app::psm_io_from(bad, path), Catch::Contains("actuator 5: a third board (9)"));
   bad = io::read_dvrk_io_config(path);
   bad.hardware_version = "dRA1";
-  CHECK_THROWS_WITH(control::psm_io_from(bad, path), Catch::Contains("Classic PSM on QLA1 boards"));
+  CHECK_THROWS_WITH(app::psm_io_from(bad, path), Catch::Contains("Classic PSM on QLA1 boards"));
   bad = io::read_dvrk_io_config(path);
   bad.actuators[6].axis_id = 0;
-  CHECK_THROWS_WITH(control::psm_io_from(bad, path), Catch::Contains("actuators 4 and 6 are both on board 7 axis 0"));
+  CHECK_THROWS_WITH(app::psm_io_from(bad, path), Catch::Contains("actuators 4 and 6 are both on board 7 axis 0"));
+}
+
+TEST_CASE("PsmArm gains from a dVRK PID file reproduce the built-in ones; what this PID lacks is refused",
+          "[control][arm][dvrk_io]") {
+  const std::string path = std::string(TS_TEST_DATA_DIR) + "/dvrk/sawControllersPID-PSM.json";
+  const io::DvrkPidConfig pid = io::read_dvrk_pid(path);
+  const auto& io = control::classic_psm_io();
+  const auto g = app::psm_gains_from(io, &pid, path);
+  const auto ref = control::classic_psm_gains();
+  const auto builtin = app::psm_gains_from(io, nullptr, "built-in");
+  for (std::size_t i = 0; i < 7; ++i) {
+    INFO("joint " << i);
+    CHECK(g[i].kp == ref[i].kp);
+    CHECK(g[i].kd == ref[i].kd);
+    CHECK(g[i].ki == ref[i].ki);
+    CHECK(g[i].tolerance == ref[i].tolerance);
+    // maximum current / effort_to_current (classic_psm_gains rounds the insertion's to 0.067828 A/N)
+    CHECK(g[i].max_effort == Approx(ref[i].max_effort).epsilon(1e-5));
+    CHECK(builtin[i].max_effort == g[i].max_effort);
+  }
+  // pid_max_output clamps below the current limit; a larger one does not raise it.
+  io::DvrkPidConfig p2 = pid;
+  p2.joints[0].max_output = 1.0;
+  p2.joints[1].max_output = 100.0;
+  const auto g2 = app::psm_gains_from(io, &p2, path);
+  CHECK(g2[0].max_effort == 1.0);
+  CHECK(g2[1].max_effort == g[1].max_effort);
+  // What the project's PID does not implement, and a file that is not a Classic PSM's.
+  p2 = pid;
+  p2.joints[3].disturbance_observer = true;
+  CHECK_THROWS_WITH(app::psm_gains_from(io, &p2, path), Catch::Contains("joint 3 (disc_1): use_disturbance_observer"));
+  p2 = pid;
+  p2.joints[2].type = "REVOLUTE";
+  CHECK_THROWS_WITH(app::psm_gains_from(io, &p2, path), Catch::Contains("joint 2 (insertion): type REVOLUTE"));
+  p2 = pid;
+  p2.joints.pop_back();
+  CHECK_THROWS_WITH(app::psm_gains_from(io, &p2, path), Catch::Contains("6 joints"));
 }

@@ -63,3 +63,37 @@ TEST_CASE("dVRK IO configuration: bad files name the file and the field", "[io][
       io::read_dvrk_io_config(variant("ts_io_lim.json", "\"lower\": -1.5882496193148399", "\"lower\": 2.0")),
       Catch::Contains("\"lower\" must be below \"upper\""));
 }
+
+TEST_CASE("dVRK PID file: the Classic PSM's gains; bad versions, indices and fields named", "[io][dvrk_io]") {
+  const std::string path = std::string(TS_TEST_DATA_DIR) + "/dvrk/sawControllersPID-PSM.json";
+  const auto p = ts::io::read_dvrk_pid(path);
+  REQUIRE(p.joints.size() == 7);
+  CHECK(p.joints[0].name == "yaw");
+  CHECK(p.joints[2].type == "PRISMATIC");
+  CHECK(p.joints[2].p_gain == 6000.0);
+  CHECK(p.joints[2].d_gain == 200.0);
+  CHECK(p.joints[2].tolerance == 0.05);
+  CHECK(p.joints[6].d_gain == 0.09);
+  CHECK(p.joints[1].max_output == -1.0);
+  CHECK_FALSE(p.joints[4].disturbance_observer);
+  const std::string body = ts::io::read_text_file(path);
+  auto variant = [&](const std::string& name, const std::string& from, const std::string& to) {
+    std::string b = body;
+    const auto at = b.find(from);
+    REQUIRE(at != std::string::npos);
+    b.replace(at, from.size(), to);
+    const auto f = (std::filesystem::temp_directory_path() / name).string();
+    std::ofstream(f) << b;
+    return f;
+  };
+  CHECK_THROWS_WITH(ts::io::read_dvrk_pid(variant("ts_pid_v.json", "\"$version\": \"1\"", "\"$version\": \"2\"")),
+                    Catch::Contains("\"$version\" \"2\""));
+  CHECK_THROWS_WITH(ts::io::read_dvrk_pid(variant("ts_pid_i.json", "\"index\": 5", "\"index\": 4")),
+                    Catch::Contains("pid[5]: \"index\" 4 is outside 0-6 or given twice"));
+  CHECK_THROWS_WITH(ts::io::read_dvrk_pid(variant("ts_pid_g.json", "\"d_gain\": 200.0,", "")),
+                    Catch::Contains("pid[2] (insertion): \"d_gain\" is missing"));
+  CHECK_THROWS_WITH(ts::io::read_dvrk_pid(variant("ts_pid_t.json", "\"PRISMATIC\"", "\"LINEAR\"")),
+                    Catch::Contains("\"type\" LINEAR"));
+  CHECK_THROWS_WITH(ts::io::read_dvrk_pid(std::string(TS_TEST_DATA_DIR) + "/dvrk/PSM-classic.json"),
+                    Catch::Contains("PSM-classic.json"));
+}

@@ -40,9 +40,9 @@
 #include <cstdint>
 #include <string>
 
+#include "ts/control/joint_pid.hpp"
 #include "ts/control/psm_servo.hpp"
 #include "ts/hal/arm_io.hpp"
-#include "ts/io/dvrk_io_config.hpp"
 
 namespace ts::control {
 
@@ -68,16 +68,13 @@ struct ActuatorIO {
 /// potentiometer calibration. A lab's own files replace it (io issue).
 [[nodiscard]] const std::array<ActuatorIO, 7>& classic_psm_io() noexcept;
 
-/// A lab's own arm from its dVRK IO configuration file (io::read_dvrk_io_config): the seven
-/// actuators' conversions, limits and potentiometer tolerances, and the arm's two board ids (board
-/// A carries actuator 1). Throws io::InputError naming `path` and what does not fit a Classic PSM
-/// (not seven actuators 0-6, not two QLA1 boards, an axis outside 0-3, insertion not PRISMATIC,
-/// an actuator without a potentiometer, software velocity).
+/// A lab's own arm's IO: the seven actuators' conversions, limits and potentiometer tolerances, and
+/// the arm's two board ids (board A carries actuator 1); read from its dVRK IO configuration file
+/// by the apps (apps/tissue-scan/dvrk_files).
 struct PsmIoFile {
   std::array<ActuatorIO, 7> io{};
   std::array<std::uint8_t, 2> board_ids{};
 };
-[[nodiscard]] PsmIoFile psm_io_from(const io::DvrkIoConfig& config, const std::string& path);
 
 enum class ArmState : std::uint8_t { disabled, powering, enabling, homing, engaging, ready, fault };
 [[nodiscard]] const char* to_string(ArmState s) noexcept;
@@ -86,6 +83,9 @@ enum class ArmState : std::uint8_t { disabled, powering, enabling, homing, engag
 
 struct PsmArmConfig {
   std::array<ActuatorIO, 7> io = classic_psm_io();
+  /// The actuator-space PID (index yaw, pitch, insertion, discs 1-4), efforts clamped to what the
+  /// IO's maximum currents allow.
+  std::array<PidGains, 7> gains = classic_psm_gains();
   std::array<std::uint8_t, hal::kMaxBoardsPerArm> board_ids{6, 7};
   JointVector home_jp{0.0, 0.0, 0.0, 0.0, 0.0, 0.0};  ///< the dVRK's zero position
   bool engage_tool = true;

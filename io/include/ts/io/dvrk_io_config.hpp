@@ -1,4 +1,4 @@
-// A dVRK IO configuration file (sawRobotIO1394, JSON "$version" 6, as the dVRK's
+// dVRK configuration import. A dVRK IO configuration file (sawRobotIO1394, JSON "$version" 6, as the dVRK's
 // dvrk-io-config-generator writes it from an arm's .cal file): per actuator its board and axis,
 // the drive's current/bit conversions, effort-to-current and maximum current, the encoder's
 // bits-to-position and soft limits, the potentiometer's bits-to-voltage and voltage-to-position;
@@ -54,5 +54,35 @@ struct DvrkIoConfig {
 /// it should be): not JSON, an XML file, a version other than 6, no robot, a missing number, an
 /// actuator id given twice or missing.
 [[nodiscard]] DvrkIoConfig read_dvrk_io_config(const std::string& path);
+
+// A dVRK PID configuration file (sawControllersPID JSON, "$version" "1", share/pid/
+// sawControllersPID-PSM.json): per joint (actuator space at dVRK 2.x) its index, name, type and
+//   "p_gain", "d_gain", "i_gain", "pid_max_output" (< 0: off), "p_measured_setpoint_tolerance",
+// and optionally "i_limit", "i_forget_rate" (1), "offset" (0), "p_deadband" (0),
+// "use_disturbance_observer" (false), "nominal_mass", "disturbance_cutoff", "v_low_pass_cutoff".
+//   {"$version": "1", "pid": [{"index": 0, "name": "yaw", "type": "REVOLUTE", ...}, ...]}
+struct DvrkPidJoint {
+  int index = 0;
+  std::string name;
+  std::string type;  ///< "REVOLUTE" | "PRISMATIC"
+  double p_gain = 0.0, d_gain = 0.0, i_gain = 0.0;
+  double max_output = -1.0;  ///< Nm or N; < 0: no clamp
+  double tolerance = 0.0;    ///< rad or m; 0: unchecked
+  double i_limit = -1.0;     ///< < 0: not given
+  double i_forget_rate = 1.0;
+  double offset = 0.0;
+  double p_deadband = 0.0;
+  bool disturbance_observer = false;
+};
+
+struct DvrkPidConfig {
+  std::string version;
+  std::vector<DvrkPidJoint> joints;  ///< in index order, 0..n-1 each once
+};
+
+/// Reads a PID file. Throws InputError naming the file, the joint and the field (and what it
+/// should be): not JSON, a "$version" other than "1", no "pid" list, a missing gain, an index
+/// given twice or missing, a type other than REVOLUTE / PRISMATIC.
+[[nodiscard]] DvrkPidConfig read_dvrk_pid(const std::string& path);
 
 }  // namespace ts::io

@@ -1,0 +1,28 @@
+// The lab's own dVRK files turned into the arm's configuration (wiring: io reads the files,
+// control gets plain values): the IO configuration (sawRobotIO1394 JSON) and the PID file
+// (sawControllersPID JSON).
+#pragma once
+
+#include <array>
+#include <string>
+
+#include "ts/control/joint_pid.hpp"
+#include "ts/control/psm_arm.hpp"
+#include "ts/io/dvrk_io_config.hpp"
+
+namespace ts::app {
+
+/// A Classic PSM's IO from its dVRK IO configuration file. Throws io::InputError naming `path`
+/// and what does not fit a Classic PSM (not seven actuators 0-6, not two QLA1 boards, an axis
+/// outside 0-3, insertion not PRISMATIC, an actuator without a potentiometer, software velocity).
+[[nodiscard]] control::PsmIoFile psm_io_from(const io::DvrkIoConfig& config, const std::string& path);
+
+/// The arm's PID gains: the file's (when `pid` is given) or the built-in Classic PSM's, with each
+/// effort clamped to what the IO's maximum current allows (maximum_current / effort_to_current) and
+/// to the file's pid_max_output when that is set (>= 0). Throws io::InputError naming `path` and
+/// the joint for a file that is not a Classic PSM's (not 7 joints, insertion not PRISMATIC) or that
+/// asks for what this PID does not do (a disturbance observer, a deadband, an output offset).
+[[nodiscard]] std::array<control::PidGains, 7> psm_gains_from(const std::array<control::ActuatorIO, 7>& io,
+                                                              const io::DvrkPidConfig* pid, const std::string& path);
+
+}  // namespace ts::app
