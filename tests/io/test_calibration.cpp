@@ -7,6 +7,7 @@
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
 
 #include "ts/io/calibration.hpp"
 #include "ts/io/errors.hpp"
@@ -159,4 +160,50 @@ TEST_CASE("ROS camera_info pair: the same camera as its FileStorage file, the sa
   for (const char* f : {"ts_ci_left.yaml", "ts_ci_right.yaml", "ts_ci_small.yaml", "ts_ci_mm.yaml", "ts_ci_cut.yaml"}) {
     std::remove(f);
   }
+}
+
+TEST_CASE("The in-vivo calibration rectifies the shared pair: matched features on the same row", "[io][calibration]") {
+  const auto c = ts::io::read_stereo_calibration(kInvivo + "calibration_720x576.yaml");
+  const auto r = ts::io::compute_rectification(c, {720, 576});
+  const cv::Mat raw_l = ts::io::load_gray(kInvivo + "left_0000.png"),
+                raw_r = ts::io::load_gray(kInvivo + "right_0000.png");
+  cv::Mat l, rr;
+  ts::io::rectify(r, raw_l, raw_r, l, rr);
+  // Corners of the left image (sub-pixel) matched into the right one by pyramidal Lucas-Kanade,
+  // kept when the backward match returns within 0.5 px; the fraction whose rows differ by less than
+  // 1 px, rectified and raw.
+  auto same_row_fraction = [](const cv::Mat& a, const cv::Mat& b, std::size_t& matches) {
+    std::vector<cv::Point2f> pa, pb, back;
+    cv::goodFeaturesToTrack(a, pa, 2000, 0.01, 7);
+    cv::cornerSubPix(a, pa, {5, 5}, {-1, -1}, {cv::TermCriteria::EPS | cv::TermCriteria::COUNT, 30, 0.01});
+    std::vector<unsigned char> ok, ok_back;
+    std::vector<float> err;
+    cv::calcOpticalFlowPyrLK(a, b, pa, pb, ok, err, {21, 21}, 4);
+    cv::calcOpticalFlowPyrLK(b, a, pb, back, ok_back, err, {21, 21}, 4);
+    std::size_t good = 0;
+    matches = 0;
+    for (std::size_t i = 0; i < pa.size(); ++i) {
+      if (!ok[i] || !ok_back[i] || cv::norm(back[i] - pa[i]) > 0.5) continue;
+      ++matches;
+      good += std::abs(pa[i].y - pb[i].y) < 1.0f ? 1 : 0;
+    }
+    return matches > 0 ? static_cast<double>(good) / static_cast<double>(matches) : 0.0;
+  };
+  std::size_t n_rect = 0, n_raw = 0, n_wrong = 0;
+  const double rect = same_row_fraction(l, rr, n_rect);
+  const double raw = same_row_fraction(raw_l, raw_r, n_raw);
+  // The check can fail: a calibration whose right camera is tilted by 0.5 degree more about the
+  // baseline's perpendicular (x) puts the rows apart.
+  auto tilted = c;
+  cv::Matx33d Rx;
+  cv::Rodrigues(cv::Vec3d(0.5 * CV_PI / 180.0, 0.0, 0.0), Rx);
+  tilted.R = Rx * c.R;
+  cv::Mat tl, tr;
+  ts::io::rectify(ts::io::compute_rectification(tilted, {720, 576}), raw_l, raw_r, tl, tr);
+  const double wrong = same_row_fraction(tl, tr, n_wrong);
+  INFO("rectified: " << rect << " of " << n_rect << " matches; raw: " << raw << " of " << n_raw
+                     << "; tilted calibration: " << wrong << " of " << n_wrong);
+  CHECK(n_rect >= 500);
+  CHECK(rect >= 0.90);
+  CHECK(wrong < 0.5);
 }
