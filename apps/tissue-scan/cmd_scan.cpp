@@ -50,6 +50,7 @@
 #include "ts/hal/mock/mock_arm_io.hpp"
 #include "ts/hal/mock/ultrasound_sim.hpp"
 #include "ts/hal/motion.hpp"
+#include "ts/hal/sources/stereo_sources.hpp"
 #include "ts/io/errors.hpp"
 #include "ts/io/image_files.hpp"
 #include "ts/io/plan_file.hpp"
@@ -93,6 +94,7 @@ struct ScanOptions {
   std::string kinematics;
   std::string report;
   std::string record;
+  std::string stereo;
   bool view = false;
 };
 
@@ -243,6 +245,7 @@ nlohmann::json recording_meta(const ScanOptions& o, const hal::mock::BenchConfig
           {"motion", world.motion().describe()},
           {"task", o.task},
           {"motion_compensation", !o.no_mc},
+          {"stereo", o.stereo.empty() ? std::string("bench renderer") : o.stereo},
           {"camera",
            {{"width_px", cfg.rig.width_px},
             {"height_px", cfg.rig.height_px},
@@ -276,6 +279,66 @@ int run_scan(const ScanOptions& o) {
   // --record: opened first, so that a path that cannot be written stops the scan before anything moves.
   std::unique_ptr<io::ScanRecorder> rec;
   if (!o.record.empty()) rec = std::make_unique<io::ScanRecorder>(o.record, recording_meta(o, cfg, world));
+  // --stereo: the endoscope's pairs from a source instead of the renderer (a recording of this
+  // scan: the same seed, motion and camera rate; its pair k must be the exposure k of this run).
+  std::unique_ptr<hal::sources::StereoSource> stereo_source;
+  hal::StereoFrame source_frame;
+  if (!o.stereo.empty()) {
+    if (hal::sources::parse_stereo_source(o.stereo).kind == "v4l2") {
+      throw io::InputError("scan: --stereo " + o.stereo +
+                           ": a live camera needs the robot's real-time loops, which the scan does not run yet; "
+                           "check the camera with `tissue-scan capture --stereo " +
+                           o.stereo + "`");
+    }
+    if (const auto spec = hal::sources::parse_stereo_source(o.stereo); spec.kind == "record") {
+      // A recording says what it is a recording of: the bench world must be the same.
+      const io::RecordingReader r(spec.first);
+      const nlohmann::json& m = r.meta();
+      const std::string motion = world.motion().describe();
+      if (m.value("seed", std::uint64_t{0}) != o.seed || m.value("motion", "") != motion) {
+        throw io::InputError("scan: --stereo " + o.stereo + " is a recording of seed " +
+                             std::to_string(m.value("seed", std::uint64_t{0})) + ", " + m.value("motion", "?") +
+                             "; this scan is seed " + std::to_string(o.seed) + ", " + motion +
+                             ": give the recording's --seed, --motion and --axis");
+      }
+    }
+    hal::sources::StereoSourceOptions so;
+    so.rectified = true;  // the bench endoscope's pairs are rectified
+    stereo_source = hal::sources::open_stereo_source(o.stereo, so);
+    if (const Status st = stereo_source->configure(); !st.is_ok()) {
+      throw io::InputError("scan: --stereo: " + std::string(st.reason()));
+    }
+    const hal::CameraInfo ci = stereo_source->info();
+    if (ci.width_px != w || ci.height_px != h) {
+      throw io::InputError("scan: --stereo " + o.stereo + " gives " + std::to_string(ci.width_px) + "x" +
+                           std::to_string(ci.height_px) + " pairs, the bench endoscope " + std::to_string(w) + "x" +
+                           std::to_string(h));
+    }
+    if (const Status st = stereo_source->activate(); !st.is_ok()) {
+      throw io::InputError("scan: --stereo: " + std::string(st.reason()));
+    }
+    source_frame.left.reset(w, h, 3);
+    source_frame.right.reset(w, h, 3);
+  }
+  // Pair k of the run (exposed at t_ns) from the source into `out`; false when the source ended.
+  auto pair_from_source = [&](std::uint64_t k, std::int64_t t_ns, hal::mock::RenderedPair& out) {
+    const Status st = stereo_source->grab(source_frame, 2'000'000'000);
+    if (st.code() == StatusCode::deactivate) return false;
+    if (!st.is_ok()) throw io::InputError("scan: --stereo: " + std::string(st.reason()));
+    if (source_frame.sequence != k || source_frame.capture_ns != t_ns) {
+      throw io::InputError(
+          "scan: --stereo " + o.stereo + ": its pair " + std::to_string(source_frame.sequence) + " was captured at " +
+          std::to_string(source_frame.capture_ns * 1e-9) + " s where this scan exposes pair " + std::to_string(k) +
+          " at " + std::to_string(t_ns * 1e-9) + " s: not a recording of this scan (seed, motion, camera rate)");
+    }
+    auto mat = [](Image<std::uint8_t>& im) {
+      return cv::Mat(im.height(), im.width(), CV_8UC3, im.data(), static_cast<std::size_t>(im.view().stride_bytes()))
+          .clone();
+    };
+    out.left = mat(source_frame.left);
+    out.right = mat(source_frame.right);
+    return true;
+  };
 
   // The plan: from the file, or the built-in line; the task from --task, else the file's.
   std::vector<Eigen::Vector2d> polyline = default_polyline(world);
@@ -433,7 +496,10 @@ int run_scan(const ScanOptions& o) {
   const Pose C_T_T0 = world.tissue_pose(0.0);
   // The reference frame is taken before the probe is brought into view (as the operator would draw
   // the plan on it): the plan and the tracker's ROIs on unoccluded tissue.
-  {
+  if (stereo_source) {
+    if (!pair_from_source(0, 0, exposures[0].pair))
+      throw io::InputError("scan: --stereo " + o.stereo + " has no pairs");
+  } else {
     hal::mock::SceneState s0 = world.scene(0.0);
     s0.probe_visible = false;
     world.renderer().render(s0, 0, exposures[0].pair);
@@ -510,6 +576,7 @@ int run_scan(const ScanOptions& o) {
   int interrupts_seen = 0;
   bool finished = false;
   std::size_t recorded_phases = 0;
+  bool source_ended = false;
 
   // The left view with the tracker's ROIs (active blue, stopped red, re-initialised green), the plan
   // moved with the tissue (green dots) and the marker's state.
@@ -573,7 +640,6 @@ int run_scan(const ScanOptions& o) {
       newest_delivered = static_cast<int>(next_delivery % 2);
       ++next_delivery;
       ++probe_cycles;
-      record_stereo(t_ns, ex);
       const auto a = std::chrono::steady_clock::now();
       const std::optional<Pose> B_T_E_capture = history.at(ex.t_ns);
       if (marker_lost && seen_B_T_E && B_T_E_capture) {
@@ -733,16 +799,28 @@ int run_scan(const ScanOptions& o) {
         std::this_thread::sleep_until(wall0 + std::chrono::nanoseconds(t_ns));
       }
     }
-    if (static_cast<std::int64_t>(next_exposure) * camera_ns <= t_ns) {
+    if (static_cast<std::int64_t>(next_exposure) * camera_ns <= t_ns && !source_ended) {
       Exposure& ex = exposures[next_exposure % 2];
       ex.t_ns = static_cast<std::int64_t>(next_exposure) * camera_ns;
       ex.sequence = next_exposure;
       const double te = 1e-9 * static_cast<double>(ex.t_ns);
-      world.render(te, next_exposure, ex.pair);
-      ex.C_T_M_true = world.marker_pose(te);
-      ex.C_T_T_true = world.tissue_pose(te);
-      if (newest_delivered == static_cast<int>(next_exposure % 2)) newest_delivered = -1;
-      ++next_exposure;
+      if (!stereo_source) {
+        world.render(te, next_exposure, ex.pair);
+      } else if (!pair_from_source(next_exposure, ex.t_ns, ex.pair)) {
+        source_ended = true;
+        const std::string why = "--stereo " + o.stereo + " ended at pair " + std::to_string(next_exposure);
+        std::fprintf(stderr, "\nscan: %s: retreating without the camera\n", why.c_str());
+        sequence.stop(t, why);
+        timeline.emplace_back(sequence.phase(), t);
+        goal = psm.measured_cp();  // hold where the arm is: there is nothing more to servo on
+      }
+      if (!source_ended) {
+        ex.C_T_M_true = world.marker_pose(te);
+        ex.C_T_T_true = world.tissue_pose(te);
+        if (newest_delivered == static_cast<int>(next_exposure % 2)) newest_delivered = -1;
+        record_stereo(t_ns, ex);  // what the camera captured, delivered or not
+        ++next_exposure;
+      }
     }
     // Tissue loop: the newest delivered pair.
     if (t_ns >= next_tissue_ns) {
@@ -1116,6 +1194,10 @@ Subcommand scan_subcommand() {
                        "Record the run here (stereo and ultrasound frames, the arm at the servo rate, the "
                        "estimates, events): a chunked file that survives a crash; `tissue-scan replay FILE` "
                        "runs the vision pipeline on it again");
+        sub.add_option("--stereo", o->stereo,
+                       "The endoscope's pairs from a source instead of the renderer: a recording of this scan "
+                       "(record:FILE, the same seed and motion) re-scans it offline; images:/video: sequences "
+                       "of this run's exposures too");
         sub.add_flag("--view", o->view,
                      "A live window with the view, the tracker's ROIs, the plan and the ultrasound frame (Esc "
                      "retreats, as Ctrl-C); without a display the scan says so and continues");

@@ -201,7 +201,7 @@ ts_cli_test(scan_bad_kinematics 1 ARGS scan --kinematics ${TS_TEST_DATA_DIR}/dvr
             STDERR "CADIERE_FORCEPS_400049.json: DH row 3: type 'revolute': this row is prismatic")
 # Recording and replay: one short recorded scan (the fixture), then replay, cut, corrupt and
 # reference-kernel cases on it; a scan killed mid-run replays too.
-foreach(case record replay cut killed reference corrupt cloud capture)
+foreach(case record replay cut killed reference corrupt cloud capture rescan)
   add_test(NAME cli:record_${case}
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/record.sh $<TARGET_FILE:tissue-scan> ${case}
                    ${CMAKE_CURRENT_BINARY_DIR}/record_${case})
@@ -209,7 +209,7 @@ foreach(case record replay cut killed reference corrupt cloud capture)
 endforeach()
 set_tests_properties(cli:record_record PROPERTIES FIXTURES_SETUP scan_recording)
 set_tests_properties(cli:record_replay cli:record_cut cli:record_reference cli:record_corrupt cli:record_cloud
-                     cli:record_capture
+                     cli:record_capture cli:record_rescan
                      PROPERTIES FIXTURES_REQUIRED scan_recording)
 set_tests_properties(cli:record_killed cli:record_reference PROPERTIES RUN_SERIAL TRUE)
 ts_cli_test(scan_bad_record 1 ARGS scan --record /nonexistent/dir/run.tsrec
@@ -227,3 +227,4 @@ ts_cli_test(servo_bench_pid 0 ARGS servo-bench --seconds 0.5 --watchdog-ms 300
             --pid ${TS_TEST_DATA_DIR}/dvrk/sawControllersPID-PSM.json --json STDOUT "\"arm_state\":\"[a-z]+\"")
 ts_cli_test(scan_bad_pid 1 ARGS scan --pid ${TS_TEST_DATA_DIR}/dvrk/PSM-classic.json
             STDERR "PSM-classic.json: \"\\$version\" is missing")
+ts_cli_test(scan_stereo_live 1 ARGS scan --stereo v4l2:/dev/video0 STDERR "a live camera needs the robot's real-time loops")

@@ -8,6 +8,8 @@
 #              differently: the replay finds the differences and exits 1 (the comparison can fail)
 #   corrupt    one byte flipped inside a chunk: a clear CRC error naming the chunk, exit 1
 #   cloud      the recording as a stereo source: `cloud --stereo record:FILE --frame 5` (its own camera)
+#   rescan     `scan --stereo record:FILE` with the recording's options re-scans it offline: the same
+#              figures as the recorded run; another seed is refused, naming both
 #   capture    `capture` from the recording (pairs and ultrasound) into image sequences, and those
 #              read back as an images: source; the PNGs are the recorded pixels
 set -euo pipefail
@@ -90,6 +92,19 @@ case "$CASE" in
       fail "cloud exited $?: $(cat "$OUT/cloud.err")"
     grep -q '"median_depth_mm":[5-8][0-9]\.' "$OUT/cloud.json" || fail "$(cat "$OUT/cloud.json")"
     grep -q "pair 5 (720x576, rectified)" "$OUT/cloud.err" || fail "$(cat "$OUT/cloud.err")"
+    ;;
+  rescan)
+    "$EXE" scan --task hold --seconds 4 --seed 3 --stereo "record:$REC" --json "$OUT/rescan.json" >"$OUT/scan.out" \
+      2>"$OUT/scan.err" || fail "the re-scan exited $?: $(tail -3 "$OUT/scan.err")"
+    figures() { grep -E '"mean"|"std"|"ncc_mean"|"contact_time_s"' "$1"; }
+    [[ -n "$(figures "$DIR/scan.json")" ]] || fail "no figures in the recorded run's JSON"
+    diff <(figures "$DIR/scan.json") <(figures "$OUT/rescan.json") >"$OUT/diff.txt" || fail "the figures differ: $(cat "$OUT/diff.txt")"
+    set +e
+    "$EXE" scan --task hold --seconds 4 --seed 4 --stereo "record:$REC" >/dev/null 2>"$OUT/seed.err"
+    rc=$?
+    set -e
+    [[ $rc == 1 ]] || fail "another seed: exit $rc"
+    grep -q "is a recording of seed 3.*this scan is seed 4" "$OUT/seed.err" || fail "$(cat "$OUT/seed.err")"
     ;;
   capture)
     rm -rf "$OUT/seq" "$OUT/seq2"
