@@ -36,3 +36,9 @@ ts_target_defaults(profile_run)
 add_executable(bench_wire bench_wire.cpp)
 target_link_libraries(bench_wire PRIVATE ts_hal_qla ts_hal_mock ts_control nlohmann_json::nlohmann_json)
 ts_target_defaults(bench_wire)
+
+# The recording's stereo record encoder and decoder, beside OpenCV's default PNG.
+add_executable(bench_recording bench_recording.cpp)
+target_link_libraries(bench_recording PRIVATE ts_perf_support ts_io ${OpenCV_LIBS})
+target_compile_definitions(bench_recording PRIVATE TS_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
+ts_target_defaults(bench_recording)

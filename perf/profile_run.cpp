@@ -102,7 +102,8 @@ int run(int argc, char** argv) {
   bool failed = false;
   const auto wall0 = std::chrono::steady_clock::now();
   if (benchmarks) {
-    for (const char* suite : {"bench_color", "bench_stereo", "bench_render", "bench_tracking", "bench_wire"}) {
+    for (const char* suite :
+         {"bench_color", "bench_stereo", "bench_render", "bench_tracking", "bench_wire", "bench_recording"}) {
       const fs::path exe = bin / suite, result = tmp / (std::string(suite) + ".json");
       std::fprintf(stderr, "profile_run: %s ...\n", suite);
       const int rc = ts::io::run_process(exe.string(), {suite, "--json", result.string()},

@@ -33,11 +33,11 @@ class Out {
     if (m.empty() || m.type() != type) {
       throw std::invalid_argument(std::string("scan record: the ") + what + " image is empty or of the wrong type");
     }
-    std::vector<std::uint8_t> b;
-    // Level 1 with run-length strategy: 0.64 MB and about 23 ms per 720x576 BGR frame here
-    // (level 3 is twice as slow for the same size; stored, 1.25 MB).
-    cv::imencode(".png", m, b,
-                 {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_RLE});
+    thread_local std::vector<std::uint8_t> b;  // reused: a fresh 0.7 MB buffer per image costs page faults
+    // OpenCV's defaults (zlib level 1, run-length strategy, the fixed SUB filter): 0.68 MB and about
+    // 13 ms per rendered 720x576 BGR frame here. Passing the level explicitly makes libpng try every
+    // filter per row: 5 % smaller and 80 % slower (perf/bench_recording measures the pair).
+    cv::imencode(".png", m, b);
     blob(b);
   }
   std::vector<std::uint8_t> bytes;
@@ -129,6 +129,7 @@ const char* to_string(ScanRecordType t) noexcept {
 
 std::vector<std::uint8_t> encode(const StereoRecord& r) {
   Out o;
+  o.bytes.reserve(r.left.total() * r.left.elemSize() * 2 + 64);  // PNG of noisy frames: about 55 %
   o.put<std::uint64_t>(r.sequence);
   o.put<std::int64_t>(r.capture_ns);
   o.put<std::uint8_t>(r.rectified ? 1 : 0);
