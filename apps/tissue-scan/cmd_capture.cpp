@@ -62,10 +62,6 @@ struct Stream {
   }
 };
 
-cv::Mat mat_of(Image<std::uint8_t>& im, int type) {
-  return {im.height(), im.width(), type, im.data(), static_cast<std::size_t>(im.view().stride_bytes())};
-}
-
 int run_capture(const CaptureOptions& o) {
   if (o.stereo.empty() && o.ultrasound.empty()) {
     throw io::InputError("capture: give --stereo SPEC, --ultrasound SPEC or both");
@@ -125,9 +121,9 @@ int run_capture(const CaptureOptions& o) {
         break;
       } else {
         std::snprintf(name, sizeof name, "left_%04d.png", static_cast<int>(st.frames));
-        io::write_image((dir / name).string(), mat_of(pair.left, CV_8UC3));
+        io::write_image((dir / name).string(), io::mat_of(pair.left));
         std::snprintf(name, sizeof name, "right_%04d.png", static_cast<int>(st.frames));
-        io::write_image((dir / name).string(), mat_of(pair.right, CV_8UC3));
+        io::write_image((dir / name).string(), io::mat_of(pair.right));
         csv << "stereo," << st.frames << ',' << pair.sequence << ',' << pair.capture_ns << '\n';
         st.add(pair.capture_ns, pair.sequence);
         st.dropped = cam->dropped();
@@ -144,7 +140,7 @@ int run_capture(const CaptureOptions& o) {
         break;
       } else {
         std::snprintf(name, sizeof name, "us_%04d.png", static_cast<int>(ut.frames));
-        io::write_image((dir / name).string(), mat_of(frame.image, CV_8UC1));
+        io::write_image((dir / name).string(), io::mat_of(frame.image));
         csv << "ultrasound," << ut.frames << ',' << frame.sequence << ',' << frame.capture_ns << '\n';
         ut.add(frame.capture_ns, frame.sequence);
       }

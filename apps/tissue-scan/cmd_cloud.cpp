@@ -62,14 +62,10 @@ SourcePair grab_from_source(const Options& o) {
     }
   }
   src->finalize();
-  auto mat = [](Image<std::uint8_t>& im) {
-    return cv::Mat(im.height(), im.width(), CV_8UC3, im.data(), static_cast<std::size_t>(im.view().stride_bytes()))
-        .clone();
-  };
   std::fprintf(stderr, "cloud: %s: pair %llu (%dx%d%s)\n", o.stereo.c_str(),
                static_cast<unsigned long long>(f.sequence), info.width_px, info.height_px,
                f.rectified ? ", rectified" : "");
-  return {mat(f.left), mat(f.right), f.rectified, src->rectified_camera()};
+  return {io::mat_of(f.left).clone(), io::mat_of(f.right).clone(), f.rectified, src->rectified_camera()};
 }
 
 int run(const Options& o) {

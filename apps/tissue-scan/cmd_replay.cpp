@@ -46,14 +46,6 @@ struct Difference {
   }
 };
 
-double number(const nlohmann::json& j, const char* key, const std::string& file) {
-  if (!j.contains(key) || !j.at(key).is_number()) {
-    throw io::InputError("replay: '" + file + "': the metadata has no number camera." + key +
-                         " (not a scan recording, or from another version)");
-  }
-  return j.at(key).get<double>();
-}
-
 int run_replay(const ReplayOptions& o) {
   const auto wall0 = std::chrono::steady_clock::now();
   const io::RecordingReader reader(o.file);
@@ -62,21 +54,9 @@ int run_replay(const ReplayOptions& o) {
     throw io::InputError("replay: '" + o.file + "' is a recording of '" + meta.value("kind", "?") +
                          "', not of a scan: replay reruns a scan's vision pipeline");
   }
-  if (!meta.contains("camera") || !meta.at("camera").is_object()) {
-    throw io::InputError("replay: '" + o.file + "': the metadata has no camera object");
-  }
-  const nlohmann::json& c = meta.at("camera");
-  kernels::RectifiedCamera cam;
-  cam.f_px = static_cast<float>(number(c, "f_px", o.file));
-  cam.cx = static_cast<float>(number(c, "cx", o.file));
-  cam.cy = static_cast<float>(number(c, "cy", o.file));
-  cam.baseline_m = static_cast<float>(number(c, "baseline_m", o.file));
-  cam.doffs = static_cast<float>(number(c, "doffs", o.file));
-  const int w = static_cast<int>(number(c, "width_px", o.file)), h = static_cast<int>(number(c, "height_px", o.file));
-  if (w < 16 || h < 16 || w > 8192 || h > 8192 || !(cam.f_px > 0.0f)) {
-    throw io::InputError("replay: '" + o.file + "': camera " + std::to_string(w) + "x" + std::to_string(h) +
-                         " with f " + std::to_string(cam.f_px) + " px is not a camera this pipeline can run");
-  }
+  const io::RecordedCamera rc = io::recorded_camera(meta, o.file);
+  const kernels::RectifiedCamera& cam = rc.camera;
+  const int w = rc.width_px, h = rc.height_px;
   const std::string built_by = meta.value("build", "?");
   const bool same_build = built_by == version_line() && meta.value("cpu_target", "") == kernels::active_target();
   std::fprintf(stderr, "replay: %s: %zu chunks, %llu records, %dx%d, recorded by %s on %s\n", o.file.c_str(),

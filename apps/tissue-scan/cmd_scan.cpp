@@ -36,7 +36,6 @@
 #include "arm_link.hpp"
 #include "cli.hpp"
 #include "sim_arm.hpp"
-#include "stereo_options.hpp"
 #include "ts/control/joint_pid.hpp"
 #include "ts/control/marker_tracker.hpp"
 #include "ts/control/pose_history.hpp"
@@ -56,10 +55,8 @@
 #include "ts/io/plan_file.hpp"
 #include "ts/io/report.hpp"
 #include "ts/io/scan_record.hpp"
-#include "ts/kernels/color.hpp"
 #include "ts/kernels/dispatch.hpp"
 #include "ts/kernels/geometry/cloud.hpp"
-#include "ts/kernels/stereo/elas.hpp"
 #include "ts/kernels/tracking/appearance.hpp"
 #include "vision_pipeline.hpp"
 
@@ -236,7 +233,10 @@ std::vector<Eigen::Vector2d> default_polyline(const hal::mock::BenchWorld& world
 /// rectification in use) and vision settings; `tissue-scan replay` rebuilds the pipeline from it.
 nlohmann::json recording_meta(const ScanOptions& o, const hal::mock::BenchConfig& cfg,
                               const hal::mock::BenchWorld& world) {
-  const auto& cam = cfg.rig.camera;
+  nlohmann::json camera = io::camera_meta({cfg.rig.width_px, cfg.rig.height_px, cfg.camera_rate_hz, cfg.rig.camera});
+  camera["latency_ns"] = cfg.camera_latency_ns;
+  camera["rectified"] = true;
+  camera["source"] = "bench world, seed " + std::to_string(o.seed);
   return {{"kind", "tissue-scan scan"},
           {"build", version_line()},
           {"cpu_target", kernels::active_target()},
@@ -246,18 +246,7 @@ nlohmann::json recording_meta(const ScanOptions& o, const hal::mock::BenchConfig
           {"task", o.task},
           {"motion_compensation", !o.no_mc},
           {"stereo", o.stereo.empty() ? std::string("bench renderer") : o.stereo},
-          {"camera",
-           {{"width_px", cfg.rig.width_px},
-            {"height_px", cfg.rig.height_px},
-            {"rate_hz", cfg.camera_rate_hz},
-            {"latency_ns", cfg.camera_latency_ns},
-            {"rectified", true},
-            {"f_px", cam.f_px},
-            {"cx", cam.cx},
-            {"cy", cam.cy},
-            {"baseline_m", cam.baseline_m},
-            {"doffs", cam.doffs},
-            {"source", "bench world, seed " + std::to_string(o.seed)}}},
+          {"camera", camera},
           {"vision", {{"elas_preset", kScanElasPreset}, {"max_disparity", kScanMaxDisparity}, {"normal_step", 2}}},
           {"servo_period_ns", rates::kServo.period_ns}};
 }
@@ -284,13 +273,14 @@ int run_scan(const ScanOptions& o) {
   std::unique_ptr<hal::sources::StereoSource> stereo_source;
   hal::StereoFrame source_frame;
   if (!o.stereo.empty()) {
-    if (hal::sources::parse_stereo_source(o.stereo).kind == "v4l2") {
+    const hal::sources::StereoSourceSpec spec = hal::sources::parse_stereo_source(o.stereo);
+    if (spec.kind == "v4l2") {
       throw io::InputError("scan: --stereo " + o.stereo +
                            ": a live camera needs the robot's real-time loops, which the scan does not run yet; "
                            "check the camera with `tissue-scan capture --stereo " +
                            o.stereo + "`");
     }
-    if (const auto spec = hal::sources::parse_stereo_source(o.stereo); spec.kind == "record") {
+    if (spec.kind == "record") {
       // A recording says what it is a recording of: the bench world must be the same.
       const io::RecordingReader r(spec.first);
       const nlohmann::json& m = r.meta();
@@ -331,12 +321,8 @@ int run_scan(const ScanOptions& o) {
           std::to_string(source_frame.capture_ns * 1e-9) + " s where this scan exposes pair " + std::to_string(k) +
           " at " + std::to_string(t_ns * 1e-9) + " s: not a recording of this scan (seed, motion, camera rate)");
     }
-    auto mat = [](Image<std::uint8_t>& im) {
-      return cv::Mat(im.height(), im.width(), CV_8UC3, im.data(), static_cast<std::size_t>(im.view().stride_bytes()))
-          .clone();
-    };
-    out.left = mat(source_frame.left);
-    out.right = mat(source_frame.right);
+    out.left = io::mat_of(source_frame.left).clone();
+    out.right = io::mat_of(source_frame.right).clone();
     return true;
   };
 
@@ -667,8 +653,7 @@ int run_scan(const ScanOptions& o) {
       const auto contact = us.render(T_T_P, static_cast<std::uint64_t>(ex.t_ns / camera_ns), us_frame);
       t_us.add(wall_ms(au));
       if (rec) {
-        const cv::Mat us_mat(us_frame.height(), us_frame.width(), CV_8UC1, us_frame.data(),
-                             static_cast<std::size_t>(us_frame.view().stride_bytes()));
+        const cv::Mat us_mat = io::mat_of(us_frame);
         (void)rec->ultrasound(t_ns, {ex.sequence, ex.t_ns, contact.in_contact, us_mat});
         if (!rec->ok() && sequence.stop_reason().empty()) {
           // The run's record is part of the run: without it, stop (retreat) and say why.
@@ -757,8 +742,7 @@ int run_scan(const ScanOptions& o) {
         // The view and, beside it, the ultrasound frame at the view's height.
         const cv::Mat v = draw_view(ex, me, t);
         cv::Mat us_small;
-        const cv::Mat us_mat(us_frame.height(), us_frame.width(), CV_8UC1, us_frame.data(),
-                             static_cast<std::size_t>(us_frame.view().stride_bytes()));
+        const cv::Mat us_mat = io::mat_of(us_frame);
         const int us_w = static_cast<int>(std::lround(v.rows * us.params().width_m / us.params().depth_m));
         cv::resize(us_mat, us_small, cv::Size(us_w, v.rows));  // square pixels in millimetres
         cv::Mat us_bgr, both;
@@ -778,9 +762,7 @@ int run_scan(const ScanOptions& o) {
         std::snprintf(name, sizeof name, "us_%04lld.png", probe_cycles / 25);
         // Square pixels for viewing (the frame is 0.2 mm laterally by 0.1 mm axially).
         cv::Mat us_view;
-        cv::resize(cv::Mat(us_frame.height(), us_frame.width(), CV_8UC1, us_frame.data(),
-                           static_cast<std::size_t>(us_frame.view().stride_bytes())),
-                   us_view,
+        cv::resize(io::mat_of(us_frame), us_view,
                    cv::Size(static_cast<int>(std::lround(us.params().width_m / us.params().axial_spacing_m)),
                             us_frame.height()),
                    0, 0, cv::INTER_LINEAR);

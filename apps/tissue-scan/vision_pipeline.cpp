@@ -6,16 +6,12 @@
 #include <string>
 
 #include "stereo_options.hpp"
+#include "ts/io/image_files.hpp"
 #include "ts/kernels/color.hpp"
 
 namespace ts::app {
-namespace {
 
-ImageView<const std::uint8_t> view_of(const cv::Mat& m) {
-  return {m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step), m.channels()};
-}
-
-}  // namespace
+using io::view_of;
 
 VisionPipeline::VisionPipeline(const kernels::RectifiedCamera& camera, int w, int h)
     : cam_(camera),

@@ -41,8 +41,14 @@ cv::Mat load(const std::string& path, int flags) {
 cv::Mat load_gray(const std::string& path) { return load(path, cv::IMREAD_GRAYSCALE); }
 cv::Mat load_bgr(const std::string& path) { return load(path, cv::IMREAD_COLOR); }
 
-ImageView<const std::uint8_t> view_of(const cv::Mat& gray) {
-  return {gray.ptr<std::uint8_t>(0), gray.cols, gray.rows, static_cast<std::ptrdiff_t>(gray.step)};
+ImageView<const std::uint8_t> view_of(const cv::Mat& image) {
+  return {image.ptr<std::uint8_t>(0), image.cols, image.rows, static_cast<std::ptrdiff_t>(image.step),
+          image.channels()};
+}
+
+cv::Mat mat_of(Image<std::uint8_t>& image) {
+  return {image.height(), image.width(), CV_8UC(image.channels()), image.data(),
+          static_cast<std::size_t>(image.view().stride_bytes())};
 }
 
 ImageView<const float> float_view_of(const cv::Mat& map) {

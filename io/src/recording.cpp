@@ -2,9 +2,11 @@
 
 #include <fcntl.h>
 #include <sys/stat.h>
+#include <sys/uio.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cstring>
 #include <limits>
@@ -110,22 +112,35 @@ bool RecordingWriter::write_all(const std::uint8_t* p, std::size_t n, const char
 
 bool RecordingWriter::write_chunk(const char magic[4], const std::vector<std::uint8_t>& payload, std::uint32_t records,
                                   std::int64_t first_ns, std::int64_t last_ns, const char* what) noexcept {
-  try {
-    // Header and payload in one write: the chunk is in the file whole or (after a crash) cut.
-    std::vector<std::uint8_t> b;
-    b.reserve(kChunkHeaderBytes + payload.size());
-    b.insert(b.end(), magic, magic + 4);
-    put_u32(b, static_cast<std::uint32_t>(payload.size()));
-    put_u32(b, records);
-    put_u32(b, crc32_bzip2(payload));
-    put_u64(b, static_cast<std::uint64_t>(first_ns));
-    put_u64(b, static_cast<std::uint64_t>(last_ns));
-    b.insert(b.end(), payload.begin(), payload.end());
-    return write_all(b.data(), b.size(), what);
-  } catch (const std::bad_alloc&) {
-    if (error_.empty()) error_ = "recording '" + path_ + "': out of memory writing " + what;
+  if (!error_.empty()) return false;
+  std::array<std::uint8_t, kChunkHeaderBytes> h{};
+  auto store = [&](std::size_t at, std::uint64_t v, int bytes) {
+    for (int i = 0; i < bytes; ++i) h[at + static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(v >> (8 * i));
+  };
+  std::memcpy(h.data(), magic, 4);
+  store(4, payload.size(), 4);
+  store(8, records, 4);
+  store(12, crc32_bzip2(payload), 4);
+  store(16, static_cast<std::uint64_t>(first_ns), 8);
+  store(24, static_cast<std::uint64_t>(last_ns), 8);
+  // Header and payload in one writev (no copy of the payload): the chunk is in the file whole or,
+  // after a crash, cut; a short write goes on with the rest.
+  iovec iov[2] = {{h.data(), h.size()}, {const_cast<std::uint8_t*>(payload.data()), payload.size()}};
+  ssize_t r;
+  do {
+    r = ::writev(fd_, iov, payload.empty() ? 1 : 2);
+  } while (r < 0 && errno == EINTR);
+  if (r < 0) {
+    error_ = "recording '" + path_ + "': cannot write " + what + ": " + os_error() + " (disk full?)";
     return false;
   }
+  const auto done = static_cast<std::size_t>(r);
+  offset_ += done;
+  if (done < h.size()) {
+    return write_all(h.data() + done, h.size() - done, what) && write_all(payload.data(), payload.size(), what);
+  }
+  const std::size_t rest = done - h.size();
+  return rest >= payload.size() || write_all(payload.data() + rest, payload.size() - rest, what);
 }
 
 bool RecordingWriter::add(std::uint16_t type, std::int64_t t_ns, std::span<const std::uint8_t> bytes) noexcept {

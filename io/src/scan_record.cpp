@@ -127,6 +127,48 @@ const char* to_string(ScanRecordType t) noexcept {
   return "unknown";
 }
 
+nlohmann::json camera_meta(const RecordedCamera& c) {
+  return {{"width_px", c.width_px},
+          {"height_px", c.height_px},
+          {"rate_hz", c.rate_hz},
+          {"f_px", c.camera.f_px},
+          {"cx", c.camera.cx},
+          {"cy", c.camera.cy},
+          {"baseline_m", c.camera.baseline_m},
+          {"doffs", c.camera.doffs}};
+}
+
+RecordedCamera recorded_camera(const nlohmann::json& meta, const std::string& path) {
+  const std::string where = "recording '" + path + "'";
+  if (!meta.contains("camera") || !meta.at("camera").is_object()) {
+    throw InputError(where + ": the metadata has no camera object (not a scan recording?)");
+  }
+  const nlohmann::json& c = meta.at("camera");
+  auto number = [&](const char* key) {
+    if (!c.contains(key) || !c.at(key).is_number()) {
+      throw InputError(where + ": the metadata has no number camera." + key +
+                       " (not a scan recording, or from another version)");
+    }
+    return c.at(key).get<double>();
+  };
+  RecordedCamera r;
+  r.width_px = static_cast<int>(number("width_px"));
+  r.height_px = static_cast<int>(number("height_px"));
+  r.rate_hz = number("rate_hz");
+  r.camera.f_px = static_cast<float>(number("f_px"));
+  r.camera.cx = static_cast<float>(number("cx"));
+  r.camera.cy = static_cast<float>(number("cy"));
+  r.camera.baseline_m = static_cast<float>(number("baseline_m"));
+  r.camera.doffs = static_cast<float>(number("doffs"));
+  if (r.width_px < 16 || r.height_px < 16 || r.width_px > 8192 || r.height_px > 8192 || !(r.camera.f_px > 0.0f) ||
+      !(r.rate_hz > 0.0)) {
+    throw InputError(where + ": camera " + std::to_string(r.width_px) + "x" + std::to_string(r.height_px) + " with f " +
+                     std::to_string(r.camera.f_px) + " px at " + std::to_string(r.rate_hz) +
+                     " Hz is not a camera this pipeline can run");
+  }
+  return r;
+}
+
 std::vector<std::uint8_t> encode(const StereoRecord& r) {
   Out o;
   o.bytes.reserve(r.left.total() * r.left.elemSize() * 2 + 64);  // PNG of noisy frames: about 55 %

@@ -283,3 +283,20 @@ TEST_CASE("record cursor: records of one type across chunks, from a chunk on, re
   REQUIRE(first != nullptr);
   CHECK(first->t_ns == 4'000'000'000);
 }
+
+TEST_CASE("recorded camera: written and read back; a missing or unusable field named", "[io][recording]") {
+  io::RecordedCamera c{720, 576, 25.0, {630.5f, 360.25f, 288.75f, 0.00414f, 0.0f}};
+  const nlohmann::json meta = {{"camera", io::camera_meta(c)}};
+  const io::RecordedCamera r = io::recorded_camera(meta, "run.tsrec");
+  CHECK((r.width_px == 720 && r.height_px == 576 && r.rate_hz == 25.0));
+  CHECK(
+      (r.camera.f_px == 630.5f && r.camera.cx == 360.25f && r.camera.cy == 288.75f && r.camera.baseline_m == 0.00414f));
+  nlohmann::json no_f = meta;
+  no_f["camera"].erase("f_px");
+  CHECK_THROWS_WITH(io::recorded_camera(no_f, "run.tsrec"),
+                    Catch::Contains("run.tsrec") && Catch::Contains("camera.f_px"));
+  nlohmann::json tiny = meta;
+  tiny["camera"]["width_px"] = 4;
+  CHECK_THROWS_WITH(io::recorded_camera(tiny, "run.tsrec"), Catch::Contains("not a camera this pipeline can run"));
+  CHECK_THROWS_WITH(io::recorded_camera(nlohmann::json::object(), "run.tsrec"), Catch::Contains("no camera object"));
+}

@@ -1,9 +1,9 @@
 #include "ts/hal/sources/stereo_sources.hpp"
 
 #include <atomic>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
@@ -12,21 +12,12 @@
 
 #include "capture_thread.hpp"
 #include "ts/io/errors.hpp"
+#include "ts/io/image_files.hpp"
 #include "ts/io/recording.hpp"
 #include "ts/io/scan_record.hpp"
 
 namespace ts::hal::sources {
 namespace {
-
-/// Copies a CV_8UC3 matrix into a BGR Image of the same size.
-void copy_into(const cv::Mat& m, Image<std::uint8_t>& out) {
-  auto v = out.view();
-  const std::size_t row = static_cast<std::size_t>(m.cols) * 3;
-  for (int y = 0; y < m.rows; ++y) {
-    std::memcpy(reinterpret_cast<std::uint8_t*>(v.data()) + static_cast<std::ptrdiff_t>(y) * v.stride_bytes(),
-                m.ptr<std::uint8_t>(y), row);
-  }
-}
 
 /// A printf-style pattern with one integer conversion (%d, %4d, %04d; %% is a percent sign).
 struct IndexPattern {
@@ -113,8 +104,8 @@ class CvSource : public SourceLifecycle<StereoSource> {
                              static_cast<unsigned long long>(seq), l.cols, l.rows, r.cols, r.rows, l.type(),
                              info_.width_px, info_.height_px);
       }
-      copy_into(l, out.left);
-      copy_into(r, out.right);
+      l.copyTo(io::mat_of(out.left));  // the caller's buffers (checked above): written in place
+      r.copyTo(io::mat_of(out.right));
       out.capture_ns = t;
       out.sequence = seq;
       out.rectified = info_.rectified;
@@ -359,23 +350,9 @@ class RecordingSource final : public CvSource {
       return Status::error("%s", e.what());
     }
     cursor_ = std::make_unique<io::RecordCursor>(*reader_);
-    const nlohmann::json& m = reader_->meta();
-    if (!m.contains("camera") || !m.at("camera").is_object()) {
-      return Status::error("%s: the recording's metadata has no camera (not a scan recording?)", what_.c_str());
-    }
-    const nlohmann::json* c = &m.at("camera");
-    try {
-      kernels::RectifiedCamera k;
-      k.f_px = c->at("f_px").get<float>();
-      k.cx = c->at("cx").get<float>();
-      k.cy = c->at("cy").get<float>();
-      k.baseline_m = c->at("baseline_m").get<float>();
-      k.doffs = c->value("doffs", 0.0f);
-      camera_ = k;
-      info_ = {c->at("width_px").get<int>(), c->at("height_px").get<int>(), c->value("rate_hz", 25.0), true, {}};
-    } catch (const nlohmann::json::exception& e) {
-      return Status::error("%s: the recording's camera metadata: %s", what_.c_str(), e.what());
-    }
+    const io::RecordedCamera c = io::recorded_camera(reader_->meta(), file_);  // InputError: configure's error
+    camera_ = c.camera;
+    info_ = {c.width_px, c.height_px, c.rate_hz, true, {}};
     return Status::ok();
   }
   Status next(cv::Mat& l, cv::Mat& r, std::int64_t& t, std::uint64_t& seq, std::int64_t) override {

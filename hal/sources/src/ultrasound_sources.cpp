@@ -2,7 +2,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
@@ -10,6 +9,7 @@
 
 #include "capture_thread.hpp"
 #include "ts/io/errors.hpp"
+#include "ts/io/image_files.hpp"
 #include "ts/io/recording.hpp"
 #include "ts/io/scan_record.hpp"
 
@@ -59,18 +59,14 @@ class UsSource : public SourceLifecycle<UltrasoundSource> {
         return Status::error("%s: frame %llu is %dx%d, smaller than the crop", what_.c_str(),
                              static_cast<unsigned long long>(seq), f.cols, f.rows);
       }
-      cv::Mat roi = f(crop_), grey;
+      const cv::Mat roi = f(crop_);
+      cv::Mat dst = io::mat_of(out.image);  // the caller's buffer: written in place
       if (roi.channels() == 3) {
-        cv::cvtColor(roi, grey, cv::COLOR_BGR2GRAY);
+        cv::cvtColor(roi, dst, cv::COLOR_BGR2GRAY);
       } else if (roi.channels() == 1) {
-        grey = roi;
+        roi.copyTo(dst);
       } else {
         return Status::error("%s: frames with %d channels", what_.c_str(), roi.channels());
-      }
-      auto v = out.image.view();
-      for (int y = 0; y < grey.rows; ++y) {
-        std::memcpy(reinterpret_cast<std::uint8_t*>(v.data()) + static_cast<std::ptrdiff_t>(y) * v.stride_bytes(),
-                    grey.ptr<std::uint8_t>(y), static_cast<std::size_t>(grey.cols));
       }
       out.capture_ns = t;
       out.sequence = seq;

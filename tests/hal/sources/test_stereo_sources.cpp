@@ -6,6 +6,7 @@
 
 #include "ts/hal/sources/stereo_sources.hpp"
 #include "ts/io/errors.hpp"
+#include "ts/io/image_files.hpp"
 #include "ts/io/scan_record.hpp"
 
 using namespace ts;
@@ -25,11 +26,6 @@ cv::Mat noise(int w, int h, int seed) {
   cv::theRNG().state = static_cast<std::uint64_t>(seed);
   cv::randu(m, 0, 256);
   return m;
-}
-
-/// The frame's image as a cv::Mat view (BGR).
-cv::Mat mat_of(Image<std::uint8_t>& im) {
-  return {im.height(), im.width(), CV_8UC3, im.data(), static_cast<std::size_t>(im.view().stride_bytes())};
 }
 
 StereoFrame frame_for(const CameraInfo& info) {
@@ -97,8 +93,8 @@ TEST_CASE("images source: the pairs as written, timestamps at the rate, then the
     REQUIRE(s->grab(f, 0).is_ok());
     CHECK(f.sequence == k);
     CHECK(f.capture_ns == static_cast<std::int64_t>(k) * 50'000'000);
-    CHECK(cv::norm(mat_of(f.left), ls[k], cv::NORM_INF) == 0.0);
-    CHECK(cv::norm(mat_of(f.right), rs[k], cv::NORM_INF) == 0.0);
+    CHECK(cv::norm(io::mat_of(f.left), ls[k], cv::NORM_INF) == 0.0);
+    CHECK(cv::norm(io::mat_of(f.right), rs[k], cv::NORM_INF) == 0.0);
   }
   const Status end = s->grab(f, 0);
   CHECK(end.code() == StatusCode::deactivate);
@@ -142,8 +138,8 @@ TEST_CASE("video source: a side-by-side file and a pair of files (lossless FFV1)
     for (std::size_t k = 0; k < 4; ++k) {
       REQUIRE(s->grab(f, 0).is_ok());
       CHECK(f.sequence == k);
-      CHECK(cv::norm(mat_of(f.left), ls[k], cv::NORM_INF) == 0.0);
-      CHECK(cv::norm(mat_of(f.right), rs[k], cv::NORM_INF) == 0.0);
+      CHECK(cv::norm(io::mat_of(f.left), ls[k], cv::NORM_INF) == 0.0);
+      CHECK(cv::norm(io::mat_of(f.right), rs[k], cv::NORM_INF) == 0.0);
     }
     CHECK(s->grab(f, 0).code() == StatusCode::deactivate);
   }
@@ -197,7 +193,7 @@ TEST_CASE("record source: a recording's pairs, bit-exact, with their times and i
     REQUIRE(s->grab(f, 0).is_ok());
     CHECK(f.sequence == static_cast<std::uint64_t>(k + 5));
     CHECK(f.capture_ns == k * 40'000'000 - 1);
-    CHECK(cv::norm(mat_of(f.left), ls[static_cast<std::size_t>(k)], cv::NORM_INF) == 0.0);
+    CHECK(cv::norm(io::mat_of(f.left), ls[static_cast<std::size_t>(k)], cv::NORM_INF) == 0.0);
   }
   CHECK(s->grab(f, 0).code() == StatusCode::deactivate);
   auto bad = sources::open_stereo_source("record:" + (std::filesystem::temp_directory_path() / "nope.tsrec").string());

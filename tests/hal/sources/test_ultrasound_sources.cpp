@@ -5,6 +5,7 @@
 
 #include "ts/hal/sources/ultrasound_sources.hpp"
 #include "ts/io/errors.hpp"
+#include "ts/io/image_files.hpp"
 #include "ts/io/scan_record.hpp"
 
 using namespace ts;
@@ -17,10 +18,6 @@ cv::Mat noise(int w, int h, int seed, int type = CV_8UC3) {
   cv::theRNG().state = static_cast<std::uint64_t>(seed);
   cv::randu(m, 0, 256);
   return m;
-}
-
-cv::Mat mat_of(Image<std::uint8_t>& im) {
-  return {im.height(), im.width(), CV_8UC1, im.data(), static_cast<std::size_t>(im.view().stride_bytes())};
 }
 
 }  // namespace
@@ -61,7 +58,7 @@ TEST_CASE("ultrasound video source: the B-mode crop of each frame, grey, then th
     cv::Mat want;
     cv::cvtColor(frames[k](o.crop), want, cv::COLOR_BGR2GRAY);
     CHECK(f.sequence == k);
-    CHECK(cv::norm(mat_of(f.image), want, cv::NORM_INF) == 0.0);
+    CHECK(cv::norm(io::mat_of(f.image), want, cv::NORM_INF) == 0.0);
   }
   CHECK(s->grab(f, 0).code() == StatusCode::deactivate);
 
@@ -93,7 +90,7 @@ TEST_CASE("ultrasound record source: a recording's frames with their times", "[h
     REQUIRE(s->grab(f, 0).is_ok());
     CHECK(f.sequence == static_cast<std::uint64_t>(k + 1));
     CHECK(f.capture_ns == k * 40'000'000);
-    CHECK(cv::norm(mat_of(f.image), us[static_cast<std::size_t>(k)], cv::NORM_INF) == 0.0);
+    CHECK(cv::norm(io::mat_of(f.image), us[static_cast<std::size_t>(k)], cv::NORM_INF) == 0.0);
   }
   CHECK(s->grab(f, 0).code() == StatusCode::deactivate);
   UltrasoundFrame wrong;

@@ -16,8 +16,10 @@ namespace ts::io {
 /// Loads an image as 8-bit BGR (grey images are expanded). Same errors.
 [[nodiscard]] cv::Mat load_bgr(const std::string& path);
 
-/// A read-only view of a continuous or strided 8-bit single-channel cv::Mat.
-[[nodiscard]] ImageView<const std::uint8_t> view_of(const cv::Mat& gray);
+/// A read-only view of a continuous or strided 8-bit cv::Mat (its channels interleaved).
+[[nodiscard]] ImageView<const std::uint8_t> view_of(const cv::Mat& image);
+/// A cv::Mat header over an 8-bit Image (CV_8UC(channels), its stride; no copy).
+[[nodiscard]] cv::Mat mat_of(Image<std::uint8_t>& image);
 /// A read-only view of a CV_32F single-channel cv::Mat (throws std::invalid_argument otherwise).
 [[nodiscard]] ImageView<const float> float_view_of(const cv::Mat& map);
 

@@ -12,7 +12,7 @@
 //                then a 16-byte trailer: u64 file offset of the index chunk, "TSEND\0\0\0".
 // CRCs are CRC-32/BZIP2 (crc32.hpp).
 //
-// Crash safety: a chunk goes to the file in one write(2) once it holds `chunk_bytes` or spans
+// Crash safety: a chunk goes to the file in one writev(2) once it holds `chunk_bytes` or spans
 // `chunk_ns`, so a process that dies (a crash, SIGKILL, Ctrl-C twice) loses at most the chunk it
 // was filling; the reader recovers every complete chunk of a file without its index by scanning
 // (a partial or corrupt chunk ends the scan and is reported, never read). Power loss can lose

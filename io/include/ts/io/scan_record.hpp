@@ -32,6 +32,7 @@
 
 #include "ts/core/pose.hpp"
 #include "ts/io/recording.hpp"
+#include "ts/kernels/geometry/cloud.hpp"
 
 namespace ts::io {
 
@@ -86,6 +87,18 @@ struct MarkerRecord {
   std::int32_t circles_used = 0;
   std::string reason;
 };
+
+/// The rectified camera of a scan's recording, in its metadata's "camera" object (width_px,
+/// height_px, rate_hz, f_px, cx, cy, baseline_m, doffs; the writer may add more fields).
+struct RecordedCamera {
+  int width_px = 0, height_px = 0;
+  double rate_hz = 0.0;
+  kernels::RectifiedCamera camera;
+};
+[[nodiscard]] nlohmann::json camera_meta(const RecordedCamera& c);
+/// Reads meta["camera"]. Throws InputError naming `path` and the field when it is missing or not a
+/// number, or when it is no camera the pipeline can run (16 to 8192 px, f and rate positive).
+[[nodiscard]] RecordedCamera recorded_camera(const nlohmann::json& meta, const std::string& path);
 
 /// Encoders (the body of one record). Stereo and ultrasound encode their images as PNG.
 [[nodiscard]] std::vector<std::uint8_t> encode(const StereoRecord& r);
