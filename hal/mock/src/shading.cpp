@@ -84,11 +84,12 @@ static void LightRowSimd(const LightRow& r) {
 static void RasterTriangleSimd(const RasterTri& t) {
   const hn::ScalableTag<float> d;
   const hn::RebindToSigned<decltype(d)> di;
+  const hn::Rebind<std::uint8_t, decltype(d)> d8;
   const int n = static_cast<int>(hn::Lanes(d));
   const auto zero = hn::Zero(d), one = hn::Set(d, 1.0f);
   const auto A0 = hn::Set(d, t.A0), A1 = hn::Set(d, t.A1);
   const auto iz0 = hn::Set(d, t.iz[0]), iz1 = hn::Set(d, t.iz[1]), iz2 = hn::Set(d, t.iz[2]);
-  const auto label = hn::Set(di, t.label);
+  const auto label = hn::Set(di, static_cast<std::int32_t>(t.label));
   const auto izero = hn::Zero(di);
   const auto iota = hn::Iota(d, 0.0f);
   const bool narrow = t.x1 - t.x0 < n;  // one vector spans the whole bounding box: no row spans
@@ -110,8 +111,9 @@ static void RasterTriangleSimd(const RasterTri& t) {
       if (hn::AllFalse(d, m)) {
         continue;
       }
+      const auto old_labels = hn::PromoteTo(di, hn::LoadU(d8, t.labels + row + x));
       if (t.fill_only) {
-        m = hn::And(m, hn::RebindMask(d, hn::Eq(hn::LoadU(di, t.labels + row + x), izero)));
+        m = hn::And(m, hn::RebindMask(d, hn::Eq(old_labels, izero)));
       }
       const auto z = hn::Div(one, hn::MulAdd(w0, iz0, hn::MulAdd(w1, iz1, hn::Mul(w2, iz2))));
       m = hn::And(m, hn::Lt(z, hn::LoadU(d, t.z + row + x)));
@@ -125,30 +127,56 @@ static void RasterTriangleSimd(const RasterTri& t) {
                                   hn::MulAdd(w1, hn::Set(d, t.k[a][1]), hn::Mul(w2, hn::Set(d, t.k[a][2])))));
         hn::BlendedStore(v, m, d, t.attr[a] + row + x);
       }
-      hn::BlendedStore(label, hn::RebindMask(di, m), di, t.labels + row + x);
+      // No masked byte store on every target: the loaded labels go back unchanged where not covered.
+      hn::StoreU(hn::DemoteTo(d8, hn::IfThenElse(hn::RebindMask(di, m), label, old_labels)), d8, t.labels + row + x);
     }
   }
 }
 
 template <class D, class DI>
-static void Bilinear(D d, DI di, const std::int32_t* base, std::int32_t step, hn::Vec<D> x, hn::Vec<D> y,
+static void Bilinear(D d, DI di, const std::uint8_t* base, std::int32_t step, hn::Vec<D> x, hn::Vec<D> y,
                      hn::Vec<D> out[3]) {
   const auto xi = hn::ConvertTo(di, x), yi = hn::ConvertTo(di, y);  // x, y >= 0: truncation = floor
   const auto fx = hn::Sub(x, hn::ConvertTo(d, xi)), fy = hn::Sub(y, hn::ConvertTo(d, yi));
   const auto three = hn::Set(di, 3), vstep = hn::Set(di, step);
   const auto off = hn::Add(hn::Mul(yi, vstep), hn::Mul(xi, three));
-  const auto p00 = hn::GatherOffset(di, base, off);
-  const auto p01 = hn::GatherOffset(di, base, hn::Add(off, three));
-  const auto p10 = hn::GatherOffset(di, base, hn::Add(off, vstep));
-  const auto p11 = hn::GatherOffset(di, base, hn::Add(hn::Add(off, vstep), three));
   const auto mask8 = hn::Set(di, 0xFF);
+  auto byte = [&](hn::Vec<DI> p, int shift) { return hn::ConvertTo(d, hn::And(hn::ShiftRightSame(p, shift), mask8)); };
+  // Each texel row pair as the two horizontal taps' 6 bytes: taps[0..2] the left tap's B, G, R,
+  // taps[3..5] the right one's.
+  hn::Vec<D> top[6], bottom[6];
+#if HWY_TARGET == HWY_SCALAR
+  const auto* base32 = reinterpret_cast<const std::int32_t*>(base);
+  for (auto [row, o] : {std::pair{top, off}, std::pair{bottom, hn::Add(off, vstep)}}) {
+    const auto left = hn::GatherOffset(di, base32, o), right = hn::GatherOffset(di, base32, hn::Add(o, three));
+    for (int c = 0; c < 3; ++c) {
+      row[c] = byte(left, 8 * c);
+      row[3 + c] = byte(right, 8 * c);
+    }
+  }
+#else
+  // One 64-bit load per tap pair (B G R B G R and two spare bytes): half the gathered lanes of four
+  // 32-bit gathers, which is what gathers cost.
+  const hn::Repartition<std::int64_t, DI> d64;
+  const hn::Half<DI> dh;
+  const auto* base64 = reinterpret_cast<const std::int64_t*>(base);
+  for (auto [row, o] : {std::pair{top, off}, std::pair{bottom, hn::Add(off, vstep)}}) {
+    const auto q0 = hn::BitCast(di, hn::GatherOffset(d64, base64, hn::PromoteTo(d64, hn::LowerHalf(dh, o))));
+    const auto q1 = hn::BitCast(di, hn::GatherOffset(d64, base64, hn::PromoteTo(d64, hn::UpperHalf(dh, o))));
+    const auto lo = hn::ConcatEven(di, q1, q0);  // bytes 0-3 of each pixel's load: B G R B'
+    const auto hi = hn::ConcatOdd(di, q1, q0);   // bytes 4-7: G' R' - -
+    row[0] = byte(lo, 0);
+    row[1] = byte(lo, 8);
+    row[2] = byte(lo, 16);
+    row[3] = hn::ConvertTo(d, hn::BitCast(di, hn::ShiftRight<24>(hn::BitCast(hn::RebindToUnsigned<DI>(), lo))));
+    row[4] = byte(hi, 0);
+    row[5] = byte(hi, 8);
+  }
+#endif
   for (int c = 0; c < 3; ++c) {
-    const int shift = 8 * c;
-    auto channel = [&](hn::Vec<DI> p) { return hn::ConvertTo(d, hn::And(hn::ShiftRightSame(p, shift), mask8)); };
-    const auto c00 = channel(p00), c01 = channel(p01), c10 = channel(p10), c11 = channel(p11);
-    const auto top = hn::MulAdd(fx, hn::Sub(c01, c00), c00);
-    const auto bottom = hn::MulAdd(fx, hn::Sub(c11, c10), c10);
-    out[c] = hn::MulAdd(fy, hn::Sub(bottom, top), top);
+    const auto t = hn::MulAdd(fx, hn::Sub(top[3 + c], top[c]), top[c]);
+    const auto b = hn::MulAdd(fx, hn::Sub(bottom[3 + c], bottom[c]), bottom[c]);
+    out[c] = hn::MulAdd(fy, hn::Sub(b, t), t);
   }
 }
 
@@ -161,8 +189,8 @@ static void ColourRowSimd(const ColourRow& r) {
   const auto tw_max = hn::Set(d, r.tw - 1e-3f), th_max = hn::Set(d, r.th - 1e-3f);
   const auto tw = hn::Set(d, r.tw), th = hn::Set(d, r.th);
   const auto pw = hn::Set(d, r.pw), ph = hn::Set(d, r.ph), rep = hn::Set(d, r.platform_repeat);
-  const auto* tissue = reinterpret_cast<const std::int32_t*>(r.tissue_texture);
-  const auto* platform = reinterpret_cast<const std::int32_t*>(r.platform_texture);
+  const std::uint8_t* tissue = r.tissue_texture;
+  const std::uint8_t* platform = r.platform_texture;
   const auto tissue_step = static_cast<std::int32_t>(r.tissue_step);
   const auto platform_step = static_cast<std::int32_t>(r.platform_step);
   const auto l_tissue = hn::Set(di, 1), l_probe = hn::Set(di, 2), l_shaft = hn::Set(di, 4), l_platform = hn::Set(di, 5);

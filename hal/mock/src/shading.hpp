@@ -36,17 +36,18 @@ void light_row_ref(const LightRow& r);
 /// >= 0 and its depth 1 / (w . iz) is nearer than z (and, when fill_only, its label is 0). Covered
 /// pixels receive z, the perspective-correct attributes z (w . k_a) with k_a = iz * a at the
 /// vertices, and the label. Planes are row-major with `stride` elements per row and one spare row
-/// after the last (vector loads may run past a row's end).
+/// after the last (vector loads may run past a row's end; the SIMD path rewrites the label bytes
+/// it loaded unchanged where nothing is covered, so one thread per plane).
 struct RasterTri {
   int x0, x1, y0, y1;
   float A0, B0, C0, A1, B1, C1;
   float iz[3];
   float k[5][3];  ///< nx, ny, nz, u, v times 1/z at the three vertices
-  std::int32_t label;
+  std::uint8_t label;
   bool fill_only;
   float* z;
   float* attr[5];
-  std::int32_t* labels;
+  std::uint8_t* labels;
   std::ptrdiff_t stride;
 };
 

@@ -47,10 +47,24 @@ Mesh grid_mesh(Label label, double x0, double x1, double y0, double y1, int nx, 
       m.vertices.push_back(make(x, y));
     }
   }
+  // Along a row of quads, every fourth quad's first triangles, then the next quads', then the
+  // second triangles likewise: consecutive triangles lie four quads apart, so the rasteriser's
+  // z-buffer loads do not wait on the previous triangle's stores to the same pixels (a store
+  // that cannot be forwarded to the load). Rows of quads stay in order (the z-buffer's locality).
+  constexpr int kStride = 4;
+  const auto w = static_cast<std::uint32_t>(nx);
   for (int j = 0; j + 1 < ny; ++j) {
-    for (int i = 0; i + 1 < nx; ++i) {
-      const auto a = static_cast<std::uint32_t>(j * nx + i);
-      add_quad(m, a, a + 1, a + 1 + static_cast<std::uint32_t>(nx), a + static_cast<std::uint32_t>(nx));
+    for (int half = 0; half < 2; ++half) {
+      for (int phase = 0; phase < kStride; ++phase) {
+        for (int i = phase; i + 1 < nx; i += kStride) {
+          const auto a = static_cast<std::uint32_t>(j * nx + i);
+          if (half == 0) {
+            m.indices.insert(m.indices.end(), {a, a + 1, a + 1 + w});
+          } else {
+            m.indices.insert(m.indices.end(), {a, a + 1 + w, a + w});
+          }
+        }
+      }
     }
   }
   return m;
@@ -139,8 +153,8 @@ StereoRenderer::StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, 
   std::vector<cv::Mat> ch = {cloth * 0.25 + 20, cloth * 0.35 + 28, cloth * 0.30 + 24};
   cv::merge(ch, platform_texture_);
 
-  // The texture with two replicated pixels right and below: the vector gathers read 4 bytes at
-  // the right-hand and lower taps.
+  // The texture with two replicated pixels right and below: the vector gathers read 8 bytes from
+  // the left-hand taps (4 from the right-hand ones on the scalar target) of both rows.
   cv::copyMakeBorder(phantom_.texture(), texture_padded_, 0, 2, 0, 2, cv::BORDER_REPLICATE);
   cv::copyMakeBorder(platform_texture_, platform_padded_, 0, 2, 0, 2, cv::BORDER_REPLICATE);
 
@@ -179,10 +193,12 @@ StereoRenderer::StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, 
     for (cv::Mat* m : {&g->z, &g->nx, &g->ny, &g->nz, &g->u, &g->v}) {
       *m = cv::Mat(cv::Mat::zeros(rig_.height_px + 1, rig_.width_px, CV_32F)).rowRange(0, rig_.height_px);
     }
-    g->label.create(rig_.height_px, rig_.width_px, CV_8U);
-    g->label32 = cv::Mat(cv::Mat::zeros(rig_.height_px + 1, rig_.width_px, CV_32S)).rowRange(0, rig_.height_px);
+    g->label = cv::Mat(cv::Mat::zeros(rig_.height_px + 1, rig_.width_px, CV_8U)).rowRange(0, rig_.height_px);
   }
+  shaders_.resize(2);
 }
+
+StereoRenderer::~StereoRenderer() = default;
 
 void StereoRenderer::rasterise(const Mesh& mesh, const Pose& C_T_mesh, double view_x, GBuffer& g) const {
   const Eigen::Matrix3f R = C_T_mesh.linear().cast<float>();
@@ -206,7 +222,7 @@ void StereoRenderer::rasterise(const Mesh& mesh, const Pose& C_T_mesh, double vi
     q.u = vx.u;
     q.v = vx.v;
   }
-  const auto label = static_cast<std::int32_t>(mesh.label);
+  const auto label = static_cast<std::uint8_t>(mesh.label);
   const bool fill_only = mesh.fill_only;
   for (std::size_t k = 0; k + 2 < mesh.indices.size(); k += 3) {
     const Projected& a = pv[mesh.indices[k]];
@@ -261,18 +277,33 @@ void StereoRenderer::rasterise(const Mesh& mesh, const Pose& C_T_mesh, double vi
     tri.attr[2] = g.nz.ptr<float>(0);
     tri.attr[3] = g.u.ptr<float>(0);
     tri.attr[4] = g.v.ptr<float>(0);
-    tri.labels = g.label32.ptr<std::int32_t>(0);
+    tri.labels = g.label.ptr<std::uint8_t>(0);
     tri.stride = W;
     detail::raster_triangle(tri);
   }
 }
 
-void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image, cv::Mat* normals) const {
-  const float f = rig_.camera.f_px, cx = rig_.camera.cx, cy = rig_.camera.cy;
+/// One view's lighting and colouring state, a row at a time.
+struct StereoRenderer::RowShader {
+  const GBuffer* g = nullptr;
+  cv::Mat* image = nullptr;
+  cv::Mat* normals = nullptr;
+  std::vector<float> diffuse, highlight;
+  detail::LightRow light{};
+  detail::ColourRow colour{};
+};
+
+void StereoRenderer::init_shader(const GBuffer& g, double view_x, cv::Mat& image, cv::Mat* normals,
+                                 RowShader& s) const {
+  const float f = rig_.camera.f_px, cx = rig_.camera.cx;
   const float inv_f = 1.0f / f;
   const int W = rig_.width_px;
-  std::vector<float> diffuse(static_cast<std::size_t>(W)), highlight(static_cast<std::size_t>(W));
-  detail::LightRow r{};
+  s.g = &g;
+  s.image = &image;
+  s.normals = normals;
+  s.diffuse.resize(static_cast<std::size_t>(W));
+  s.highlight.resize(static_cast<std::size_t>(W));
+  detail::LightRow& r = s.light;
   r.width = W;
   r.x0 = -cx * inv_f;
   r.dx = inv_f;
@@ -282,12 +313,12 @@ void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image, cv::
   r.ambient = static_cast<float>(options_.ambient);
   r.shininess = std::max(1, static_cast<int>(std::lround(options_.shininess)));
   r.ref_d2 = 0.068f * 0.068f;
-  r.diffuse = diffuse.data();
-  r.highlight = highlight.data();
+  r.diffuse = s.diffuse.data();
+  r.highlight = s.highlight.data();
   const cv::Mat& tex = phantom_.texture();
-  detail::ColourRow colour{};
-  colour.diffuse = diffuse.data();
-  colour.highlight = highlight.data();
+  detail::ColourRow& colour = s.colour;
+  colour.diffuse = s.diffuse.data();
+  colour.highlight = s.highlight.data();
   colour.tissue_texture = texture_padded_.ptr<std::uint8_t>(0);
   colour.tissue_step = static_cast<std::ptrdiff_t>(texture_padded_.step);
   colour.tw = static_cast<float>(tex.cols - 1);
@@ -309,55 +340,75 @@ void StereoRenderer::shade(const GBuffer& g, double view_x, cv::Mat& image, cv::
   colour.shaft_ks = 0.9f;
   colour.background = 6;
   colour.width = W;
+}
+
+void StereoRenderer::shade_row(RowShader& s, int y) const {
+  const float inv_f = 1.0f / rig_.camera.f_px, cy = rig_.camera.cy;
+  const int W = rig_.width_px;
+  const GBuffer& g = *s.g;
+  const float* zr = g.z.ptr<float>(y);
+  const float* ur = g.u.ptr<float>(y);
+  const float* vr = g.v.ptr<float>(y);
+  const std::uint8_t* lr = g.label.ptr<std::uint8_t>(y);
+  detail::LightRow& r = s.light;
+  r.z = zr;
+  r.nx = g.nx.ptr<float>(y);
+  r.ny = g.ny.ptr<float>(y);
+  r.nz = g.nz.ptr<float>(y);
+  r.view_dirs = view_dirs_.ptr<float>(y);
+  r.gain = gain_.ptr<float>(y);
+  r.ray_y = (static_cast<float>(y) - cy) * inv_f;
+  r.normal_out = s.normals != nullptr ? s.normals->ptr<float>(y) : nullptr;
+  detail::light_row(r);
+  std::uint8_t* out = s.image->ptr<std::uint8_t>(y);
+  detail::ColourRow& colour = s.colour;
+  colour.labels = lr;
+  colour.u = ur;
+  colour.v = vr;
+  colour.out = out;
+  detail::colour_row(colour);
+  const float* diffuse = s.diffuse.data();
+  const float* highlight = s.highlight.data();
   const KeyDot& kd = probe_.marker;
   const auto sp = static_cast<float>(kd.spacing_m);
   const auto radius = static_cast<float>(kd.radius_m);
-  for (int y = 0; y < rig_.height_px; ++y) {
-    const float* zr = g.z.ptr<float>(y);
-    const float* ur = g.u.ptr<float>(y);
-    const float* vr = g.v.ptr<float>(y);
-    const std::uint8_t* lr = g.label.ptr<std::uint8_t>(y);
-    r.z = zr;
-    r.nx = g.nx.ptr<float>(y);
-    r.ny = g.ny.ptr<float>(y);
-    r.nz = g.nz.ptr<float>(y);
-    r.view_dirs = view_dirs_.ptr<float>(y);
-    r.gain = gain_.ptr<float>(y);
-    r.ray_y = (static_cast<float>(y) - cy) * inv_f;
-    r.normal_out = normals != nullptr ? normals->ptr<float>(y) : nullptr;
-    detail::light_row(r);
-    std::uint8_t* out = image.ptr<std::uint8_t>(y);
-    colour.labels = lr;
-    colour.u = ur;
-    colour.v = vr;
-    colour.out = out;
-    detail::colour_row(colour);
-    // The KeyDot plate: white with black circles, from the distance to the nearest circle centre,
-    // anti-aliased over one pixel's footprint.
-    // Nearest integer of x > -8 without a libm call.
-    auto nearest = [](float x) { return static_cast<int>(x + 8.5f) - 8; };
-    const auto* marker = static_cast<const std::uint8_t*>(std::memchr(lr, static_cast<int>(Label::marker), W));
-    for (int x = marker == nullptr ? W : static_cast<int>(marker - lr); x < W; ++x) {
-      if (lr[x] != static_cast<std::uint8_t>(Label::marker)) {
-        continue;
-      }
-      const float u = ur[x], v = vr[x];
-      float best = 1e9f;
-      const int i0 = std::clamp(nearest(v / sp), 0, KeyDot::kRows - 1);
-      for (int i = std::max(0, i0 - 1); i <= std::min(KeyDot::kRows - 1, i0 + 1); ++i) {
-        const auto off = static_cast<float>(i % 2);
-        const int j = std::clamp(nearest((u / sp - off) * 0.5f), 0, KeyDot::kCols - 1);
-        const float ddx = u - (2.0f * static_cast<float>(j) + off) * sp, ddy = v - static_cast<float>(i) * sp;
-        best = std::min(best, ddx * ddx + ddy * ddy);
-      }
-      const float footprint = zr[x] * inv_f;
-      const float cover = std::clamp((radius - std::sqrt(best)) / footprint + 0.5f, 0.0f, 1.0f);
-      const float albedo = 235.0f - cover * (235.0f - 22.0f);
-      const float value = std::clamp(
-          albedo * diffuse[static_cast<std::size_t>(x)] + 0.12f * highlight[static_cast<std::size_t>(x)] + 0.5f, 0.0f,
-          255.0f);
-      out[3 * x] = out[3 * x + 1] = out[3 * x + 2] = static_cast<std::uint8_t>(value);
+  // The KeyDot plate: white with black circles, from the distance to the nearest circle centre,
+  // anti-aliased over one pixel's footprint.
+  // Nearest integer of x > -8 without a libm call.
+  auto nearest = [](float x) { return static_cast<int>(x + 8.5f) - 8; };
+  const auto* marker = static_cast<const std::uint8_t*>(std::memchr(lr, static_cast<int>(Label::marker), W));
+  for (int x = marker == nullptr ? W : static_cast<int>(marker - lr); x < W; ++x) {
+    if (lr[x] != static_cast<std::uint8_t>(Label::marker)) {
+      continue;
     }
+    const float u = ur[x], v = vr[x];
+    float best = 1e9f;
+    const int i0 = std::clamp(nearest(v / sp), 0, KeyDot::kRows - 1);
+    for (int i = std::max(0, i0 - 1); i <= std::min(KeyDot::kRows - 1, i0 + 1); ++i) {
+      const auto off = static_cast<float>(i % 2);
+      const int j = std::clamp(nearest((u / sp - off) * 0.5f), 0, KeyDot::kCols - 1);
+      const float ddx = u - (2.0f * static_cast<float>(j) + off) * sp, ddy = v - static_cast<float>(i) * sp;
+      best = std::min(best, ddx * ddx + ddy * ddy);
+    }
+    const float footprint = zr[x] * inv_f;
+    const float cover = std::clamp((radius - std::sqrt(best)) / footprint + 0.5f, 0.0f, 1.0f);
+    const float albedo = 235.0f - cover * (235.0f - 22.0f);
+    const float value = std::clamp(
+        albedo * diffuse[static_cast<std::size_t>(x)] + 0.12f * highlight[static_cast<std::size_t>(x)] + 0.5f, 0.0f,
+        255.0f);
+    out[3 * x] = out[3 * x + 1] = out[3 * x + 2] = static_cast<std::uint8_t>(value);
+  }
+}
+
+void StereoRenderer::shade(cv::Mat& left, cv::Mat& right, cv::Mat& normals_left) {
+  init_shader(g_left_, 0.0, left, &normals_left, shaders_[0]);
+  init_shader(g_right_, static_cast<double>(rig_.camera.baseline_m), right, nullptr, shaders_[1]);
+  // Row by row in both views: a row of the right view reads nearly the same texture lines as the
+  // same row of the left one, so they are still cached (one view after the other, the G-buffer
+  // streams push the texture out between its reads).
+  for (int y = 0; y < rig_.height_px; ++y) {
+    shade_row(shaders_[0], y);
+    shade_row(shaders_[1], y);
   }
 }
 
@@ -387,7 +438,7 @@ void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, Render
   for (int v = 0; v < 2; ++v) {
     GBuffer& g = *gs[static_cast<std::size_t>(v)];
     g.z.setTo(kInf);
-    g.label32.setTo(0);
+    g.label.setTo(0);
     rasterise(tissue_, scene.C_T_T, view_x[static_cast<std::size_t>(v)], g);
     rasterise(platform_, scene.C_T_T, view_x[static_cast<std::size_t>(v)], g);
     if (scene.probe_visible) {
@@ -395,13 +446,11 @@ void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, Render
       rasterise(plate_, scene.C_T_M, view_x[static_cast<std::size_t>(v)], g);
       rasterise(shaft_, scene.C_T_M, view_x[static_cast<std::size_t>(v)], g);
     }
-    g.label32.convertTo(g.label, CV_8U);
   }
   const auto t1 = Clock::now();
   times_.raster_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
   out.normals_left.create(H, W, CV_32FC3);
-  shade(g_left_, view_x[0], out.left, &out.normals_left);
-  shade(g_right_, view_x[1], out.right, nullptr);
+  shade(out.left, out.right, out.normals_left);
   const auto t2 = Clock::now();
   times_.shade_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
 
@@ -410,7 +459,7 @@ void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, Render
     for (cv::Mat* m : {&out.left, &out.right}) {
       cv::GaussianBlur(*m, blur_tmp_, cv::Size(3, 3), options_.blur_sigma_px, options_.blur_sigma_px,
                        cv::BORDER_REPLICATE);
-      blur_tmp_.copyTo(*m);
+      cv::swap(*m, blur_tmp_);  // both stay allocated: no copy, no allocation after the first frame
     }
   }
   if (options_.noise_sigma > 0.0) {

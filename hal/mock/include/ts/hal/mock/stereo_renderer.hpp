@@ -46,6 +46,9 @@ class StereoRenderer {
  public:
   StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, const ProbeModel& probe, RenderOptions options,
                  std::uint64_t seed);
+  ~StereoRenderer();
+  StereoRenderer(const StereoRenderer&) = delete;
+  StereoRenderer& operator=(const StereoRenderer&) = delete;
 
   /// Renders both views of `scene` into `out` (allocated on first use, reused afterwards).
   void render(const SceneState& scene, std::uint64_t frame, RenderedPair& out);
@@ -68,12 +71,14 @@ class StereoRenderer {
  private:
   struct GBuffer {
     cv::Mat z, nx, ny, nz, u, v;  ///< CV_32F
-    cv::Mat label;                ///< CV_8U
-    cv::Mat label32;              ///< CV_32S while rasterising
+    cv::Mat label;                ///< CV_8U, one spare row below (the rasteriser's vector loads)
   };
+  struct RowShader;
   void rasterise(const Mesh& mesh, const Pose& C_T_mesh, double view_x, GBuffer& g) const;
-  /// Lights and colours one view; `normals` (optional) receives the unit normals facing the camera.
-  void shade(const GBuffer& g, double view_x, cv::Mat& image, cv::Mat* normals) const;
+  /// Lights and colours both views, the left one's unit normals (facing the camera) on the way.
+  void shade(cv::Mat& left, cv::Mat& right, cv::Mat& normals_left);
+  void init_shader(const GBuffer& g, double view_x, cv::Mat& image, cv::Mat* normals, RowShader& s) const;
+  void shade_row(RowShader& s, int y) const;
   void add_noise(cv::Mat& image, std::uint64_t key) const;
 
   EndoscopeRig rig_;
@@ -90,6 +95,7 @@ class StereoRenderer {
   cv::Mat view_dirs_;         ///< CV_32FC3: unit vector from each pixel's surface point to the camera
   std::vector<std::int8_t> noise_table_;
   GBuffer g_left_, g_right_;
+  std::vector<RowShader> shaders_;  ///< left, right (RowShader is defined with the renderer)
   cv::Mat blur_tmp_;
   RenderTimes times_;
 };
