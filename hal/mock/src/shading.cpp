@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "ts/kernels/dispatch.hpp"
 
@@ -258,6 +259,93 @@ static void ColourRowSimd(const ColourRow& r) {
   }
 }
 
+static void MarkerRowSimd(const MarkerRow& r) {
+  const hn::ScalableTag<float> d;
+  const hn::RebindToSigned<decltype(d)> di;
+  const hn::Rebind<std::uint8_t, decltype(d)> d8;
+  const int n = static_cast<int>(hn::Lanes(d));
+  const auto zero = hn::Zero(d), one = hn::Set(d, 1.0f), half = hn::Set(d, 0.5f), k255 = hn::Set(d, 255.0f);
+  const auto sp = hn::Set(d, r.spacing), radius = hn::Set(d, r.radius), inv_f = hn::Set(d, r.inv_f);
+  const auto bias = hn::Set(d, 8.5f);
+  const auto eight = hn::Set(di, 8), ione = hn::Set(di, 1);
+  const auto last_row = hn::Set(di, r.rows - 1), last_col = hn::Set(di, r.cols - 1), izero = hn::Zero(di);
+  const auto marker = hn::Set(di, r.marker_label);
+  auto nearest = [&](hn::Vec<decltype(d)> q) { return hn::Sub(hn::ConvertTo(di, hn::Add(q, bias)), eight); };
+  int x = r.x0;
+  for (; x + n <= r.x1; x += n) {
+    const auto is_marker = hn::RebindMask(d, hn::Eq(hn::PromoteTo(di, hn::LoadU(d8, r.labels + x)), marker));
+    if (hn::AllFalse(d, is_marker)) {
+      continue;
+    }
+    const auto u = hn::LoadU(d, r.u + x), v = hn::LoadU(d, r.v + x);
+    const auto i0 = hn::Min(hn::Max(nearest(hn::Div(v, sp)), izero), last_row);
+    auto best = hn::Set(d, 1e9f);
+    for (int di_row = -1; di_row <= 1; ++di_row) {  // rows clamped to the lattice: repeats change no minimum
+      const auto i = hn::Min(hn::Max(hn::Add(i0, hn::Set(di, di_row)), izero), last_row);
+      const auto off = hn::ConvertTo(d, hn::And(i, ione));
+      const auto j = hn::Min(hn::Max(nearest(hn::Mul(hn::Sub(hn::Div(u, sp), off), half)), izero), last_col);
+      const auto ddx = hn::Sub(u, hn::Mul(hn::Add(hn::Add(hn::ConvertTo(d, j), hn::ConvertTo(d, j)), off), sp));
+      const auto ddy = hn::Sub(v, hn::Mul(hn::ConvertTo(d, i), sp));
+      best = hn::Min(best, hn::Add(hn::Mul(ddx, ddx), hn::Mul(ddy, ddy)));
+    }
+    const auto footprint = hn::Mul(hn::LoadU(d, r.z + x), inv_f);
+    const auto cover = hn::Min(hn::Max(hn::Add(hn::Div(hn::Sub(radius, hn::Sqrt(best)), footprint), half), zero), one);
+    const auto albedo = hn::Sub(hn::Set(d, 235.0f), hn::Mul(cover, hn::Set(d, 235.0f - 22.0f)));
+    const auto lit = hn::Add(hn::Add(hn::Mul(albedo, hn::LoadU(d, r.diffuse + x)),
+                                     hn::Mul(hn::Set(d, 0.12f), hn::LoadU(d, r.highlight + x))),
+                             half);
+    const auto grey = hn::DemoteTo(d8, hn::ConvertTo(di, hn::Min(hn::Max(lit, zero), k255)));
+    hn::Vec<decltype(d8)> b, g, red;
+    hn::LoadInterleaved3(d8, r.out + 3 * x, b, g, red);
+    const auto m8 = hn::Eq(hn::LoadU(d8, r.labels + x), hn::Set(d8, r.marker_label));
+    hn::StoreInterleaved3(hn::IfThenElse(m8, grey, b), hn::IfThenElse(m8, grey, g), hn::IfThenElse(m8, grey, red), d8,
+                          r.out + 3 * x);
+  }
+  if (x < r.x1) {
+    MarkerRow t = r;
+    t.x0 = x;
+    marker_row_ref(t);
+  }
+}
+
+static void TruthRowSimd(const TruthRow& r) {
+  const hn::ScalableTag<float> d;
+  const hn::RebindToSigned<decltype(d)> di;
+  const hn::Rebind<std::uint8_t, decltype(d)> d8;
+  const int n = static_cast<int>(hn::Lanes(d));
+  const auto nan = hn::Set(d, std::numeric_limits<float>::quiet_NaN());
+  const auto inf = hn::Set(d, std::numeric_limits<float>::infinity());
+  const auto fb = hn::Set(d, r.fb);
+  const auto izero = hn::Zero(di);
+  int x = 0;
+  for (; x + n <= r.width; x += n) {
+    const auto miss = hn::RebindMask(d, hn::Eq(hn::PromoteTo(di, hn::LoadU(d8, r.labels_left + x)), izero));
+    const auto zl = hn::LoadU(d, r.z_left + x), zr = hn::LoadU(d, r.z_right + x);
+    hn::StoreU(hn::IfThenElse(miss, nan, zl), d, r.depth_left + x);
+    hn::StoreU(hn::IfThenElse(miss, nan, hn::Div(fb, zl)), d, r.disparity + x);
+    // z is +inf where nothing was hit and never NaN: |z| < inf is "finite".
+    hn::StoreU(hn::IfThenElse(hn::Lt(hn::Abs(zr), inf), zr, nan), d, r.depth_right + x);
+    if (!hn::AllFalse(d, miss)) {
+      hn::Vec<decltype(d)> nx, ny, nz;
+      hn::LoadInterleaved3(d, r.normals + 3 * x, nx, ny, nz);
+      hn::StoreInterleaved3(hn::IfThenElse(miss, nan, nx), hn::IfThenElse(miss, nan, ny), hn::IfThenElse(miss, nan, nz),
+                            d, r.normals + 3 * x);
+    }
+  }
+  if (x < r.width) {
+    TruthRow t = r;
+    t.z_left += x;
+    t.z_right += x;
+    t.labels_left += x;
+    t.width = r.width - x;
+    t.depth_left += x;
+    t.depth_right += x;
+    t.disparity += x;
+    t.normals += 3 * x;
+    truth_row_ref(t);
+  }
+}
+
 static void AddNoiseSimd(std::uint8_t* p, const std::int8_t* noise, std::size_t n) {
   const hn::ScalableTag<std::int16_t> d16;
   const hn::Rebind<std::uint8_t, decltype(d16)> d8;
@@ -283,6 +371,8 @@ HWY_EXPORT(LightRowSimd);
 HWY_EXPORT(RasterTriangleSimd);
 HWY_EXPORT(ColourRowSimd);
 HWY_EXPORT(AddNoiseSimd);
+HWY_EXPORT(MarkerRowSimd);
+HWY_EXPORT(TruthRowSimd);
 
 namespace {
 void bilinear_ref(const std::uint8_t* tex, std::ptrdiff_t step, float x, float y, float out[3]) {
@@ -350,6 +440,60 @@ void colour_row(const ColourRow& r) {
     return;
   }
   HWY_DYNAMIC_DISPATCH(ColourRowSimd)(r);
+}
+
+void truth_row_ref(const TruthRow& r) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (int x = 0; x < r.width; ++x) {
+    const bool hit = r.labels_left[x] != 0;
+    r.depth_left[x] = hit ? r.z_left[x] : nan;
+    r.depth_right[x] = std::isfinite(r.z_right[x]) ? r.z_right[x] : nan;
+    r.disparity[x] = hit ? r.fb / r.z_left[x] : nan;
+    if (!hit) {
+      r.normals[3 * x] = r.normals[3 * x + 1] = r.normals[3 * x + 2] = nan;
+    }
+  }
+}
+
+void truth_row(const TruthRow& r) {
+  if (kernels::reference_forced()) {
+    truth_row_ref(r);
+    return;
+  }
+  HWY_DYNAMIC_DISPATCH(TruthRowSimd)(r);
+}
+
+void marker_row_ref(const MarkerRow& r) {
+  // Nearest integer of x > -8 without a libm call.
+  auto nearest = [](float x) { return static_cast<int>(x + 8.5f) - 8; };
+  for (int x = r.x0; x < r.x1; ++x) {
+    if (r.labels[x] != r.marker_label) {
+      continue;
+    }
+    const float u = r.u[x], v = r.v[x];
+    float best = 1e9f;
+    const int i0 = std::clamp(nearest(v / r.spacing), 0, r.rows - 1);
+    for (int i = std::max(0, i0 - 1); i <= std::min(r.rows - 1, i0 + 1); ++i) {
+      const auto off = static_cast<float>(i % 2);
+      const int j = std::clamp(nearest((u / r.spacing - off) * 0.5f), 0, r.cols - 1);
+      const float ddx = u - (2.0f * static_cast<float>(j) + off) * r.spacing;
+      const float ddy = v - static_cast<float>(i) * r.spacing;
+      best = std::min(best, ddx * ddx + ddy * ddy);
+    }
+    const float footprint = r.z[x] * r.inv_f;
+    const float cover = std::clamp((r.radius - std::sqrt(best)) / footprint + 0.5f, 0.0f, 1.0f);
+    const float albedo = 235.0f - cover * (235.0f - 22.0f);
+    const float value = std::clamp(albedo * r.diffuse[x] + 0.12f * r.highlight[x] + 0.5f, 0.0f, 255.0f);
+    r.out[3 * x] = r.out[3 * x + 1] = r.out[3 * x + 2] = static_cast<std::uint8_t>(value);
+  }
+}
+
+void marker_row(const MarkerRow& r) {
+  if (kernels::reference_forced()) {
+    marker_row_ref(r);
+    return;
+  }
+  HWY_DYNAMIC_DISPATCH(MarkerRowSimd)(r);
 }
 
 void add_noise_bytes(std::uint8_t* p, const std::int8_t* noise, std::size_t n) {

@@ -107,6 +107,43 @@ struct ColourRow {
 void colour_row(const ColourRow& r);
 void colour_row_ref(const ColourRow& r);
 
+/// The KeyDot plate's pixels of a row (label `marker`): white with black circles of `radius` on
+/// the asymmetric lattice ((2j + i % 2) spacing, i spacing), i < rows, j < cols, in plate
+/// coordinates (u, v) in metres; the coverage of the nearest circle is anti-aliased over the
+/// pixel's footprint z / f; grey = albedo diffuse + 0.12 highlight, rounded and saturated, in all
+/// three channels. Other pixels are left alone. Writes within [x0, x1) only.
+struct MarkerRow {
+  const std::uint8_t* labels;
+  const float* u;
+  const float* v;
+  const float* z;
+  const float* diffuse;
+  const float* highlight;
+  float spacing, radius, inv_f;
+  int rows, cols;
+  int x0, x1;
+  std::uint8_t marker_label;
+  std::uint8_t* out;  ///< BGR row
+};
+void marker_row(const MarkerRow& r);
+void marker_row_ref(const MarkerRow& r);
+
+/// Ground truth of a row: where the left label is 0 (nothing hit) the left depth, disparity and
+/// normal are NaN, else depth z, disparity fb / z; the right depth is z where finite, else NaN.
+struct TruthRow {
+  const float* z_left;
+  const float* z_right;
+  const std::uint8_t* labels_left;
+  float fb;  ///< f B, pixel metres
+  int width;
+  float* depth_left;
+  float* depth_right;
+  float* disparity;
+  float* normals;  ///< interleaved xyz, already written by the lighting
+};
+void truth_row(const TruthRow& r);
+void truth_row_ref(const TruthRow& r);
+
 /// Adds signed noise to n bytes with saturation.
 void add_noise_bytes(std::uint8_t* p, const std::int8_t* noise, std::size_t n);
 

@@ -367,37 +367,34 @@ void StereoRenderer::shade_row(RowShader& s, int y) const {
   colour.v = vr;
   colour.out = out;
   detail::colour_row(colour);
-  const float* diffuse = s.diffuse.data();
-  const float* highlight = s.highlight.data();
-  const KeyDot& kd = probe_.marker;
-  const auto sp = static_cast<float>(kd.spacing_m);
-  const auto radius = static_cast<float>(kd.radius_m);
   // The KeyDot plate: white with black circles, from the distance to the nearest circle centre,
   // anti-aliased over one pixel's footprint.
-  // Nearest integer of x > -8 without a libm call.
-  auto nearest = [](float x) { return static_cast<int>(x + 8.5f) - 8; };
-  const auto* marker = static_cast<const std::uint8_t*>(std::memchr(lr, static_cast<int>(Label::marker), W));
-  for (int x = marker == nullptr ? W : static_cast<int>(marker - lr); x < W; ++x) {
-    if (lr[x] != static_cast<std::uint8_t>(Label::marker)) {
-      continue;
-    }
-    const float u = ur[x], v = vr[x];
-    float best = 1e9f;
-    const int i0 = std::clamp(nearest(v / sp), 0, KeyDot::kRows - 1);
-    for (int i = std::max(0, i0 - 1); i <= std::min(KeyDot::kRows - 1, i0 + 1); ++i) {
-      const auto off = static_cast<float>(i % 2);
-      const int j = std::clamp(nearest((u / sp - off) * 0.5f), 0, KeyDot::kCols - 1);
-      const float ddx = u - (2.0f * static_cast<float>(j) + off) * sp, ddy = v - static_cast<float>(i) * sp;
-      best = std::min(best, ddx * ddx + ddy * ddy);
-    }
-    const float footprint = zr[x] * inv_f;
-    const float cover = std::clamp((radius - std::sqrt(best)) / footprint + 0.5f, 0.0f, 1.0f);
-    const float albedo = 235.0f - cover * (235.0f - 22.0f);
-    const float value = std::clamp(
-        albedo * diffuse[static_cast<std::size_t>(x)] + 0.12f * highlight[static_cast<std::size_t>(x)] + 0.5f, 0.0f,
-        255.0f);
-    out[3 * x] = out[3 * x + 1] = out[3 * x + 2] = static_cast<std::uint8_t>(value);
+  const auto* first = static_cast<const std::uint8_t*>(std::memchr(lr, static_cast<int>(Label::marker), W));
+  if (first == nullptr) {
+    return;
   }
+  int x1 = W;
+  while (lr[x1 - 1] != static_cast<std::uint8_t>(Label::marker)) {
+    --x1;
+  }
+  const KeyDot& kd = probe_.marker;
+  detail::MarkerRow m{};
+  m.labels = lr;
+  m.u = ur;
+  m.v = vr;
+  m.z = zr;
+  m.diffuse = s.diffuse.data();
+  m.highlight = s.highlight.data();
+  m.spacing = static_cast<float>(kd.spacing_m);
+  m.radius = static_cast<float>(kd.radius_m);
+  m.inv_f = inv_f;
+  m.rows = KeyDot::kRows;
+  m.cols = KeyDot::kCols;
+  m.x0 = static_cast<int>(first - lr);
+  m.x1 = x1;
+  m.marker_label = static_cast<std::uint8_t>(Label::marker);
+  m.out = out;
+  detail::marker_row(m);
 }
 
 void StereoRenderer::shade(cv::Mat& left, cv::Mat& right, cv::Mat& normals_left) {
@@ -473,25 +470,18 @@ void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, Render
   out.disparity_left_px.create(H, W, CV_32F);
   g_left_.label.copyTo(out.labels_left);
   g_right_.label.copyTo(out.labels_right);
-  const float fb = rig_.camera.f_px * rig_.camera.baseline_m;
-  const float nan = std::numeric_limits<float>::quiet_NaN();
+  detail::TruthRow truth{};
+  truth.fb = rig_.camera.f_px * rig_.camera.baseline_m;
+  truth.width = W;
   for (int y = 0; y < H; ++y) {
-    const float* zl = g_left_.z.ptr<float>(y);
-    const float* zr = g_right_.z.ptr<float>(y);
-    const std::uint8_t* ll = g_left_.label.ptr<std::uint8_t>(y);
-    float* dl = out.depth_left_m.ptr<float>(y);
-    float* dr = out.depth_right_m.ptr<float>(y);
-    float* disp = out.disparity_left_px.ptr<float>(y);
-    float* nrm = out.normals_left.ptr<float>(y);
-    for (int x = 0; x < W; ++x) {
-      const bool hit = ll[x] != 0;
-      dl[x] = hit ? zl[x] : nan;
-      dr[x] = std::isfinite(zr[x]) ? zr[x] : nan;
-      disp[x] = hit ? fb / zl[x] : nan;
-      if (!hit) {
-        nrm[3 * x] = nrm[3 * x + 1] = nrm[3 * x + 2] = nan;
-      }
-    }
+    truth.z_left = g_left_.z.ptr<float>(y);
+    truth.z_right = g_right_.z.ptr<float>(y);
+    truth.labels_left = g_left_.label.ptr<std::uint8_t>(y);
+    truth.depth_left = out.depth_left_m.ptr<float>(y);
+    truth.depth_right = out.depth_right_m.ptr<float>(y);
+    truth.disparity = out.disparity_left_px.ptr<float>(y);
+    truth.normals = out.normals_left.ptr<float>(y);
+    detail::truth_row(truth);
   }
   times_.post_ms = ms_since(t2);
   times_.total_ms = ms_since(t0);
