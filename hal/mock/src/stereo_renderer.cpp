@@ -436,13 +436,15 @@ void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, Render
     GBuffer& g = *gs[static_cast<std::size_t>(v)];
     g.z.setTo(kInf);
     g.label.setTo(0);
-    rasterise(tissue_, scene.C_T_T, view_x[static_cast<std::size_t>(v)], g);
-    rasterise(platform_, scene.C_T_T, view_x[static_cast<std::size_t>(v)], g);
+    // Front to back: the tissue behind the probe fails the depth test instead of writing its
+    // attributes there first; the platform last, where nothing else is.
     if (scene.probe_visible) {
       rasterise(body_, scene.C_T_M, view_x[static_cast<std::size_t>(v)], g);
       rasterise(plate_, scene.C_T_M, view_x[static_cast<std::size_t>(v)], g);
       rasterise(shaft_, scene.C_T_M, view_x[static_cast<std::size_t>(v)], g);
     }
+    rasterise(tissue_, scene.C_T_T, view_x[static_cast<std::size_t>(v)], g);
+    rasterise(platform_, scene.C_T_T, view_x[static_cast<std::size_t>(v)], g);
   }
   const auto t1 = Clock::now();
   times_.raster_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
