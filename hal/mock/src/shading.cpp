@@ -21,7 +21,9 @@ static void LightRowSimd(const LightRow& r) {
   const auto zero = hn::Zero(d);
   const auto one = hn::Set(d, 1.0f);
   const auto lx = hn::Set(d, r.light[0]), ly = hn::Set(d, r.light[1]), lz = hn::Set(d, r.light[2]);
-  const auto ray_y = hn::Set(d, r.ray_y);
+  const auto ray_y = hn::Set(d, r.ray_y), ray_y2 = hn::Set(d, r.ray_y * r.ray_y);
+  const auto minus_one = hn::Set(d, -1.0f), two = hn::Set(d, 2.0f);
+  const auto exposure = hn::Set(d, r.exposure), vig = hn::Set(d, r.vignetting), vk = hn::Set(d, r.vignette_k);
   const auto amb = hn::Set(d, r.ambient), diff_scale = hn::Set(d, 1.0f - r.ambient);
   const auto ref = hn::Set(d, r.ref_d2), cap = hn::Set(d, 1.6f), k255 = hn::Set(d, 255.0f);
   const auto step = hn::Set(d, r.dx * static_cast<float>(n));
@@ -29,8 +31,11 @@ static void LightRowSimd(const LightRow& r) {
   int x = 0;
   for (; x + n <= r.width; x += n, ray_x = hn::Add(ray_x, step)) {
     const auto z = hn::LoadU(d, r.z + x);
-    hn::Vec<decltype(d)> vx, vy, vz;
-    hn::LoadInterleaved3(d, r.view_dirs + 3 * x, vx, vy, vz);
+    const auto rho2 = hn::MulAdd(ray_x, ray_x, ray_y2);
+    const auto inv_len = hn::Div(minus_one, hn::Sqrt(hn::Add(rho2, one)));
+    const auto vx = hn::Mul(ray_x, inv_len), vy = hn::Mul(ray_y, inv_len), vz = inv_len;
+    const auto r2 = hn::Min(one, hn::Mul(rho2, vk));
+    const auto gain = hn::Mul(exposure, hn::NegMulAdd(hn::Mul(vig, r2), hn::Sub(two, r2), one));
     auto nx = hn::LoadU(d, r.nx + x), ny = hn::LoadU(d, r.ny + x), nz = hn::LoadU(d, r.nz + x);
     const auto inv_n = hn::Div(one, hn::Sqrt(hn::MulAdd(nx, nx, hn::MulAdd(ny, ny, hn::Mul(nz, nz)))));
     const auto facing = hn::MulAdd(nx, vx, hn::MulAdd(ny, vy, hn::Mul(nz, vz)));
@@ -56,7 +61,6 @@ static void LightRowSimd(const LightRow& r) {
       c = hn::Mul(c, c);
     }
     const auto falloff = hn::Min(cap, hn::Div(ref, d2));
-    const auto gain = hn::LoadU(d, r.gain + x);
     hn::StoreU(hn::Mul(gain, hn::MulAdd(hn::Mul(diffuse, falloff), diff_scale, amb)), d, r.diffuse + x);
     hn::StoreU(hn::Mul(gain, hn::Mul(k255, hn::Mul(spec, falloff))), d, r.highlight + x);
     if (r.normal_out != nullptr) {
@@ -69,8 +73,6 @@ static void LightRowSimd(const LightRow& r) {
     t.nx += x;
     t.ny += x;
     t.nz += x;
-    t.view_dirs += 3 * x;
-    t.gain += x;
     t.width = r.width - x;
     t.x0 = r.x0 + static_cast<float>(x) * r.dx;
     t.diffuse += x;
@@ -511,7 +513,11 @@ void light_row_ref(const LightRow& r) {
   for (int x = 0; x < r.width; ++x) {
     const float rx = r.x0 + static_cast<float>(x) * r.dx;
     const float z = r.z[x];
-    const float* v = r.view_dirs + 3 * x;
+    const float rho2 = rx * rx + r.ray_y * r.ray_y;
+    const float inv_len = -1.0f / std::sqrt(rho2 + 1.0f);
+    const float v[3] = {rx * inv_len, r.ray_y * inv_len, inv_len};
+    const float r2 = std::min(1.0f, rho2 * r.vignette_k);
+    const float gain = r.exposure * (1.0f - r.vignetting * r2 * (2.0f - r2));
     float nx = r.nx[x], ny = r.ny[x], nz = r.nz[x];
     float inv_n = 1.0f / std::sqrt(nx * nx + ny * ny + nz * nz);
     if (nx * v[0] + ny * v[1] + nz * v[2] < 0.0f) {
@@ -538,8 +544,8 @@ void light_row_ref(const LightRow& r) {
       c *= c;
     }
     const float falloff = std::min(1.6f, r.ref_d2 / d2);
-    r.diffuse[x] = r.gain[x] * (diffuse * falloff * (1.0f - r.ambient) + r.ambient);
-    r.highlight[x] = r.gain[x] * (255.0f * (spec * falloff));
+    r.diffuse[x] = gain * (diffuse * falloff * (1.0f - r.ambient) + r.ambient);
+    r.highlight[x] = gain * (255.0f * (spec * falloff));
     if (r.normal_out != nullptr) {
       r.normal_out[3 * x] = nx;
       r.normal_out[3 * x + 1] = ny;

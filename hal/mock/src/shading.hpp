@@ -14,8 +14,12 @@ struct LightRow {
   const float* nx;
   const float* ny;
   const float* nz;
-  const float* view_dirs;  ///< interleaved xyz: unit vector from the surface point to the camera
-  const float* gain;       ///< vignetting x exposure
+  // The unit vector from the surface point to the camera is -(ray_x, ray_y, 1) normalised; the
+  // gain is exposure (1 - vignetting r2 (2 - r2)), r2 = min(1, (ray_x^2 + ray_y^2) vignette_k):
+  // computed per pixel, cheaper than reading them from tables.
+  float exposure;
+  float vignetting;  ///< relative fall-off at r2 = 1
+  float vignette_k;  ///< f^2 / (squared half-diagonal in pixels)
   int width;
   float ray_y;     ///< (y - cy) / f of this row
   float x0, dx;    ///< ray_x of pixel x is x0 + x dx

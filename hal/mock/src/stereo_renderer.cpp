@@ -158,29 +158,6 @@ StereoRenderer::StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, 
   cv::copyMakeBorder(phantom_.texture(), texture_padded_, 0, 2, 0, 2, cv::BORDER_REPLICATE);
   cv::copyMakeBorder(platform_texture_, platform_padded_, 0, 2, 0, 2, cv::BORDER_REPLICATE);
 
-  // Vignetting: smooth radial gain, 1 at the centre, 1 - vignetting at the corners.
-  vignette_.create(rig_.height_px, rig_.width_px, CV_32F);
-  const double rmax2 = 0.25 * (static_cast<double>(rig_.width_px) * rig_.width_px +
-                               static_cast<double>(rig_.height_px) * rig_.height_px);
-  for (int y = 0; y < rig_.height_px; ++y) {
-    for (int x = 0; x < rig_.width_px; ++x) {
-      const double dx = x - rig_.camera.cx, dy = y - rig_.camera.cy;
-      const double r2 = std::min(1.0, (dx * dx + dy * dy) / rmax2);
-      vignette_.at<float>(y, x) = static_cast<float>(1.0 - options_.vignetting * r2 * (2.0 - r2));
-    }
-  }
-  gain_ = vignette_ * options_.exposure;
-  view_dirs_.create(rig_.height_px, rig_.width_px, CV_32FC3);
-  for (int y = 0; y < rig_.height_px; ++y) {
-    for (int x = 0; x < rig_.width_px; ++x) {
-      const Vec3 r((x - static_cast<double>(rig_.camera.cx)) / static_cast<double>(rig_.camera.f_px),
-                   (y - static_cast<double>(rig_.camera.cy)) / static_cast<double>(rig_.camera.f_px), 1.0);
-      const Vec3 v = -r.normalized();
-      view_dirs_.at<cv::Vec3f>(y, x) =
-          cv::Vec3f(static_cast<float>(v.x()), static_cast<float>(v.y()), static_cast<float>(v.z()));
-    }
-  }
-
   // Sensor noise table: N(0, sigma) rounded to grey levels.
   noise_table_.resize(std::size_t{1} << 21);
   std::mt19937_64 nrng(mix(seed) ^ 0xA11CE);
@@ -313,6 +290,12 @@ void StereoRenderer::init_shader(const GBuffer& g, double view_x, cv::Mat& image
   r.ambient = static_cast<float>(options_.ambient);
   r.shininess = std::max(1, static_cast<int>(std::lround(options_.shininess)));
   r.ref_d2 = 0.068f * 0.068f;
+  // Vignetting: smooth radial gain, 1 at the centre, 1 - vignetting at the corners.
+  const double half_diagonal2 = 0.25 * (static_cast<double>(rig_.width_px) * rig_.width_px +
+                                        static_cast<double>(rig_.height_px) * rig_.height_px);
+  r.exposure = static_cast<float>(options_.exposure);
+  r.vignetting = static_cast<float>(options_.vignetting);
+  r.vignette_k = static_cast<float>(static_cast<double>(f) * static_cast<double>(f) / half_diagonal2);
   r.diffuse = s.diffuse.data();
   r.highlight = s.highlight.data();
   const cv::Mat& tex = phantom_.texture();
@@ -355,8 +338,6 @@ void StereoRenderer::shade_row(RowShader& s, int y) const {
   r.nx = g.nx.ptr<float>(y);
   r.ny = g.ny.ptr<float>(y);
   r.nz = g.nz.ptr<float>(y);
-  r.view_dirs = view_dirs_.ptr<float>(y);
-  r.gain = gain_.ptr<float>(y);
   r.ray_y = (static_cast<float>(y) - cy) * inv_f;
   r.normal_out = s.normals != nullptr ? s.normals->ptr<float>(y) : nullptr;
   detail::light_row(r);

@@ -90,9 +90,6 @@ class StereoRenderer {
   cv::Mat platform_texture_;  ///< CV_8UC3
   cv::Mat texture_padded_;    ///< the phantom's texture, 2 pixels of border right and below
   cv::Mat platform_padded_;   ///< the cloth, likewise
-  cv::Mat vignette_;          ///< CV_32F gain per pixel
-  cv::Mat gain_;              ///< vignette x exposure
-  cv::Mat view_dirs_;         ///< CV_32FC3: unit vector from each pixel's surface point to the camera
   std::vector<std::int8_t> noise_table_;
   GBuffer g_left_, g_right_;
   std::vector<RowShader> shaders_;  ///< left, right (RowShader is defined with the renderer)
