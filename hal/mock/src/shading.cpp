@@ -145,8 +145,7 @@ static void Bilinear(D d, DI di, const std::uint8_t* base, std::int32_t step, hn
   const auto off = hn::Add(hn::Mul(yi, vstep), hn::Mul(xi, three));
   const auto mask8 = hn::Set(di, 0xFF);
   auto byte = [&](hn::Vec<DI> p, int shift) { return hn::ConvertTo(d, hn::And(hn::ShiftRightSame(p, shift), mask8)); };
-  // Each texel row pair as the two horizontal taps' 6 bytes: taps[0..2] the left tap's B, G, R,
-  // taps[3..5] the right one's.
+  // Each row's two horizontal taps: [0..2] the left tap's B, G, R, [3..5] the right one's.
   hn::Vec<D> top[6], bottom[6];
 #if HWY_TARGET == HWY_SCALAR
   const auto* base32 = reinterpret_cast<const std::int32_t*>(base);
@@ -159,7 +158,7 @@ static void Bilinear(D d, DI di, const std::uint8_t* base, std::int32_t step, hn
   }
 #else
   // One 64-bit load per tap pair (B G R B G R and two spare bytes): half the gathered lanes of four
-  // 32-bit gathers, which is what gathers cost.
+  // 32-bit gathers (shade 6.41 -> 5.92 ms, minimum of six alternating bench_render runs).
   const hn::Repartition<std::int64_t, DI> d64;
   const hn::Half<DI> dh;
   const auto* base64 = reinterpret_cast<const std::int64_t*>(base);

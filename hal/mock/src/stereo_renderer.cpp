@@ -268,6 +268,7 @@ struct StereoRenderer::RowShader {
   std::vector<float> diffuse, highlight;
   detail::LightRow light{};
   detail::ColourRow colour{};
+  detail::MarkerRow marker{};
 };
 
 void StereoRenderer::init_shader(const GBuffer& g, double view_x, cv::Mat& image, cv::Mat* normals,
@@ -323,6 +324,16 @@ void StereoRenderer::init_shader(const GBuffer& g, double view_x, cv::Mat& image
   colour.shaft_ks = 0.9f;
   colour.background = 6;
   colour.width = W;
+  const KeyDot& kd = probe_.marker;
+  detail::MarkerRow& m = s.marker;
+  m.diffuse = s.diffuse.data();
+  m.highlight = s.highlight.data();
+  m.spacing = static_cast<float>(kd.spacing_m);
+  m.radius = static_cast<float>(kd.radius_m);
+  m.inv_f = inv_f;
+  m.rows = KeyDot::kRows;
+  m.cols = KeyDot::kCols;
+  m.marker_label = static_cast<std::uint8_t>(Label::marker);
 }
 
 void StereoRenderer::shade_row(RowShader& s, int y) const {
@@ -358,22 +369,13 @@ void StereoRenderer::shade_row(RowShader& s, int y) const {
   while (lr[x1 - 1] != static_cast<std::uint8_t>(Label::marker)) {
     --x1;
   }
-  const KeyDot& kd = probe_.marker;
-  detail::MarkerRow m{};
+  detail::MarkerRow& m = s.marker;
   m.labels = lr;
   m.u = ur;
   m.v = vr;
   m.z = zr;
-  m.diffuse = s.diffuse.data();
-  m.highlight = s.highlight.data();
-  m.spacing = static_cast<float>(kd.spacing_m);
-  m.radius = static_cast<float>(kd.radius_m);
-  m.inv_f = inv_f;
-  m.rows = KeyDot::kRows;
-  m.cols = KeyDot::kCols;
   m.x0 = static_cast<int>(first - lr);
   m.x1 = x1;
-  m.marker_label = static_cast<std::uint8_t>(Label::marker);
   m.out = out;
   detail::marker_row(m);
 }
