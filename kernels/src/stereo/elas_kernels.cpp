@@ -401,117 +401,210 @@ static SupportBest SupportBestRun(const std::uint8_t* const* left, const std::ui
   return bt.r;
 }
 
-static void MatchRow(const MatchRowArgs& a) {
-#if HWY_TARGET == HWY_SCALAR
-  for (int u = a.u_begin; u < a.u_end; ++u) {
-    detail::match_pixel(a, u, detail::sad_scalar_int);
-  }
+#if HWY_TARGET != HWY_SCALAR
+// Per 8-byte group the sum of |a - b| (u64 lanes): psadbw on x86, else the portable pair of ops.
+#if HWY_ARCH_X86 && HWY_TARGET <= HWY_SSSE3
+HWY_INLINE hn::Vec128<std::uint64_t> SadU8(hn::Vec128<std::uint8_t> a, hn::Vec128<std::uint8_t> b) {
+  return hn::Vec128<std::uint64_t>{_mm_sad_epu8(a.raw, b.raw)};
+}
+#if HWY_TARGET <= HWY_AVX2
+HWY_INLINE hn::Vec256<std::uint64_t> SadU8(hn::Vec256<std::uint8_t> a, hn::Vec256<std::uint8_t> b) {
+  return hn::Vec256<std::uint64_t>{_mm256_sad_epu8(a.raw, b.raw)};
+}
+#endif
+#if HWY_TARGET <= HWY_AVX3
+HWY_INLINE hn::Vec512<std::uint64_t> SadU8(hn::Vec512<std::uint8_t> a, hn::Vec512<std::uint8_t> b) {
+  return hn::Vec512<std::uint64_t>{_mm512_sad_epu8(a.raw, b.raw)};
+}
+#endif
 #else
-  // P pixels per vector: for each candidate disparity one SAD of P consecutive descriptors
-  // against the P descriptors at the same disparity (contiguous in the other row).
+template <class V>
+HWY_INLINE auto SadU8(V a, V b) {
+  return hn::SumsOf8(AbsDiffU8(a, b));
+}
+#endif
+
+// Dense matching works on groups of G = 4 x (16-byte blocks per vector) pixels: the G own
+// descriptors are four vectors (vector k holds pixels k B .. k B + B - 1, one per block), and the
+// G SADs of one candidate disparity are four psadbw against the four vectors at that disparity,
+// packed to one vector of G int32 costs. The packing (two signed-saturating demotions and a
+// pairwise add) puts pixel Perm()[j] in lane j; the permutation is measured once by sending pixel
+// numbers through the same ops, so it never depends on how a target orders its demotions.
+template <class D8>
+struct GroupPacker {
+  using D32 = hn::Repartition<std::int32_t, D8>;
+  using D16 = hn::Repartition<std::int16_t, D8>;
+  using V64 = hn::Vec<hn::Repartition<std::uint64_t, D8>>;
+  HWY_INLINE hn::Vec<D32> Pack(V64 s0, V64 s1, V64 s2, V64 s3) const {
+    const D32 d32;
+    const D16 d16;
+    const auto ones = hn::Set(d16, 1);
+    const auto p01 = hn::ReorderDemote2To(d16, hn::BitCast(d32, s0), hn::BitCast(d32, s1));
+    const auto p23 = hn::ReorderDemote2To(d16, hn::BitCast(d32, s2), hn::BitCast(d32, s3));
+    const auto p = hn::ReorderDemote2To(d16, hn::BitCast(d32, p01), hn::BitCast(d32, p23));
+    auto unused = hn::Zero(d32);
+    return hn::ReorderWidenMulAccumulate(d32, p, ones, hn::Zero(d32), unused);
+  }
+};
+
+static void MatchRow(const MatchRowArgs& a) {
   const hn::ScalableTag<std::uint8_t> d8;
-  const hn::Repartition<std::int64_t, decltype(d8)> di;
-  constexpr int kMaxP = 4;
-  const int P = static_cast<int>(hn::Lanes(d8)) / kDescBytes;
+  const hn::Repartition<std::int32_t, decltype(d8)> d32;
+  const hn::Repartition<std::uint32_t, decltype(d8)> du32;
+  const hn::Repartition<float, decltype(d8)> df;
+  const hn::Repartition<std::uint64_t, decltype(d8)> d64;
+  using V32 = hn::Vec<decltype(d32)>;
+  const GroupPacker<decltype(d8)> pk;
+  constexpr int kMaxG = 16;
+  const int G = static_cast<int>(hn::Lanes(d32));  // pixels per group
+  const int B = G / 4;                             // 16-byte blocks per vector
+  const std::ptrdiff_t N8 = static_cast<std::ptrdiff_t>(hn::Lanes(d8));
+  const std::ptrdiff_t step = -static_cast<std::ptrdiff_t>(a.other_sign) * kDescBytes;
+  const std::ptrdiff_t row_bytes = static_cast<std::ptrdiff_t>(a.width) * kDescBytes;
   const auto sad_fn = [](const std::uint8_t* x, const std::uint8_t* y) { return Sad16(x, y); };
-  int u = a.u_begin;
-  if (P >= 2) {
-    const std::ptrdiff_t step = -static_cast<std::ptrdiff_t>(a.other_sign) * kDescBytes;
-    const std::ptrdiff_t row_bytes = static_cast<std::ptrdiff_t>(a.width) * kDescBytes;
-    HWY_ALIGN std::int64_t lane[2 * kMaxP];
-    HWY_ALIGN std::int64_t out_best_d[2 * kMaxP];
-    for (; u + P <= a.u_end; u += P) {
-      detail::PixelSetup ps[kMaxP];
-      bool any = false;
-      int d_max = -1, lo_min = 1 << 20, hi_max = -1;
-      for (int i = 0; i < P; ++i) {
-        ps[i] = detail::pixel_setup(a, u + i);
-        any = any || ps[i].active;
-        d_max = std::max(d_max, ps[i].active ? ps[i].d_limit : -1);
-        lo_min = std::min(lo_min, ps[i].band_lo);
-        hi_max = std::max(hi_max, ps[i].band_hi);
+
+  // Lane j <-> pixel perm[j] of the group: pixel numbers sent through the packing.
+  HWY_ALIGN std::int32_t perm[kMaxG];
+  {
+    HWY_ALIGN std::uint64_t id[4][2 * kMaxG / 4];
+    for (int k = 0; k < 4; ++k) {
+      for (int b = 0; b < B; ++b) {
+        id[k][2 * b] = static_cast<std::uint64_t>(k * B + b);
+        id[k][2 * b + 1] = 0;
       }
-      if (!any) {
-        continue;
+    }
+    hn::Store(pk.Pack(hn::Load(d64, id[0]), hn::Load(d64, id[1]), hn::Load(d64, id[2]), hn::Load(d64, id[3])), d32,
+              perm);
+  }
+  const V32 v_perm = hn::Load(d32, perm);
+  const V32 big = hn::Set(d32, 1 << 20);
+  const auto v128 = hn::Set(d8, 128);
+  // Prior added to a band candidate at |d - d_plane| = k (k <= r), and to dense candidates; index
+  // r + 1 (every larger distance is clamped to it) is outside the band. The lookup needs r + 1 < G.
+  const int r = a.band_radius;
+  const bool table_ok = r + 1 < G;
+  HWY_ALIGN std::int32_t tab_band[kMaxG] = {}, tab_dense[kMaxG] = {};
+  for (int k = 0; k <= r && k < G; ++k) {
+    tab_band[k] = a.plane_valid ? a.prior[k] : 0;
+    tab_dense[k] = tab_band[k];
+  }
+  if (table_ok) {
+    tab_band[r + 1] = 1 << 20;
+  }
+  const V32 v_tab_band = hn::Load(d32, tab_band), v_tab_dense = hn::Load(d32, tab_dense);
+  const V32 v_r1 = hn::Set(d32, r + 1);
+  HWY_ALIGN std::int32_t lane[kMaxG];
+  HWY_ALIGN std::uint8_t own_buf[kMaxG * kDescBytes];
+
+  for (int u = a.u_begin; u < a.u_end; u += G) {
+    const int n = std::min(G, a.u_end - u);
+    // The group's own descriptors (copied when the vectors would leave the row).
+    const std::uint8_t* own = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
+    if (u + G > a.width) {
+      std::memset(own_buf, 128, sizeof(own_buf));
+      std::memcpy(own_buf, own, static_cast<std::size_t>(n) * kDescBytes);
+      own = own_buf;
+    }
+    const auto l0 = hn::LoadU(d8, own), l1 = hn::LoadU(d8, own + N8);
+    const auto l2 = hn::LoadU(d8, own + 2 * N8), l3 = hn::LoadU(d8, own + 3 * N8);
+    // Per-lane set-up, as pixel_setup does it.
+    const V32 upix = hn::Add(hn::Set(d32, u), v_perm);
+    const V32 d_limit =
+        hn::Min(hn::Set(d32, a.disp_max), a.other_sign > 0 ? upix : hn::Sub(hn::Set(d32, a.width - 1), upix));
+    auto active = hn::And(hn::Lt(v_perm, hn::Set(d32, n)), hn::Not(hn::Lt(d_limit, hn::Set(d32, a.disp_min))));
+    if (a.match_texture > 0) {
+      const V32 tex = pk.Pack(SadU8(l0, v128), SadU8(l1, v128), SadU8(l2, v128), SadU8(l3, v128));
+      active = hn::And(active, hn::Not(hn::Lt(tex, hn::Set(d32, a.match_texture))));
+    }
+    if (hn::AllFalse(d32, active)) {
+      continue;
+    }
+    const V32 lim = hn::IfThenElse(active, d_limit, hn::Set(d32, -1));
+    const float bv = a.plane_b * static_cast<float>(a.v);
+    const V32 d_plane =
+        hn::ConvertTo(d32, hn::Add(hn::Add(hn::Mul(hn::Set(df, a.plane_a), hn::ConvertTo(df, upix)), hn::Set(df, bv)),
+                                   hn::Set(df, a.plane_c)));
+    const int d_max = hn::GetLane(hn::MaxOfLanes(d32, lim));
+    const V32 band_lo = hn::Max(hn::Sub(d_plane, hn::Set(d32, r)), hn::Set(d32, a.disp_min));
+    const V32 band_hi = hn::Min(hn::Add(d_plane, hn::Set(d32, r)), d_limit);
+    const int lo_min = hn::GetLane(hn::MinOfLanes(d32, hn::IfThenElse(active, band_lo, big)));
+    const int hi_max = hn::GetLane(hn::MaxOfLanes(d32, hn::IfThenElse(active, band_hi, hn::Set(d32, -1))));
+
+    V32 best = hn::Set(d32, 10000);
+    V32 best_d = hn::Set(d32, -1);
+    const std::uint8_t* r_base = a.other_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
+    auto sad_at = [&](int d) -> V32 {
+      const std::uint8_t* q = r_base + step * d;
+      const std::ptrdiff_t off = q - a.other_row;
+      if (off >= 0 && off + 4 * N8 <= row_bytes) {
+        return pk.Pack(SadU8(l0, hn::LoadU(d8, q)), SadU8(l1, hn::LoadU(d8, q + N8)),
+                       SadU8(l2, hn::LoadU(d8, q + 2 * N8)), SadU8(l3, hn::LoadU(d8, q + 3 * N8)));
       }
-      // Per-lane bounds (each pixel owns two 64-bit lanes of the SAD result).
-      auto per_lane = [&](auto&& f) {
-        for (int i = 0; i < P; ++i) {
-          lane[2 * i] = lane[2 * i + 1] = f(ps[i]);
-        }
-        return hn::Load(di, lane);
-      };
-      const auto v_limit = per_lane([](const detail::PixelSetup& p) { return p.active ? p.d_limit : -1; });
-      const auto v_lo = per_lane([](const detail::PixelSetup& p) { return p.band_lo; });
-      const auto v_hi = per_lane([](const detail::PixelSetup& p) { return p.band_hi; });
-      const auto v_plane = per_lane([](const detail::PixelSetup& p) { return p.d_plane; });
-      const auto big = hn::Set(di, 1 << 20);
-      const auto zero = hn::Zero(di);
-      auto best = hn::Set(di, 10000);
-      auto best_d = hn::Set(di, -1);
-      const auto l = hn::LoadU(d8, a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes);
-      const std::uint8_t* r_base = a.other_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
-      auto consider = [&](int d, bool band) {
-        const std::uint8_t* r = r_base + step * d;
-        const std::ptrdiff_t off = r - a.other_row;
-        hn::Vec<decltype(di)> cost;
-        if (off >= 0 && off + static_cast<std::ptrdiff_t>(P) * kDescBytes <= row_bytes) {
-          const auto s = hn::BitCast(di, hn::SumsOf8(AbsDiffU8(l, hn::LoadU(d8, r))));
-          cost = hn::Add(s, hn::Shuffle01(s));
-        } else {  // the run of descriptors leaves the row: lanes one by one (invalid lanes masked below)
-          for (int i = 0; i < P; ++i) {
-            const std::ptrdiff_t o = off + static_cast<std::ptrdiff_t>(i) * kDescBytes;
-            lane[2 * i] = lane[2 * i + 1] =
-                o >= 0 && o + kDescBytes <= row_bytes
-                    ? Sad16(a.own_row + static_cast<std::ptrdiff_t>(u + i) * kDescBytes, a.other_row + o)
-                    : 0;
+      // The group's descriptors at d leave the row: lane by lane (lanes outside are invalid anyway).
+      for (int j = 0; j < G; ++j) {
+        const std::ptrdiff_t o = off + static_cast<std::ptrdiff_t>(perm[j]) * kDescBytes;
+        lane[j] = perm[j] < n && o >= 0 && o + kDescBytes <= row_bytes
+                      ? Sad16(own + static_cast<std::ptrdiff_t>(perm[j]) * kDescBytes, a.other_row + o)
+                      : 0;
+      }
+      return hn::Load(d32, lane);
+    };
+    // prior: 0 none, 1 band (outside the band invalid), 2 dense (prior inside the band only).
+    auto consider = [&](int d, int prior) {
+      V32 cost = sad_at(d);
+      const V32 vd = hn::Set(d32, d);
+      if (prior != 0) {
+        const auto delta =
+            hn::BitCast(d32, hn::Min(hn::BitCast(du32, hn::Abs(hn::Sub(vd, d_plane))), hn::BitCast(du32, v_r1)));
+        if (table_ok) {
+          const auto idx = hn::IndicesFromVec(d32, delta);
+          cost = hn::Add(cost, hn::TableLookupLanes(prior == 1 ? v_tab_band : v_tab_dense, idx));
+        } else {
+          V32 add = hn::IfThenElseZero(hn::Eq(delta, v_r1), prior == 1 ? big : hn::Zero(d32));
+          for (int k = 0; k <= r; ++k) {
+            add = hn::IfThenElse(hn::Eq(delta, hn::Set(d32, k)), hn::Set(d32, a.plane_valid ? a.prior[k] : 0), add);
           }
-          cost = hn::Load(di, lane);
-        }
-        const auto vd = hn::Set(di, d);
-        const auto in_band = hn::And(hn::Not(hn::Lt(vd, v_lo)), hn::Not(hn::Gt(vd, v_hi)));
-        auto valid = hn::Not(hn::Gt(vd, v_limit));
-        if (band) {
-          valid = hn::And(valid, in_band);
-        }
-        if ((band || a.dense) && a.plane_valid) {
-          const auto delta = hn::Abs(hn::Sub(vd, v_plane));
-          auto add = zero;
-          for (int k = 0; k <= a.band_radius; ++k) {
-            add = hn::IfThenElse(hn::Eq(delta, hn::Set(di, k)), hn::Set(di, a.prior[k]), add);
-          }
-          cost = hn::Add(cost, hn::IfThenElse(in_band, add, zero));
-        }
-        cost = hn::IfThenElse(valid, cost, big);
-        const auto better = hn::Lt(cost, best);
-        best = hn::IfThenElse(better, cost, best);
-        best_d = hn::IfThenElse(better, vd, best_d);
-      };
-      if (a.dense) {
-        for (int d = a.disp_min; d <= d_max; ++d) {
-          consider(d, false);  // dense: the prior applies inside each pixel's own band
-        }
-      } else {
-        for (int k = 1; k <= a.cell[0] && a.cell[k] <= d_max; ++k) {
-          consider(a.cell[k], false);
-        }
-        for (int d = lo_min; d <= hi_max; ++d) {
-          consider(d, true);
+          cost = hn::Add(cost, add);
         }
       }
-      hn::Store(best_d, di, out_best_d);
-      for (int i = 0; i < P; ++i) {
-        if (ps[i].active) {
-          detail::finish_pixel(a, u + i, ps[i], static_cast<int>(out_best_d[2 * i]), sad_fn);
-        }
+      cost = hn::IfThenElse(hn::Gt(vd, lim), big, cost);
+      const auto better = hn::Lt(cost, best);
+      best = hn::Min(cost, best);
+      best_d = hn::IfThenElse(better, vd, best_d);
+    };
+    if (a.dense) {
+      const int pr = a.plane_valid ? 2 : 0;
+      for (int d = a.disp_min; d <= d_max; ++d) {
+        consider(d, pr);
+      }
+    } else {
+      for (int k = 1; k <= a.cell[0] && a.cell[k] <= d_max; ++k) {
+        consider(a.cell[k], 0);
+      }
+      for (int d = lo_min; d <= hi_max; ++d) {
+        consider(d, 1);
+      }
+    }
+    HWY_ALIGN std::int32_t out_d[kMaxG], act[kMaxG];
+    hn::Store(best_d, d32, out_d);
+    hn::Store(lim, d32, act);
+    for (int j = 0; j < G; ++j) {
+      if (act[j] >= 0) {
+        const int ui = u + perm[j];
+        detail::PixelSetup ps;
+        ps.d_limit = act[j];
+        detail::finish_pixel(a, ui, ps, out_d[j], sad_fn);
       }
     }
   }
-  for (; u < a.u_end; ++u) {
-    detail::match_pixel(a, u, sad_fn);
-  }
-#endif
 }
+#else
+static void MatchRow(const MatchRowArgs& a) {
+  for (int u = a.u_begin; u < a.u_end; ++u) {
+    detail::match_pixel(a, u, detail::sad_scalar_int);
+  }
+}
+#endif
 
 static void AdaptiveMeanPass(const ImageView<const float>& src, const ImageView<float>& dst, bool horizontal) {
   const int w = src.width(), h = src.height();

@@ -165,10 +165,13 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
             args.other_row = (sign > 0 ? dr : dl).row(vd);
             args.out_row = out.row(v);
             args.sub_row = sub.row(v);
-            for (int u0 = 2; u0 < w - 2; u0 += 13) {  // runs of odd length, any alignment
+            // Runs of 1 .. 23 pixels at every alignment (one group, a partial one, several).
+            static constexpr int kLen[] = {13, 1, 20, 7, 16, 17, 4, 23, 5, 9};
+            for (int u0 = 2, k = v; u0 < w - 2; ++k) {
               args.u_begin = u0;
-              args.u_end = std::min(u0 + 13, w - 2);
+              args.u_end = std::min(u0 + kLen[k % 10], w - 2);
               fn(args);
+              u0 = args.u_end;
             }
           }
         };
