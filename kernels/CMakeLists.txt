@@ -19,3 +19,6 @@ target_include_directories(ts_kernels
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(ts_kernels PUBLIC Eigen3::Eigen hwy::hwy)
 ts_target_defaults(ts_kernels)
+# The ELAS kernels are bit-exact across targets, float plane and parabola arithmetic included: no
+# implicit multiply-add contraction on the FMA targets (GCC contracts by default in C++).
+set_source_files_properties(src/stereo/elas_kernels.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

@@ -80,6 +80,7 @@ struct Elas::Impl {
   Delaunay tri_l, tri_r;
   std::vector<TriangleIdx> tris_l, tris_r;
   std::vector<Plane> planes_l, planes_r;
+  std::vector<float> packed_l, packed_r;  ///< planes as match_row reads them: a, b, c, valid
   int grid_w, grid_h, grid_stride;
   std::vector<std::uint8_t> marks;
   std::vector<std::int16_t> grid_l, grid_r;  ///< per cell: count, then sorted disparities
@@ -140,6 +141,8 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
   tris_r.reserve(2 * max_support + 8);
   planes_l.reserve(2 * max_support + 8);
   planes_r.reserve(2 * max_support + 8);
+  packed_l.reserve(4 * (2 * max_support + 8));
+  packed_r.reserve(4 * (2 * max_support + 8));
   grid_w = (w + p.grid_size - 1) / p.grid_size;
   grid_h = (h + p.grid_size - 1) / p.grid_size;
   grid_stride = p.disp_max + 2;
@@ -338,6 +341,14 @@ void Elas::Impl::triangulate() {
   };
   planes_of(tris_l, false, planes_l);
   planes_of(tris_r, true, planes_r);
+  auto pack = [](const std::vector<Plane>& planes, std::vector<float>& out) {
+    out.clear();
+    for (const Plane& pl : planes) {
+      out.insert(out.end(), {pl.a, pl.b, pl.c, pl.valid ? 1.0f : 0.0f});
+    }
+  };
+  pack(planes_l, packed_l);
+  pack(planes_r, packed_r);
 }
 
 void Elas::Impl::build_grid(bool right_image, std::vector<std::int16_t>& grid) {
@@ -417,8 +428,8 @@ void Elas::Impl::rasterize(bool right_image, F&& span) {
 }
 
 void Elas::Impl::dense_match(bool right_image) {
-  // Which triangle covers each pixel (the last one, as libelas's overwriting scan leaves it),
-  // then row runs that share a triangle and a grid cell, matched by match_row.
+  // Which triangle covers each pixel (the last one, as libelas's overwriting scan leaves it), then
+  // each row matched by match_row one grid cell at a time (dense: the whole row at once).
   Image<std::int32_t>& map = right_image ? tri_map_r : tri_map_l;
   Image<float>& out = right_image ? d2 : d1;
   for (int v = 0; v < h; ++v) {
@@ -430,48 +441,36 @@ void Elas::Impl::dense_match(bool right_image) {
       map.at(u, v) = static_cast<std::int32_t>(t);
     }
   });
-  const auto& planes = right_image ? planes_r : planes_l;
   const Image<std::uint8_t>& own = right_image ? desc_r : desc_l;
   const Image<std::uint8_t>& other = right_image ? desc_l : desc_r;
   const auto& grid = right_image ? grid_r : grid_l;
   MatchRowArgs a;
   a.width = w;
   a.other_sign = right_image ? -1 : 1;
+  a.planes = (right_image ? packed_r : packed_l).data();
   a.disp_min = p.disp_min;
   a.disp_max = p.disp_max;
   a.band_radius = band_radius;
   a.prior = prior.data();
   a.match_texture = p.match_texture;
   a.dense = p.dense;
+  const int seg = p.dense ? w : p.grid_size;
   for (int v = 0; v < h; ++v) {
     const int vd = std::clamp(v, 2, h - 3);
     a.v = v;
     a.own_row = own.row(vd);
     a.other_row = other.row(vd);
+    a.tri_row = map.row(v);
     a.out_row = out.row(v);
     a.sub_row = right_image || !p.subpixel ? nullptr : sub.row(v);
-    const std::int32_t* tri = map.row(v);
     const std::int16_t* grid_row = grid.data() + static_cast<std::ptrdiff_t>(v / p.grid_size) * grid_w * grid_stride;
-    int u = 2;
-    while (u < w - 2) {
-      const std::int32_t t = tri[u];
-      const int cell = u / p.grid_size;
-      int e = u + 1;
-      while (e < w - 2 && tri[e] == t && e / p.grid_size == cell) {
-        ++e;
-      }
-      if (t >= 0) {
-        const Plane& pl = planes[static_cast<std::size_t>(t)];
-        a.plane_a = pl.a;
-        a.plane_b = pl.b;
-        a.plane_c = pl.c;
-        a.plane_valid = pl.valid;
-        a.cell = grid_row + static_cast<std::ptrdiff_t>(cell) * grid_stride;
-        a.u_begin = u;
-        a.u_end = e;
+    for (int c = 0; c * seg < w - 2; ++c) {
+      a.u_begin = std::max(c * seg, 2);
+      a.u_end = std::min((c + 1) * seg, w - 2);
+      a.cell = p.dense ? nullptr : grid_row + static_cast<std::ptrdiff_t>(c) * grid_stride;
+      if (a.u_begin < a.u_end) {
         match_row(a);
       }
-      u = e;
     }
   }
 }

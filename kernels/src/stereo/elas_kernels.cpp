@@ -63,15 +63,22 @@ inline int texture16(const std::uint8_t* d) {
 // Per-pixel quantities of match_row shared by every path.
 struct PixelSetup {
   bool active = false;
+  bool plane_valid = false;
   int d_limit = 0, d_plane = 0, band_lo = 0, band_hi = 0;
 };
 
 inline PixelSetup pixel_setup(const MatchRowArgs& a, int u) {
   PixelSetup p;
+  const int t = a.tri_row[u];
+  if (t < 0) {
+    return p;
+  }
+  const float* pl = a.planes + static_cast<std::ptrdiff_t>(t) * 4;
   const std::uint8_t* l = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
   p.d_limit = std::min(a.disp_max, a.other_sign > 0 ? u : a.width - 1 - u);
   p.active = p.d_limit >= a.disp_min && !(a.match_texture > 0 && texture16(l) < a.match_texture);
-  p.d_plane = static_cast<int>(a.plane_a * static_cast<float>(u) + a.plane_b * static_cast<float>(a.v) + a.plane_c);
+  p.plane_valid = pl[3] != 0.0f;
+  p.d_plane = static_cast<int>(pl[0] * static_cast<float>(u) + pl[1] * static_cast<float>(a.v) + pl[2]);
   p.band_lo = std::max(p.d_plane - a.band_radius, a.disp_min);
   p.band_hi = std::min(p.d_plane + a.band_radius, p.d_limit);
   return p;
@@ -116,7 +123,7 @@ inline void match_pixel(const MatchRowArgs& a, int u, Sad&& sad) {
   int best = 10000;
   int best_d = -1;
   auto consider = [&](int d, bool prior) {
-    const int c = sad(l, r + step * d) + (prior && a.plane_valid ? a.prior[std::abs(d - p.d_plane)] : 0);
+    const int c = sad(l, r + step * d) + (prior && p.plane_valid ? a.prior[std::abs(d - p.d_plane)] : 0);
     const bool better = c < best;
     best = better ? c : best;
     best_d = better ? d : best_d;
@@ -461,10 +468,9 @@ static void MatchRow(const MatchRowArgs& a) {
   const std::ptrdiff_t N8 = static_cast<std::ptrdiff_t>(hn::Lanes(d8));
   const std::ptrdiff_t step = -static_cast<std::ptrdiff_t>(a.other_sign) * kDescBytes;
   const std::ptrdiff_t row_bytes = static_cast<std::ptrdiff_t>(a.width) * kDescBytes;
-  const auto sad_fn = [](const std::uint8_t* x, const std::uint8_t* y) { return Sad16(x, y); };
 
   // Lane j <-> pixel perm[j] of the group: pixel numbers sent through the packing.
-  HWY_ALIGN std::int32_t perm[kMaxG];
+  HWY_ALIGN std::int32_t perm[kMaxG], inv[kMaxG];
   {
     HWY_ALIGN std::uint64_t id[4][2 * kMaxG / 4];
     for (int k = 0; k < 4; ++k) {
@@ -475,43 +481,58 @@ static void MatchRow(const MatchRowArgs& a) {
     }
     hn::Store(pk.Pack(hn::Load(d64, id[0]), hn::Load(d64, id[1]), hn::Load(d64, id[2]), hn::Load(d64, id[3])), d32,
               perm);
+    for (int j = 0; j < G; ++j) {
+      inv[perm[j]] = j;
+    }
   }
   const V32 v_perm = hn::Load(d32, perm);
+  const auto to_perm = hn::IndicesFromVec(d32, v_perm);
+  const auto to_natural = hn::IndicesFromVec(d32, hn::Load(d32, inv));
   const V32 big = hn::Set(d32, 1 << 20);
+  const V32 none = hn::Set(d32, -1);
   const auto v128 = hn::Set(d8, 128);
-  // Prior added to a band candidate at |d - d_plane| = k (k <= r), and to dense candidates; index
-  // r + 1 (every larger distance is clamped to it) is outside the band. The lookup needs r + 1 < G.
+  // The prior of a candidate at |d - d_plane| = k is table[k + off] with k clamped to r + 1 (outside
+  // the band) and off = 0 for a lane with a valid plane, r + 2 without: band candidates get
+  // prior[k] inside the band and `big` (invalid) outside; dense candidates prior[k] inside, 0 outside.
   const int r = a.band_radius;
-  const bool table_ok = r + 1 < G;
+  const bool table_ok = 2 * r + 4 <= G;
   HWY_ALIGN std::int32_t tab_band[kMaxG] = {}, tab_dense[kMaxG] = {};
-  for (int k = 0; k <= r && k < G; ++k) {
-    tab_band[k] = a.plane_valid ? a.prior[k] : 0;
-    tab_dense[k] = tab_band[k];
-  }
   if (table_ok) {
-    tab_band[r + 1] = 1 << 20;
+    for (int k = 0; k <= r; ++k) {
+      tab_band[k] = tab_dense[k] = a.prior[k];
+    }
+    tab_band[r + 1] = tab_band[2 * r + 3] = 1 << 20;
   }
   const V32 v_tab_band = hn::Load(d32, tab_band), v_tab_dense = hn::Load(d32, tab_dense);
   const V32 v_r1 = hn::Set(d32, r + 1);
+  const auto vf = hn::Set(df, static_cast<float>(a.v));
   HWY_ALIGN std::int32_t lane[kMaxG];
+  HWY_ALIGN std::int32_t tri_buf[kMaxG];
   HWY_ALIGN std::uint8_t own_buf[kMaxG * kDescBytes];
 
   for (int u = a.u_begin; u < a.u_end; u += G) {
     const int n = std::min(G, a.u_end - u);
-    // The group's own descriptors (copied when the vectors would leave the row).
+    const bool inside = u + G <= a.width;  // the group's vectors stay in the row
+    // The group's own descriptors and triangles (copied when the vectors would leave the row).
     const std::uint8_t* own = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
-    if (u + G > a.width) {
+    const std::int32_t* tri = a.tri_row + u;
+    if (!inside) {
       std::memset(own_buf, 128, sizeof(own_buf));
       std::memcpy(own_buf, own, static_cast<std::size_t>(n) * kDescBytes);
       own = own_buf;
+      std::fill(tri_buf, tri_buf + kMaxG, -1);
+      std::copy(tri, tri + n, tri_buf);
+      tri = tri_buf;
     }
+    const V32 t = hn::TableLookupLanes(hn::LoadU(d32, tri), to_perm);
     const auto l0 = hn::LoadU(d8, own), l1 = hn::LoadU(d8, own + N8);
     const auto l2 = hn::LoadU(d8, own + 2 * N8), l3 = hn::LoadU(d8, own + 3 * N8);
     // Per-lane set-up, as pixel_setup does it.
     const V32 upix = hn::Add(hn::Set(d32, u), v_perm);
     const V32 d_limit =
         hn::Min(hn::Set(d32, a.disp_max), a.other_sign > 0 ? upix : hn::Sub(hn::Set(d32, a.width - 1), upix));
-    auto active = hn::And(hn::Lt(v_perm, hn::Set(d32, n)), hn::Not(hn::Lt(d_limit, hn::Set(d32, a.disp_min))));
+    auto active = hn::And(hn::And(hn::Lt(v_perm, hn::Set(d32, n)), hn::Not(hn::Lt(t, hn::Zero(d32)))),
+                          hn::Not(hn::Lt(d_limit, hn::Set(d32, a.disp_min))));
     if (a.match_texture > 0) {
       const V32 tex = pk.Pack(SadU8(l0, v128), SadU8(l1, v128), SadU8(l2, v128), SadU8(l3, v128));
       active = hn::And(active, hn::Not(hn::Lt(tex, hn::Set(d32, a.match_texture))));
@@ -519,19 +540,20 @@ static void MatchRow(const MatchRowArgs& a) {
     if (hn::AllFalse(d32, active)) {
       continue;
     }
-    const V32 lim = hn::IfThenElse(active, d_limit, hn::Set(d32, -1));
-    const float bv = a.plane_b * static_cast<float>(a.v);
-    const V32 d_plane =
-        hn::ConvertTo(d32, hn::Add(hn::Add(hn::Mul(hn::Set(df, a.plane_a), hn::ConvertTo(df, upix)), hn::Set(df, bv)),
-                                   hn::Set(df, a.plane_c)));
+    const V32 lim = hn::IfThenElse(active, d_limit, none);
+    const V32 t4 = hn::ShiftLeft<2>(hn::IfThenElseZero(active, t));
+    const auto pa = hn::GatherIndex(df, a.planes, t4);
+    const auto pb = hn::GatherIndex(df, a.planes + 1, t4);
+    const auto pc = hn::GatherIndex(df, a.planes + 2, t4);
+    const auto pvalid = hn::RebindMask(d32, hn::Ne(hn::GatherIndex(df, a.planes + 3, t4), hn::Zero(df)));
+    const V32 d_plane = hn::ConvertTo(d32, hn::Add(hn::Add(hn::Mul(pa, hn::ConvertTo(df, upix)), hn::Mul(pb, vf)), pc));
+    const V32 v_off = hn::IfThenZeroElse(pvalid, hn::Set(d32, r + 2));
     const int d_max = hn::GetLane(hn::MaxOfLanes(d32, lim));
     const V32 band_lo = hn::Max(hn::Sub(d_plane, hn::Set(d32, r)), hn::Set(d32, a.disp_min));
     const V32 band_hi = hn::Min(hn::Add(d_plane, hn::Set(d32, r)), d_limit);
     const int lo_min = hn::GetLane(hn::MinOfLanes(d32, hn::IfThenElse(active, band_lo, big)));
-    const int hi_max = hn::GetLane(hn::MaxOfLanes(d32, hn::IfThenElse(active, band_hi, hn::Set(d32, -1))));
+    const int hi_max = hn::GetLane(hn::MaxOfLanes(d32, hn::IfThenElse(active, band_hi, none)));
 
-    V32 best = hn::Set(d32, 10000);
-    V32 best_d = hn::Set(d32, -1);
     const std::uint8_t* r_base = a.other_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
     auto sad_at = [&](int d) -> V32 {
       const std::uint8_t* q = r_base + step * d;
@@ -549,20 +571,22 @@ static void MatchRow(const MatchRowArgs& a) {
       }
       return hn::Load(d32, lane);
     };
-    // prior: 0 none, 1 band (outside the band invalid), 2 dense (prior inside the band only).
+    V32 best = hn::Set(d32, 10000);
+    V32 best_d = none;
+    // prior: 0 none (cell candidates), 1 band, 2 dense.
     auto consider = [&](int d, int prior) {
       V32 cost = sad_at(d);
       const V32 vd = hn::Set(d32, d);
       if (prior != 0) {
-        const auto delta =
+        const V32 delta =
             hn::BitCast(d32, hn::Min(hn::BitCast(du32, hn::Abs(hn::Sub(vd, d_plane))), hn::BitCast(du32, v_r1)));
         if (table_ok) {
-          const auto idx = hn::IndicesFromVec(d32, delta);
+          const auto idx = hn::IndicesFromVec(d32, hn::Add(delta, v_off));
           cost = hn::Add(cost, hn::TableLookupLanes(prior == 1 ? v_tab_band : v_tab_dense, idx));
         } else {
           V32 add = hn::IfThenElseZero(hn::Eq(delta, v_r1), prior == 1 ? big : hn::Zero(d32));
           for (int k = 0; k <= r; ++k) {
-            add = hn::IfThenElse(hn::Eq(delta, hn::Set(d32, k)), hn::Set(d32, a.plane_valid ? a.prior[k] : 0), add);
+            add = hn::IfThenElse(hn::And(pvalid, hn::Eq(delta, hn::Set(d32, k))), hn::Set(d32, a.prior[k]), add);
           }
           cost = hn::Add(cost, add);
         }
@@ -573,9 +597,8 @@ static void MatchRow(const MatchRowArgs& a) {
       best_d = hn::IfThenElse(better, vd, best_d);
     };
     if (a.dense) {
-      const int pr = a.plane_valid ? 2 : 0;
       for (int d = a.disp_min; d <= d_max; ++d) {
-        consider(d, pr);
+        consider(d, 2);
       }
     } else {
       for (int k = 1; k <= a.cell[0] && a.cell[k] <= d_max; ++k) {
@@ -585,15 +608,56 @@ static void MatchRow(const MatchRowArgs& a) {
         consider(d, 1);
       }
     }
-    HWY_ALIGN std::int32_t out_d[kMaxG], act[kMaxG];
-    hn::Store(best_d, d32, out_d);
-    hn::Store(lim, d32, act);
-    for (int j = 0; j < G; ++j) {
-      if (act[j] >= 0) {
-        const int ui = u + perm[j];
-        detail::PixelSetup ps;
-        ps.d_limit = act[j];
-        detail::finish_pixel(a, ui, ps, out_d[j], sad_fn);
+    const auto written = hn::And(active, hn::Not(hn::Lt(best_d, hn::Zero(d32))));
+    auto sub = hn::Zero(df);
+    if (a.sub_row != nullptr) {
+      // The parabola through the pure SADs at best_d - 1, best_d, best_d + 1: one pass over the
+      // disparities the group's winners span picks each lane's three costs.
+      const V32 bm = hn::Sub(best_d, hn::Set(d32, 1)), bp = hn::Add(best_d, hn::Set(d32, 1));
+      const auto ok =
+          hn::And(written, hn::And(hn::Not(hn::Lt(bm, hn::Set(d32, a.disp_min))), hn::Not(hn::Gt(bp, lim))));
+      if (!hn::AllFalse(d32, ok)) {
+        const int s_lo = hn::GetLane(hn::MinOfLanes(d32, hn::IfThenElse(ok, bm, big)));
+        const int s_hi = hn::GetLane(hn::MaxOfLanes(d32, hn::IfThenElse(ok, bp, none)));
+        V32 cm = hn::Zero(d32), c0 = cm, cp = cm;
+        for (int d = s_lo; d <= s_hi; ++d) {
+          const V32 s = sad_at(d);
+          const V32 vd = hn::Set(d32, d);
+          cm = hn::IfThenElse(hn::Eq(bm, vd), s, cm);
+          c0 = hn::IfThenElse(hn::Eq(best_d, vd), s, c0);
+          cp = hn::IfThenElse(hn::Eq(bp, vd), s, cp);
+        }
+        const V32 denom = hn::Add(hn::Sub(cm, hn::Add(c0, c0)), cp);
+        const auto convex = hn::And(ok, hn::Gt(denom, hn::Zero(d32)));
+        const auto num = hn::Mul(hn::Set(df, 0.5f), hn::ConvertTo(df, hn::Sub(cm, cp)));
+        const auto q = hn::Div(num, hn::ConvertTo(df, hn::IfThenElse(convex, denom, hn::Set(d32, 1))));
+        sub =
+            hn::IfThenElseZero(hn::RebindMask(df, convex), hn::Min(hn::Max(q, hn::Set(df, -0.5f)), hn::Set(df, 0.5f)));
+      }
+    }
+    // Back to pixel order; written pixels only.
+    const auto w_nat =
+        hn::RebindMask(df, hn::MaskFromVec(hn::TableLookupLanes(hn::VecFromMask(d32, written), to_natural)));
+    const auto d_nat = hn::ConvertTo(df, hn::TableLookupLanes(best_d, to_natural));
+    const auto s_nat = hn::BitCast(df, hn::TableLookupLanes(hn::BitCast(d32, sub), to_natural));
+    if (inside) {
+      hn::BlendedStore(d_nat, w_nat, df, a.out_row + u);
+      if (a.sub_row != nullptr) {
+        hn::BlendedStore(s_nat, w_nat, df, a.sub_row + u);
+      }
+    } else {
+      HWY_ALIGN float dv[kMaxG], sv[kMaxG];
+      HWY_ALIGN std::int32_t wv[kMaxG];
+      hn::Store(d_nat, df, dv);
+      hn::Store(s_nat, df, sv);
+      hn::Store(hn::VecFromMask(d32, hn::RebindMask(d32, w_nat)), d32, wv);
+      for (int i = 0; i < n; ++i) {
+        if (wv[i] != 0) {
+          a.out_row[u + i] = dv[i];
+          if (a.sub_row != nullptr) {
+            a.sub_row[u + i] = sv[i];
+          }
+        }
       }
     }
   }

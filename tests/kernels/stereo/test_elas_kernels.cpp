@@ -139,22 +139,35 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
   sobel_ref(b.view, du, dv);
   descriptor_ref(du.cview(), dv.cview(), dr);
   const std::vector<std::int16_t> cell{5, 0, 9, 20, 41, 63};
-  const int prior[4] = {-9, -5, -1, 0};
-  const int prior_rob[3] = {-14, -9, -2};
+  // Planes (a, b, c, valid): gentle, falling, steep, and two without a prior.
+  const std::vector<float> planes{0.05f, 0.3f, 12.0f, 1.0f,  -0.2f, 0.1f, 30.0f, 1.0f, 0.0f,  0.0f,
+                                  40.0f, 0.0f, 0.6f,  -0.2f, 5.0f,  1.0f, 0.01f, 0.5f, 50.0f, 0.0f};
+  // Triangle map: runs of 1..8 pixels of a random triangle or none.
+  Image<std::int32_t> tri(w, h);
+  std::uniform_int_distribution<int> run_len(1, 8), which(-1, 4);
+  for (int v = 0; v < h; ++v) {
+    for (int u = 0; u < w;) {
+      const int t = which(rng);
+      for (int e = std::min(w, u + run_len(rng)); u < e; ++u) {
+        tri.row(v)[u] = t;
+      }
+    }
+  }
+  const int prior_r3[4] = {-9, -5, -1, 0};
+  const int prior_r2[3] = {-14, -9, -2};
+  const int prior_r7[8] = {-20, -15, -11, -8, -5, -3, -1, 0};  // too wide for the lookup table
   for (const bool dense : {false, true}) {
     for (const int sign : {1, -1}) {
-      for (const int texture : {0, 30}) {
+      for (const int radius : {2, 3, 7}) {
+        const int texture = radius == 2 ? 30 : 0;
         MatchRowArgs args;
         args.width = w;
         args.other_sign = sign;
-        args.plane_a = 0.05f * static_cast<float>(sign);
-        args.plane_b = 0.3f;
-        args.plane_c = 12.0f;
-        args.plane_valid = texture == 0;
+        args.planes = planes.data();
         args.cell = cell.data();
         args.disp_max = 64;
-        args.band_radius = texture == 0 ? 3 : 2;
-        args.prior = texture == 0 ? prior : prior_rob;
+        args.band_radius = radius;
+        args.prior = radius == 2 ? prior_r2 : radius == 3 ? prior_r3 : prior_r7;
         args.match_texture = texture;
         args.dense = dense;
         auto run_all = [&](Image<float>& out, Image<float>& sub, auto&& fn) {
@@ -163,9 +176,10 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
             args.v = v;
             args.own_row = (sign > 0 ? dl : dr).row(vd);
             args.other_row = (sign > 0 ? dr : dl).row(vd);
+            args.tri_row = tri.row(v);
             args.out_row = out.row(v);
-            args.sub_row = sub.row(v);
-            // Runs of 1 .. 23 pixels at every alignment (one group, a partial one, several).
+            args.sub_row = v % 5 == 4 ? nullptr : sub.row(v);
+            // Segments of 1 .. 23 pixels at every alignment (one group, a partial one, several).
             static constexpr int kLen[] = {13, 1, 20, 7, 16, 17, 4, 23, 5, 9};
             for (int u0 = 2, k = v; u0 < w - 2; ++k) {
               args.u_begin = u0;
@@ -177,8 +191,15 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
         };
         Image<float> out_ref(w, h), sub_ref(w, h);
         run_all(out_ref, sub_ref, [](const MatchRowArgs& x) { match_row_ref(x); });
+        int matched = 0;
+        for (int v = 0; v < h; ++v) {
+          for (int u = 0; u < w; ++u) {
+            matched += out_ref.row(v)[u] > 0 ? 1 : 0;
+          }
+        }
+        CHECK(matched > w * h / 3);  // the case exercises matching, not only skipped pixels
         for (const auto& t : simd_targets()) {
-          INFO("target " << t.name << " dense " << dense << " sign " << sign << " texture " << texture);
+          INFO("target " << t.name << " dense " << dense << " sign " << sign << " radius " << radius);
           const ScopedTarget only(t.id);
           Image<float> out(w, h), sub(w, h);
           run_all(out, sub, [](const MatchRowArgs& x) { match_row(x); });
