@@ -75,6 +75,7 @@ struct Elas::Impl {
   Image<std::uint8_t> du, dv, desc_l, desc_r;
   int lat_w, lat_h;  ///< support lattice size
   std::vector<std::int16_t> lattice;
+  Image<std::int16_t> lat_pad, lat_count;  ///< lattice with a -1 border of incon_window_size; consistency counts
   std::vector<Support> supports;
   std::vector<IPoint> pts_l, pts_r;
   Delaunay tri_l, tri_r;
@@ -131,6 +132,14 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
   lat_w = w / p.candidate_stepsize + 1;
   lat_h = h / p.candidate_stepsize + 1;
   lattice.resize(static_cast<std::size_t>(lat_w) * static_cast<std::size_t>(lat_h));
+  if (p.incon_window_size < 0 || p.incon_window_size > 90) {
+    bad("incon_window_size must be in [0, 90]");
+  }
+  lat_pad.reset(lat_w + 2 * p.incon_window_size, lat_h + 2 * p.incon_window_size);
+  for (int y = 0; y < lat_pad.height(); ++y) {
+    std::fill(lat_pad.row(y), lat_pad.row(y) + lat_pad.width(), static_cast<std::int16_t>(-1));
+  }
+  lat_count.reset(lat_w, lat_h);
   const std::size_t max_support = lattice.size() + 8;
   supports.reserve(max_support);
   pts_l.reserve(max_support);
@@ -221,28 +230,30 @@ void Elas::Impl::compute_supports() {
     }
   }
   auto at = [&](int lu, int lv) -> std::int16_t& { return lattice[static_cast<std::size_t>(lv * lat_w + lu)]; };
-  // Lattice consistency: enough neighbours within the window agree (itself included).
-  const int r = p.incon_window_size;
+  // Lattice consistency, in place as libelas does it: in row-major order a point is removed when
+  // fewer than incon_min_support points of its window (itself included, points removed before it
+  // left out) agree with it. The counts on the lattice as matched come from one SIMD pass; each
+  // removal then takes itself out of the counts of the later points of its window it agreed with.
+  const int r = p.incon_window_size, th = p.incon_threshold;
+  for (int lv = 0; lv < lat_h; ++lv) {
+    std::copy(&at(0, lv), &at(0, lv) + lat_w, lat_pad.row(lv + r) + r);
+  }
+  support_counts(lat_pad.cview(), r, th, lat_count);
   for (int lv = 0; lv < lat_h; ++lv) {
     for (int lu = 0; lu < lat_w; ++lu) {
       const int d = at(lu, lv);
-      if (d < 0) {
+      if (d < 0 || lat_count.row(lv)[lu] >= p.incon_min_support) {
         continue;
       }
-      int support = 0;
-      for (int y = std::max(0, lv - r); y <= std::min(lat_h - 1, lv + r); ++y) {
-        for (int x = std::max(0, lu - r); x <= std::min(lat_w - 1, lu + r); ++x) {
+      at(lu, lv) = -1;
+      for (int y = lv; y <= std::min(lat_h - 1, lv + r); ++y) {
+        for (int x = y == lv ? lu + 1 : std::max(0, lu - r); x <= std::min(lat_w - 1, lu + r); ++x) {
           const int dn = at(x, y);
-          support += dn >= 0 && std::abs(d - dn) <= p.incon_threshold ? 1 : 0;
+          lat_count.row(y)[x] =
+              static_cast<std::int16_t>(lat_count.row(y)[x] - (dn >= 0 && std::abs(d - dn) <= th ? 1 : 0));
         }
       }
-      if (support < p.incon_min_support) {
-        at(lu, lv) = -2;  // marked, cleared below so later tests still see it
-      }
     }
-  }
-  for (auto& d : lattice) {
-    d = d == -2 ? static_cast<std::int16_t>(-1) : d;
   }
   // Redundancy removal, in place: vertical then horizontal.
   constexpr int kRedunDist = 5;

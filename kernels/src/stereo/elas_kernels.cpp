@@ -168,6 +168,30 @@ inline std::uint32_t support_cost_scalar(const std::uint8_t* const* left, const 
   return c;
 }
 
+// Consistency support of lattice point (x, y) (support_counts).
+inline std::int16_t support_count_pixel(const ImageView<const std::int16_t>& pad, int r, int th, int x, int y) {
+  const int c = pad.row(y + r)[x + r];
+  if (c < 0) {
+    return 0;
+  }
+  int n = 0;
+  for (int dy = 0; dy <= 2 * r; ++dy) {
+    const std::int16_t* row = pad.row(y + dy) + x;
+    for (int dx = 0; dx <= 2 * r; ++dx) {
+      n += row[dx] >= 0 && std::abs(c - row[dx]) <= th ? 1 : 0;
+    }
+  }
+  return static_cast<std::int16_t>(n);
+}
+
+inline void check_counts(const ImageView<const std::int16_t>& pad, int r, const ImageView<std::int16_t>& cnt) {
+  if (r < 0 || r > 90 || pad.channels() != 1 || cnt.channels() != 1 || pad.width() != cnt.width() + 2 * r ||
+      pad.height() != cnt.height() + 2 * r) {
+    throw std::invalid_argument("support_counts: the padded lattice must be the count size plus 2 x radius (" +
+                                std::to_string(r) + ", at most 90) on each axis, one channel each");
+  }
+}
+
 // Filters: the per-pixel specification (the reference, and the SIMD paths' borders and fallbacks).
 inline float src_at(const ImageView<const float>& s, int u, int v) { return s.row(v)[u]; }
 
@@ -670,6 +694,38 @@ static void MatchRow(const MatchRowArgs& a) {
 }
 #endif
 
+static void SupportCounts(const ImageView<const std::int16_t>& pad, int r, int th, const ImageView<std::int16_t>& cnt) {
+  const int w = cnt.width(), h = cnt.height();
+  int x_vec = 0;
+#if HWY_TARGET != HWY_SCALAR
+  const hn::ScalableTag<std::int16_t> d;
+  const int N = static_cast<int>(hn::Lanes(d));
+  const auto zero = hn::Zero(d);
+  const auto v_th = hn::Set(d, static_cast<std::int16_t>(std::clamp(th, -1, 32767)));
+  x_vec = w - w % N;
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < x_vec; x += N) {
+      const auto c = hn::LoadU(d, pad.row(y + r) + x + r);
+      auto acc = zero;
+      for (int dy = 0; dy <= 2 * r; ++dy) {
+        const std::int16_t* row = pad.row(y + dy) + x;
+        for (int dx = 0; dx <= 2 * r; ++dx) {
+          const auto n = hn::LoadU(d, row + dx);
+          const auto ok = hn::And(hn::Not(hn::Lt(n, zero)), hn::Not(hn::Gt(hn::Abs(hn::Sub(c, n)), v_th)));
+          acc = hn::Sub(acc, hn::VecFromMask(d, ok));
+        }
+      }
+      hn::StoreU(hn::IfThenZeroElse(hn::Lt(c, zero), acc), d, cnt.row(y) + x);
+    }
+  }
+#endif
+  for (int y = 0; y < h; ++y) {
+    for (int x = x_vec; x < w; ++x) {
+      cnt.row(y)[x] = detail::support_count_pixel(pad, r, th, x, y);
+    }
+  }
+}
+
 static void AdaptiveMeanPass(const ImageView<const float>& src, const ImageView<float>& dst, bool horizontal) {
   const int w = src.width(), h = src.height();
   for (int v = 0; v < h; ++v) {
@@ -772,6 +828,27 @@ SupportBest support_best_run(const std::uint8_t* const left[4], const std::uint8
   }
   return HWY_DYNAMIC_DISPATCH(SupportBestRun)(left, right_at_u, d0, count, ascending_d);
 }
+HWY_EXPORT(SupportCounts);
+
+void support_counts_ref(ImageView<const std::int16_t> padded, int radius, int threshold,
+                        ImageView<std::int16_t> count) {
+  detail::check_counts(padded, radius, count);
+  for (int y = 0; y < count.height(); ++y) {
+    for (int x = 0; x < count.width(); ++x) {
+      count.row(y)[x] = detail::support_count_pixel(padded, radius, threshold, x, y);
+    }
+  }
+}
+
+void support_counts(ImageView<const std::int16_t> padded, int radius, int threshold, ImageView<std::int16_t> count) {
+  if (reference_forced()) {
+    support_counts_ref(padded, radius, threshold, count);
+    return;
+  }
+  detail::check_counts(padded, radius, count);
+  HWY_DYNAMIC_DISPATCH(SupportCounts)(padded, radius, threshold, count);
+}
+
 HWY_EXPORT(AdaptiveMeanPass);
 HWY_EXPORT(MedianPass);
 

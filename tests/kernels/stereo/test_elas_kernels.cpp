@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 #include <cstdint>
 #include <random>
+#include <stdexcept>
 #include <vector>
 
 #include "ts/kernels/dispatch.hpp"
@@ -209,6 +210,42 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
       }
     }
   }
+}
+
+TEST_CASE("Lattice consistency counts: every target matches the reference", "[kernels][stereo][elas]") {
+  std::mt19937 rng(11);
+  std::uniform_int_distribution<int> disp(-1, 40);
+  for (const int radius : {0, 2, 5}) {
+    for (const int w : {1, 37, 145}) {
+      const int h = 23;
+      Image<std::int16_t> pad(w + 2 * radius, h + 2 * radius);
+      for (int y = 0; y < pad.height(); ++y) {
+        for (int x = 0; x < pad.width(); ++x) {
+          const bool border = x < radius || y < radius || x >= w + radius || y >= h + radius;
+          const int d = disp(rng);
+          pad.row(y)[x] = static_cast<std::int16_t>(border || d > 30 ? -1 : d);  // a quarter invalid
+        }
+      }
+      Image<std::int16_t> ref(w, h);
+      support_counts_ref(pad.cview(), radius, 5, ref);
+      int counted = 0;
+      for (int y = 0; y < h; ++y) {
+        for (int x = 0; x < w; ++x) {
+          counted += ref.row(y)[x] > 1 ? 1 : 0;
+        }
+      }
+      CHECK((radius == 0 || w == 1 || counted > w * h / 4));  // agreement is exercised
+      for (const auto& t : simd_targets()) {
+        INFO("target " << t.name << " radius " << radius << " width " << w);
+        const ScopedTarget only(t.id);
+        Image<std::int16_t> out(w, h);
+        support_counts(pad.cview(), radius, 5, out);
+        CHECK(same(out.cview(), ref.cview()));
+      }
+    }
+  }
+  Image<std::int16_t> pad(10, 10), small(4, 4);
+  CHECK_THROWS_AS(support_counts(pad.cview(), 2, 5, small), std::invalid_argument);
 }
 
 TEST_CASE("Adaptive mean and median passes: every target matches the reference", "[kernels][stereo][elas]") {

@@ -50,6 +50,16 @@ struct SupportBest {
                                                const std::uint8_t* const right_at_u[4], int d0, int count,
                                                bool ascending_d) noexcept;
 
+/// Lattice consistency support (libelas removeInconsistentSupportPoints, counted on the lattice as
+/// it is before any removal): for every lattice point (x, y) with d = lattice(x, y) >= 0, the number
+/// of points of the (2 radius + 1)^2 window around it (itself included) whose disparity d' >= 0 has
+/// |d - d'| <= threshold; 0 where d < 0. `padded` is the lattice with a border of `radius` points
+/// of -1 on every side (padded(x + radius, y + radius) = lattice(x, y)); count is w x h with
+/// w = padded.width() - 2 radius, h = padded.height() - 2 radius. Contract: 0 <= radius <= 90,
+/// disparities below 16384, one channel each. Throws std::invalid_argument otherwise.
+void support_counts(ImageView<const std::int16_t> padded, int radius, int threshold, ImageView<std::int16_t> count);
+void support_counts_ref(ImageView<const std::int16_t> padded, int radius, int threshold, ImageView<std::int16_t> count);
+
 /// One row segment of ELAS dense matching: pixels [u_begin, u_end) of row v, all inside one grid
 /// cell (non-dense: they share the candidate list `cell`). For each pixel u: skip it if it has no
 /// triangle (tri_row[u] < 0) or its descriptor texture is below match_texture; its plane is
