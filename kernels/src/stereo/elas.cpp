@@ -88,6 +88,7 @@ struct Elas::Impl {
   Image<std::int32_t> tri_map_l, tri_map_r;  ///< index of the triangle covering each pixel
   Image<float> d1, d2, tmp, sub, raw;        ///< sub: sub-pixel offsets of the left matches; raw: d1 as matched
   std::vector<std::int32_t> label, queue;
+  std::vector<std::int32_t> run_row_a, run_row_b;  ///< run of each pixel of two consecutive rows
   ElasStats stats;
 
   Impl(const ElasParams& params, int width, int height);
@@ -168,6 +169,8 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
   tmp.reset(w, h);
   label.resize(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
   queue.resize(label.size());
+  run_row_a.resize(static_cast<std::size_t>(w));
+  run_row_b.resize(static_cast<std::size_t>(w));
 }
 
 // Best disparity of lattice point (u, v) by the 4-corner descriptor SAD, or -1 (libelas
@@ -505,51 +508,85 @@ void Elas::Impl::lr_check() {
 }
 
 void Elas::Impl::remove_small_segments() {
-  // 4-connected segments of similar disparity (|delta| <= speckle_sim_threshold) smaller than
-  // speckle_size pixels become invalid. Queue entries pack (v << 16 | u): no division per pixel.
-  std::fill(label.begin(), label.end(), 0);
-  const float* base = d1.data();
-  const std::ptrdiff_t stride = d1.stride_bytes() / static_cast<std::ptrdiff_t>(sizeof(float));
-  auto at = [&](int u, int v) { return base[v * stride + u]; };
-  std::int32_t next_label = 0;
-  for (int v0 = 0; v0 < h; ++v0) {
-    for (int u0 = 0; u0 < w; ++u0) {
-      if (label[static_cast<std::size_t>(v0 * w + u0)] != 0 || at(u0, v0) < 0) {
+  // 4-connected segments of similar disparity (neighbours both valid, |delta| <=
+  // speckle_sim_threshold) smaller than speckle_size pixels become invalid. The segments are the
+  // connected components of that neighbour graph (what libelas's flood fill finds), built as
+  // union-find over the row runs: a run is a horizontal chain of similar neighbours, and every
+  // similar vertical pair unites its two runs. A second pass walks the same runs and clears the
+  // small components. parent / size live in `label` / `queue` (a run per pixel at most).
+  const float thr = p.speckle_sim_threshold;
+  std::int32_t* parent = label.data();
+  std::int32_t* size = queue.data();
+  auto find = [&](std::int32_t x) {
+    while (parent[x] != x) {
+      parent[x] = parent[parent[x]];
+      x = parent[x];
+    }
+    return x;
+  };
+  std::int32_t* cur = run_row_a.data();
+  std::int32_t* prev = run_row_b.data();
+  std::int32_t runs = 0;
+  for (int v = 0; v < h; ++v) {
+    const float* row = d1.row(v);
+    const float* up = d1.row(std::max(v - 1, 0));
+    std::int32_t root = -1, last_up = -1;
+    float left = -1.0f;
+    for (int u = 0; u < w; ++u) {
+      const float d = row[u];
+      if (d < 0) {
+        cur[u] = -1;
+        left = -1.0f;
         continue;
       }
-      ++next_label;
-      std::size_t head = 0, tail = 0;
-      queue[tail++] = v0 << 16 | u0;
-      label[static_cast<std::size_t>(v0 * w + u0)] = next_label;
-      while (head < tail) {
-        const std::int32_t e = queue[head++];
-        const int u = e & 0xFFFF, v = e >> 16;
-        const float d = at(u, v);
-        auto visit = [&](int x, int y) {
-          std::int32_t& l = label[static_cast<std::size_t>(y * w + x)];
-          const float dq = at(x, y);
-          if (l == 0 && dq >= 0 && std::abs(dq - d) <= p.speckle_sim_threshold) {
-            l = next_label;
-            queue[tail++] = y << 16 | x;
+      std::int32_t id;
+      if (left >= 0 && std::abs(d - left) <= thr) {
+        id = cur[u - 1];
+      } else {
+        id = runs++;
+        parent[id] = id;
+        size[id] = 0;
+        root = id;
+        last_up = -1;
+      }
+      cur[u] = id;
+      left = d;
+      ++size[root];
+      const std::int32_t above = v > 0 ? prev[u] : -1;
+      if (above >= 0 && above != last_up && std::abs(d - up[u]) <= thr) {
+        last_up = above;
+        std::int32_t ra = find(above);
+        if (ra != root) {
+          if (size[ra] < size[root]) {
+            std::swap(ra, root);
           }
-        };
-        if (u > 0) {
-          visit(u - 1, v);
-        }
-        if (u + 1 < w) {
-          visit(u + 1, v);
-        }
-        if (v > 0) {
-          visit(u, v - 1);
-        }
-        if (v + 1 < h) {
-          visit(u, v + 1);
+          parent[root] = ra;
+          size[ra] += size[root];
+          root = ra;
         }
       }
-      if (tail < static_cast<std::size_t>(p.speckle_size)) {
-        for (std::size_t k = 0; k < tail; ++k) {
-          d1.at(queue[k] & 0xFFFF, queue[k] >> 16) = kInvalid;
-        }
+    }
+    std::swap(cur, prev);
+  }
+  // The same runs again, in the same order: clear those of small components.
+  runs = 0;
+  const auto small = static_cast<std::int32_t>(p.speckle_size);
+  for (int v = 0; v < h; ++v) {
+    float* row = d1.row(v);
+    float left = -1.0f;
+    bool clear = false;
+    for (int u = 0; u < w; ++u) {
+      const float d = row[u];
+      if (d < 0) {
+        left = -1.0f;
+        continue;
+      }
+      if (!(left >= 0 && std::abs(d - left) <= thr)) {
+        clear = size[find(runs++)] < small;
+      }
+      left = d;
+      if (clear) {
+        row[u] = kInvalid;
       }
     }
   }

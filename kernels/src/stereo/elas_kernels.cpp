@@ -377,9 +377,31 @@ static void DescriptorRows(const std::uint8_t* du, std::ptrdiff_t dus, const std
 }
 
 #if HWY_TARGET != HWY_SCALAR
+// Per 8-byte group the sum of |a - b| (u64 lanes): psadbw on x86, else the portable pair of ops.
+#if HWY_ARCH_X86 && HWY_TARGET <= HWY_SSSE3
+HWY_INLINE hn::Vec128<std::uint64_t> SadU8(hn::Vec128<std::uint8_t> a, hn::Vec128<std::uint8_t> b) {
+  return hn::Vec128<std::uint64_t>{_mm_sad_epu8(a.raw, b.raw)};
+}
+#if HWY_TARGET <= HWY_AVX2
+HWY_INLINE hn::Vec256<std::uint64_t> SadU8(hn::Vec256<std::uint8_t> a, hn::Vec256<std::uint8_t> b) {
+  return hn::Vec256<std::uint64_t>{_mm256_sad_epu8(a.raw, b.raw)};
+}
+#endif
+#if HWY_TARGET <= HWY_AVX3
+HWY_INLINE hn::Vec512<std::uint64_t> SadU8(hn::Vec512<std::uint8_t> a, hn::Vec512<std::uint8_t> b) {
+  return hn::Vec512<std::uint64_t>{_mm512_sad_epu8(a.raw, b.raw)};
+}
+#endif
+#else
+template <class V>
+HWY_INLINE auto SadU8(V a, V b) {
+  return hn::SumsOf8(AbsDiffU8(a, b));
+}
+#endif
+
 HWY_INLINE int Sad16(const std::uint8_t* x, const std::uint8_t* y) {
   const hn::Full128<std::uint8_t> d8;
-  const auto s = hn::SumsOf8(AbsDiffU8(hn::LoadU(d8, x), hn::LoadU(d8, y)));
+  const auto s = SadU8(hn::LoadU(d8, x), hn::LoadU(d8, y));
   return static_cast<int>(hn::GetLane(hn::Add(s, hn::Shuffle01(s))));
 }
 #endif
@@ -405,10 +427,10 @@ static SupportBest SupportBestRun(const std::uint8_t* const* left, const std::ui
   const auto slot_k = hn::Load(d64, slot);
   for (; k + per <= count; k += per) {
     const std::ptrdiff_t off = -static_cast<std::ptrdiff_t>(kDescBytes) * (d0 + k + per - 1);
-    auto s = hn::SumsOf8(AbsDiffU8(l0, hn::LoadU(d8, right_at_u[0] + off)));
-    s = hn::Add(s, hn::SumsOf8(AbsDiffU8(l1, hn::LoadU(d8, right_at_u[1] + off))));
-    s = hn::Add(s, hn::SumsOf8(AbsDiffU8(l2, hn::LoadU(d8, right_at_u[2] + off))));
-    s = hn::Add(s, hn::SumsOf8(AbsDiffU8(l3, hn::LoadU(d8, right_at_u[3] + off))));
+    auto s = SadU8(l0, hn::LoadU(d8, right_at_u[0] + off));
+    s = hn::Add(s, SadU8(l1, hn::LoadU(d8, right_at_u[1] + off)));
+    s = hn::Add(s, SadU8(l2, hn::LoadU(d8, right_at_u[2] + off)));
+    s = hn::Add(s, SadU8(l3, hn::LoadU(d8, right_at_u[3] + off)));
     const auto c = hn::Add(s, hn::Shuffle01(s));  // each pair of lanes: the cost of one disparity
     const auto kk = hn::Add(slot_k, hn::Set(d64, static_cast<std::uint64_t>(k)));
     // Within a slot, run indices only grow: ties keep the earlier index when ascending.
@@ -433,27 +455,6 @@ static SupportBest SupportBestRun(const std::uint8_t* const* left, const std::ui
 }
 
 #if HWY_TARGET != HWY_SCALAR
-// Per 8-byte group the sum of |a - b| (u64 lanes): psadbw on x86, else the portable pair of ops.
-#if HWY_ARCH_X86 && HWY_TARGET <= HWY_SSSE3
-HWY_INLINE hn::Vec128<std::uint64_t> SadU8(hn::Vec128<std::uint8_t> a, hn::Vec128<std::uint8_t> b) {
-  return hn::Vec128<std::uint64_t>{_mm_sad_epu8(a.raw, b.raw)};
-}
-#if HWY_TARGET <= HWY_AVX2
-HWY_INLINE hn::Vec256<std::uint64_t> SadU8(hn::Vec256<std::uint8_t> a, hn::Vec256<std::uint8_t> b) {
-  return hn::Vec256<std::uint64_t>{_mm256_sad_epu8(a.raw, b.raw)};
-}
-#endif
-#if HWY_TARGET <= HWY_AVX3
-HWY_INLINE hn::Vec512<std::uint64_t> SadU8(hn::Vec512<std::uint8_t> a, hn::Vec512<std::uint8_t> b) {
-  return hn::Vec512<std::uint64_t>{_mm512_sad_epu8(a.raw, b.raw)};
-}
-#endif
-#else
-template <class V>
-HWY_INLINE auto SadU8(V a, V b) {
-  return hn::SumsOf8(AbsDiffU8(a, b));
-}
-#endif
 
 // Dense matching works on groups of G = 4 x (16-byte blocks per vector) pixels: the G own
 // descriptors are four vectors (vector k holds pixels k B .. k B + B - 1, one per block), and the
