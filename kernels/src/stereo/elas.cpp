@@ -443,7 +443,7 @@ void Elas::Impl::rasterize(bool right_image, F&& span) {
 
 void Elas::Impl::dense_match(bool right_image) {
   // Which triangle covers each pixel (the last one, as libelas's overwriting scan leaves it), then
-  // each row matched by match_row one grid cell at a time (dense: the whole row at once).
+  // each row matched by match_row.
   Image<std::int32_t>& map = right_image ? tri_map_r : tri_map_l;
   Image<float>& out = right_image ? d2 : d1;
   for (int v = 0; v < h; ++v) {
@@ -468,7 +468,8 @@ void Elas::Impl::dense_match(bool right_image) {
   a.prior = prior.data();
   a.match_texture = p.match_texture;
   a.dense = p.dense;
-  const int seg = p.dense ? w : p.grid_size;
+  a.cell_stride = grid_stride;
+  a.grid_size = p.grid_size;
   for (int v = 0; v < h; ++v) {
     const int vd = std::clamp(v, 2, h - 3);
     a.v = v;
@@ -477,15 +478,10 @@ void Elas::Impl::dense_match(bool right_image) {
     a.tri_row = map.row(v);
     a.out_row = out.row(v);
     a.sub_row = right_image || !p.subpixel ? nullptr : sub.row(v);
-    const std::int16_t* grid_row = grid.data() + static_cast<std::ptrdiff_t>(v / p.grid_size) * grid_w * grid_stride;
-    for (int c = 0; c * seg < w - 2; ++c) {
-      a.u_begin = std::max(c * seg, 2);
-      a.u_end = std::min((c + 1) * seg, w - 2);
-      a.cell = p.dense ? nullptr : grid_row + static_cast<std::ptrdiff_t>(c) * grid_stride;
-      if (a.u_begin < a.u_end) {
-        match_row(a);
-      }
-    }
+    a.cells = p.dense ? nullptr : grid.data() + static_cast<std::ptrdiff_t>(v / p.grid_size) * grid_w * grid_stride;
+    a.u_begin = 2;
+    a.u_end = w - 2;
+    match_row(a);
   }
 }
 

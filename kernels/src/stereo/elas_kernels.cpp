@@ -133,8 +133,9 @@ inline void match_pixel(const MatchRowArgs& a, int u, Sad&& sad) {
       consider(d, d >= p.band_lo && d <= p.band_hi);
     }
   } else {
-    for (int k = 1; k <= a.cell[0] && a.cell[k] <= p.d_limit; ++k) {
-      consider(a.cell[k], false);
+    const std::int16_t* cell = a.cells + static_cast<std::ptrdiff_t>(u / a.grid_size) * a.cell_stride;
+    for (int k = 1; k <= cell[0] && cell[k] <= p.d_limit; ++k) {
+      consider(cell[k], false);
     }
     for (int d = p.band_lo; d <= p.band_hi; ++d) {
       consider(d, true);
@@ -535,8 +536,10 @@ static void MatchRow(const MatchRowArgs& a) {
   HWY_ALIGN std::int32_t tri_buf[kMaxG];
   HWY_ALIGN std::uint8_t own_buf[kMaxG * kDescBytes];
 
-  for (int u = a.u_begin; u < a.u_end; u += G) {
-    const int n = std::min(G, a.u_end - u);
+  // Groups never straddle a grid cell (non-dense): they share the cell's candidate list.
+  for (int u = a.u_begin, n = 0; u < a.u_end; u += n) {
+    const int seg_end = a.dense ? a.u_end : std::min(a.u_end, (u / a.grid_size + 1) * a.grid_size);
+    n = std::min(G, seg_end - u);
     const bool inside = u + G <= a.width;  // the group's vectors stay in the row
     // The group's own descriptors and triangles (copied when the vectors would leave the row).
     const std::uint8_t* own = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
@@ -626,8 +629,9 @@ static void MatchRow(const MatchRowArgs& a) {
         consider(d, 2);
       }
     } else {
-      for (int k = 1; k <= a.cell[0] && a.cell[k] <= d_max; ++k) {
-        consider(a.cell[k], 0);
+      const std::int16_t* cell = a.cells + static_cast<std::ptrdiff_t>(u / a.grid_size) * a.cell_stride;
+      for (int k = 1; k <= cell[0] && cell[k] <= d_max; ++k) {
+        consider(cell[k], 0);
       }
       for (int d = lo_min; d <= hi_max; ++d) {
         consider(d, 1);

@@ -139,7 +139,11 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
   descriptor_ref(du.cview(), dv.cview(), dl);
   sobel_ref(b.view, du, dv);
   descriptor_ref(du.cview(), dv.cview(), dr);
-  const std::vector<std::int16_t> cell{5, 0, 9, 20, 41, 63};
+  // A grid row of cells (stride 8: count, then up to 7 sorted disparities), some empty.
+  constexpr int kStride = 8;
+  const std::vector<std::int16_t> cells{5, 0, 9, 20, 41, 63, 0,  0,  3, 10, 11, 12, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                                        7, 1, 2, 3,  30, 31, 32, 64, 1, 33, 0,  0,  0, 0, 0, 0, 4, 5, 6, 7, 8, 0, 0, 0};
+  const int n_cells = static_cast<int>(cells.size()) / kStride;
   // Planes (a, b, c, valid): gentle, falling, steep, and two without a prior.
   const std::vector<float> planes{0.05f, 0.3f, 12.0f, 1.0f,  -0.2f, 0.1f, 30.0f, 1.0f, 0.0f,  0.0f,
                                   40.0f, 0.0f, 0.6f,  -0.2f, 5.0f,  1.0f, 0.01f, 0.5f, 50.0f, 0.0f};
@@ -165,7 +169,10 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
         args.width = w;
         args.other_sign = sign;
         args.planes = planes.data();
-        args.cell = cell.data();
+        args.cells = cells.data();
+        args.cell_stride = kStride;
+        args.grid_size = radius == 3 ? 20 : 17;
+        REQUIRE(n_cells * args.grid_size >= w - 2);
         args.disp_max = 64;
         args.band_radius = radius;
         args.prior = radius == 2 ? prior_r2 : radius == 3 ? prior_r3 : prior_r7;

@@ -60,19 +60,19 @@ struct SupportBest {
 void support_counts(ImageView<const std::int16_t> padded, int radius, int threshold, ImageView<std::int16_t> count);
 void support_counts_ref(ImageView<const std::int16_t> padded, int radius, int threshold, ImageView<std::int16_t> count);
 
-/// One row segment of ELAS dense matching: pixels [u_begin, u_end) of row v, all inside one grid
-/// cell (non-dense: they share the candidate list `cell`). For each pixel u: skip it if it has no
+/// ELAS dense matching of pixels [u_begin, u_end) of row v. For each pixel u: skip it if it has no
 /// triangle (tri_row[u] < 0) or its descriptor texture is below match_texture; its plane is
-/// planes[4 t .. 4 t + 3] = a, b, c, valid (1 or 0) of its triangle t; d_limit = the largest
-/// disparity whose match column stays in the image; d_plane = (int)(a u + b v + c); the band is
-/// [max(d_plane - r, disp_min), min(d_plane + r, d_limit)]; candidates are the cell's disparities
-/// (<= d_limit) first, then the band ascending (with `dense`: every disparity in [disp_min,
-/// d_limit]); cost = descriptor SAD, plus prior[|d - d_plane|] for band candidates (dense: for
-/// candidates inside the band) when the plane is valid; the first strict minimum below 10000 is
-/// written to out_row[u]. With sub_row set it receives the offset of the parabola through the pure
+/// planes[4 t .. 4 t + 3] = a, b, c, valid (1 or 0) of its triangle t; its candidate list is the
+/// grid cell u / grid_size of the row (`cells`); d_limit = the largest disparity whose match column
+/// stays in the image; d_plane = (int)(a u + b v + c); the band is [max(d_plane - r, disp_min),
+/// min(d_plane + r, d_limit)]; candidates are the cell's disparities (<= d_limit) first, then the
+/// band ascending (with `dense`: every disparity in [disp_min, d_limit], no cells); cost =
+/// descriptor SAD, plus prior[|d - d_plane|] for band candidates (dense: for candidates inside the
+/// band) when the plane is valid; the first strict minimum below 10000 is written to out_row[u].
+/// With sub_row set it receives the offset of the parabola through the pure
 /// SADs at d-1, d, d+1 (clamped to +-0.5; 0 when not convex or at the range ends). The SIMD paths
-/// evaluate 4 (SSE4), 8 (AVX2) or 16 (AVX-512) pixels per group for each candidate disparity of
-/// the union of their lists, in the same order per pixel, so the result is bit-exact.
+/// evaluate up to 4 (SSE4), 8 (AVX2) or 16 (AVX-512) pixels of one cell per group for each
+/// candidate disparity of the union of their lists, in the same order per pixel: bit-exact.
 struct MatchRowArgs {
   const std::uint8_t* own_row = nullptr;    ///< descriptors of the matched image's row (kDescBytes each)
   const std::uint8_t* other_row = nullptr;  ///< the same row of the other image
@@ -82,7 +82,9 @@ struct MatchRowArgs {
   int other_sign = 1;                     ///< +1: the other image is at u - d (left map); -1: at u + d (right map)
   const std::int32_t* tri_row = nullptr;  ///< triangle of each pixel of the row (width entries, < 0: none)
   const float* planes = nullptr;          ///< per triangle: a, b, c, valid (1.0 or 0.0)
-  const std::int16_t* cell = nullptr;     ///< [count, sorted disparities...] (unused when dense)
+  const std::int16_t* cells = nullptr;    ///< the grid row: cell c at cells + c cell_stride = [count, sorted d...]
+  int cell_stride = 0;
+  int grid_size = 1;  ///< pixels per cell (> 0)
   int disp_min = 0, disp_max = 0, band_radius = 2;
   const int* prior = nullptr;  ///< prior[0..band_radius]
   int match_texture = 0;
