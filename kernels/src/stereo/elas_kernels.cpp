@@ -537,9 +537,20 @@ static void MatchRow(const MatchRowArgs& a) {
   HWY_ALIGN std::uint8_t own_buf[kMaxG * kDescBytes];
 
   // Groups never straddle a grid cell (non-dense): they share the cell's candidate list.
+  // A group spans at most two grid cells (non-dense): pixels before `cut` take the first cell's
+  // candidates, the others the next cell's. The two sorted lists are merged, each disparity
+  // flagged with the cells it belongs to (1 first, 2 next, 3 both), and evaluated once, valid only
+  // in the lanes of its cells: each lane still sees its own cell's list in ascending order.
+  HWY_ALIGN std::int32_t lim_sel[4 * kMaxG];
   for (int u = a.u_begin, n = 0; u < a.u_end; u += n) {
-    const int seg_end = a.dense ? a.u_end : std::min(a.u_end, (u / a.grid_size + 1) * a.grid_size);
-    n = std::min(G, seg_end - u);
+    int cut = a.u_end;
+    if (a.dense) {
+      n = std::min(G, a.u_end - u);
+    } else {
+      const int c0 = u / a.grid_size;
+      cut = std::min(a.u_end, (c0 + 1) * a.grid_size);
+      n = std::min({G, a.u_end - u, (c0 + 2) * a.grid_size - u});
+    }
     const bool inside = u + G <= a.width;  // the group's vectors stay in the row
     // The group's own descriptors and triangles (copied when the vectors would leave the row).
     const std::uint8_t* own = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
@@ -602,7 +613,8 @@ static void MatchRow(const MatchRowArgs& a) {
     V32 best = hn::Set(d32, 10000);
     V32 best_d = none;
     // prior: 0 none (cell candidates), 1 band, 2 dense.
-    auto consider = [&](int d, int prior) {
+    // lane_lim: the lanes' d_limit where the candidate applies, -1 elsewhere.
+    auto consider = [&](int d, int prior, const V32 lane_lim) {
       V32 cost = sad_at(d);
       const V32 vd = hn::Set(d32, d);
       if (prior != 0) {
@@ -619,22 +631,36 @@ static void MatchRow(const MatchRowArgs& a) {
           cost = hn::Add(cost, add);
         }
       }
-      cost = hn::IfThenElse(hn::Gt(vd, lim), big, cost);
+      cost = hn::IfThenElse(hn::Gt(vd, lane_lim), big, cost);
       const auto better = hn::Lt(cost, best);
       best = hn::Min(cost, best);
       best_d = hn::IfThenElse(better, vd, best_d);
     };
     if (a.dense) {
       for (int d = a.disp_min; d <= d_max; ++d) {
-        consider(d, 2);
+        consider(d, 2, lim);
       }
     } else {
-      const std::int16_t* cell = a.cells + static_cast<std::ptrdiff_t>(u / a.grid_size) * a.cell_stride;
-      for (int k = 1; k <= cell[0] && cell[k] <= d_max; ++k) {
-        consider(cell[k], 0);
+      const auto first = hn::Lt(upix, hn::Set(d32, cut));
+      hn::Store(hn::IfThenElse(first, lim, none), d32, lim_sel + G);
+      hn::Store(hn::IfThenElse(first, none, lim), d32, lim_sel + 2 * G);
+      hn::Store(lim, d32, lim_sel + 3 * G);
+      const std::int16_t* ca = a.cells + static_cast<std::ptrdiff_t>(u / a.grid_size) * a.cell_stride;
+      const std::int16_t* cb = ca + a.cell_stride;
+      const int na = ca[0], nb = u + n > cut ? cb[0] : 0;
+      for (int i = 1, k = 1;;) {
+        const int da = i <= na ? ca[i] : 1 << 20, db = k <= nb ? cb[k] : 1 << 20;
+        const int d = std::min(da, db);
+        if (d > d_max) {
+          break;
+        }
+        const int flags = (da == d ? 1 : 0) | (db == d ? 2 : 0);
+        i += flags & 1;
+        k += flags >> 1;
+        consider(d, 0, hn::Load(d32, lim_sel + flags * G));
       }
       for (int d = lo_min; d <= hi_max; ++d) {
-        consider(d, 1);
+        consider(d, 1, lim);
       }
     }
     const auto written = hn::And(active, hn::Not(hn::Lt(best_d, hn::Zero(d32))));
