@@ -16,6 +16,21 @@ std::int64_t orient2d(const IPoint& a, const IPoint& b, const IPoint& c) noexcep
 }
 
 int incircle_sign(const IPoint& a, const IPoint& b, const IPoint& c, const IPoint& d) noexcept {
+  // Differences below 2^14 (every image point against another): each term is below 2^58 and the
+  // sum below 2^60, exact in 64 bits. Anything farther (the super-triangle) takes 128 bits.
+  {
+    const std::int64_t adx = static_cast<std::int64_t>(a.x) - d.x, ady = static_cast<std::int64_t>(a.y) - d.y;
+    const std::int64_t bdx = static_cast<std::int64_t>(b.x) - d.x, bdy = static_cast<std::int64_t>(b.y) - d.y;
+    const std::int64_t cdx = static_cast<std::int64_t>(c.x) - d.x, cdy = static_cast<std::int64_t>(c.y) - d.y;
+    constexpr std::int64_t kLim = std::int64_t{1} << 14;
+    auto small = [](std::int64_t v) { return v > -kLim && v < kLim; };
+    if (small(adx) && small(ady) && small(bdx) && small(bdy) && small(cdx) && small(cdy)) {
+      const std::int64_t det = (adx * adx + ady * ady) * (bdx * cdy - cdx * bdy) +
+                               (bdx * bdx + bdy * bdy) * (cdx * ady - adx * cdy) +
+                               (cdx * cdx + cdy * cdy) * (adx * bdy - bdx * ady);
+      return det > 0 ? 1 : det < 0 ? -1 : 0;
+    }
+  }
   __extension__ typedef __int128 i128;
   const i128 adx = static_cast<i128>(a.x) - d.x, ady = static_cast<i128>(a.y) - d.y;
   const i128 bdx = static_cast<i128>(b.x) - d.x, bdy = static_cast<i128>(b.y) - d.y;

@@ -43,6 +43,42 @@ TEST_CASE("Exact predicates", "[kernels][geometry][delaunay]") {
   CHECK(incircle_sign({-16777216, -16777216}, {16777216, -16777216}, {0, 16777216}, {1, 1}) > 0);
 }
 
+TEST_CASE("The in-circle sign is exact on both sides of its 64-bit fast path", "[kernels][geometry][delaunay]") {
+  // The determinant in 128 bits from first principles, against incircle_sign on quadruples whose
+  // coordinate differences fall below and above 2^14 (the 64-bit path's bound), cocircular ones
+  // (rectangle corners) included.
+  __extension__ typedef __int128 i128;
+  auto sign128 = [](IPoint a, IPoint b, IPoint c, IPoint d) {
+    const i128 m[3][3] = {{i128{a.x} - d.x, i128{a.y} - d.y, 0},
+                          {i128{b.x} - d.x, i128{b.y} - d.y, 0},
+                          {i128{c.x} - d.x, i128{c.y} - d.y, 0}};
+    i128 lift[3];
+    for (int i = 0; i < 3; ++i) {
+      lift[i] = m[i][0] * m[i][0] + m[i][1] * m[i][1];
+    }
+    const i128 det = lift[0] * (m[1][0] * m[2][1] - m[2][0] * m[1][1]) -
+                     lift[1] * (m[0][0] * m[2][1] - m[2][0] * m[0][1]) +
+                     lift[2] * (m[0][0] * m[1][1] - m[1][0] * m[0][1]);
+    return det > 0 ? 1 : det < 0 ? -1 : 0;
+  };
+  std::mt19937 rng(9);
+  for (const int span : {100, 16383, 16384, 30000}) {
+    std::uniform_int_distribution<int> c(-span / 2, span / 2);
+    int zeros = 0;
+    for (int k = 0; k < 3000; ++k) {
+      IPoint a{c(rng), c(rng)}, b{c(rng), c(rng)}, q{c(rng), c(rng)}, d{c(rng), c(rng)};
+      if (k % 3 == 0) {  // the fourth corner of the rectangle through a and b: cocircular
+        q = {a.x, b.y};
+        d = {b.x, a.y};
+      }
+      const int expect = sign128(a, b, q, d);
+      zeros += expect == 0 ? 1 : 0;
+      REQUIRE(incircle_sign(a, b, q, d) == expect);
+    }
+    CHECK(zeros >= 1000);
+  }
+}
+
 TEST_CASE("Random points triangulate into a Delaunay triangulation", "[kernels][geometry][delaunay]") {
   std::mt19937 rng(5);
   std::uniform_int_distribution<int> x(0, 719), y(0, 575);
