@@ -407,56 +407,7 @@ HWY_INLINE int Sad16(const std::uint8_t* x, const std::uint8_t* y) {
 }
 #endif
 
-static SupportBest SupportBestRun(const std::uint8_t* const* left, const std::uint8_t* const* right_at_u, int d0,
-                                  int count, bool ascending) {
-  detail::BestTwo bt{{}, ascending};
-  int k = 0;
 #if HWY_TARGET != HWY_SCALAR
-  const hn::ScalableTag<std::uint8_t> d8;
-  const hn::Repartition<std::uint64_t, decltype(d8)> d64;
-  constexpr int kMaxPer = 4;
-  const int per = static_cast<int>(hn::Lanes(d8)) / kDescBytes;
-  const auto l0 = hn::LoadDup128(d8, left[0]), l1 = hn::LoadDup128(d8, left[1]);
-  const auto l2 = hn::LoadDup128(d8, left[2]), l3 = hn::LoadDup128(d8, left[3]);
-  // Per lane pair (one disparity slot of the vector): best, its run index, second best.
-  auto best = hn::Set(d64, ~std::uint64_t{0}), second = best;
-  auto best_k = hn::Set(d64, ~std::uint64_t{0});
-  HWY_ALIGN std::uint64_t slot[2 * kMaxPer];
-  for (int i = 0; i < per; ++i) {
-    slot[2 * i] = slot[2 * i + 1] = static_cast<std::uint64_t>(per - 1 - i);  // slot i holds run index k + per-1-i
-  }
-  const auto slot_k = hn::Load(d64, slot);
-  for (; k + per <= count; k += per) {
-    const std::ptrdiff_t off = -static_cast<std::ptrdiff_t>(kDescBytes) * (d0 + k + per - 1);
-    auto s = SadU8(l0, hn::LoadU(d8, right_at_u[0] + off));
-    s = hn::Add(s, SadU8(l1, hn::LoadU(d8, right_at_u[1] + off)));
-    s = hn::Add(s, SadU8(l2, hn::LoadU(d8, right_at_u[2] + off)));
-    s = hn::Add(s, SadU8(l3, hn::LoadU(d8, right_at_u[3] + off)));
-    const auto c = hn::Add(s, hn::Shuffle01(s));  // each pair of lanes: the cost of one disparity
-    const auto kk = hn::Add(slot_k, hn::Set(d64, static_cast<std::uint64_t>(k)));
-    // Within a slot, run indices only grow: ties keep the earlier index when ascending.
-    const auto better = ascending ? hn::Lt(c, best) : hn::Not(hn::Gt(c, best));
-    second = hn::IfThenElse(better, hn::Min(second, best), hn::Min(second, c));
-    best = hn::IfThenElse(better, c, best);
-    best_k = hn::IfThenElse(better, kk, best_k);
-  }
-  HWY_ALIGN std::uint64_t b[2 * kMaxPer], sc[2 * kMaxPer], bk[2 * kMaxPer];
-  hn::Store(best, d64, b);
-  hn::Store(second, d64, sc);
-  hn::Store(best_k, d64, bk);
-  for (int i = 0; i < per && k > 0; ++i) {  // merge the slots (two smallest of the union)
-    bt.take(static_cast<std::uint32_t>(b[2 * i]), static_cast<int>(bk[2 * i]));
-    bt.r.second = std::min(bt.r.second, static_cast<std::uint32_t>(std::min<std::uint64_t>(sc[2 * i], 0xFFFFFFFFu)));
-  }
-#endif
-  for (; k < count; ++k) {
-    bt.take(detail::support_cost_scalar(left, right_at_u, d0 + k), k);
-  }
-  return bt.r;
-}
-
-#if HWY_TARGET != HWY_SCALAR
-
 // Dense matching works on groups of G = 4 x (16-byte blocks per vector) pixels: the G own
 // descriptors are four vectors (vector k holds pixels k B .. k B + B - 1, one per block), and the
 // G SADs of one candidate disparity are four psadbw against the four vectors at that disparity,
@@ -479,6 +430,76 @@ struct GroupPacker {
     return hn::ReorderWidenMulAccumulate(d32, p, ones, hn::Zero(d32), unused);
   }
 };
+#endif
+
+static SupportBest SupportBestRun(const std::uint8_t* const* left, const std::uint8_t* const* right_at_u, int d0,
+                                  int count, bool ascending) {
+  detail::BestTwo bt{{}, ascending};
+  int k = 0;
+#if HWY_TARGET != HWY_SCALAR
+  const hn::ScalableTag<std::uint8_t> d8;
+  const hn::Repartition<std::uint64_t, decltype(d8)> d64;
+  const hn::Repartition<std::int32_t, decltype(d8)> d32;
+  const GroupPacker<decltype(d8)> pk;
+  constexpr int kMaxLanes = 16;
+  const int per = static_cast<int>(hn::Lanes(d8)) / kDescBytes;  // disparities per vector
+  const int G = 4 * per;                                         // disparities per packed step
+  const auto l0 = hn::LoadDup128(d8, left[0]), l1 = hn::LoadDup128(d8, left[1]);
+  const auto l2 = hn::LoadDup128(d8, left[2]), l3 = hn::LoadDup128(d8, left[3]);
+  // Cost of the 4 per-disparity vectors i (run indices k + i per .. k + i per + per - 1; block b
+  // holds index k + i per + per - 1 - b, the descriptors lying at decreasing disparity), packed to
+  // G int32 lanes. Lane j's run-index offset is measured by packing the offsets themselves.
+  auto cost4 = [&](int kk, int i) {
+    const std::ptrdiff_t off = -static_cast<std::ptrdiff_t>(kDescBytes) * (d0 + kk + i * per + per - 1);
+    auto s = SadU8(l0, hn::LoadU(d8, right_at_u[0] + off));
+    s = hn::Add(s, SadU8(l1, hn::LoadU(d8, right_at_u[1] + off)));
+    s = hn::Add(s, SadU8(l2, hn::LoadU(d8, right_at_u[2] + off)));
+    return hn::Add(s, SadU8(l3, hn::LoadU(d8, right_at_u[3] + off)));
+  };
+  if (count >= G) {
+    HWY_ALIGN std::uint64_t id[4][2 * kMaxLanes / 4];
+    for (int i = 0; i < 4; ++i) {
+      for (int b = 0; b < per; ++b) {
+        id[i][2 * b] = static_cast<std::uint64_t>(i * per + per - 1 - b);
+        id[i][2 * b + 1] = 0;
+      }
+    }
+    const auto lane_k = pk.Pack(hn::Load(d64, id[0]), hn::Load(d64, id[1]), hn::Load(d64, id[2]), hn::Load(d64, id[3]));
+    // Per lane: best, its run index, second best. Within a lane run indices only grow: ties keep
+    // the earlier index when ascending, the later one otherwise.
+    auto best = hn::Set(d32, 0x7FFFFFFF), second = best, best_k = hn::Set(d32, -1);
+    for (; k + G <= count; k += G) {
+      const auto c = pk.Pack(cost4(k, 0), cost4(k, 1), cost4(k, 2), cost4(k, 3));
+      const auto better = ascending ? hn::Lt(c, best) : hn::Not(hn::Gt(c, best));
+      second = hn::IfThenElse(better, hn::Min(second, best), hn::Min(second, c));
+      best = hn::Min(best, c);
+      best_k = hn::IfThenElse(better, hn::Add(lane_k, hn::Set(d32, k)), best_k);
+    }
+    HWY_ALIGN std::int32_t b[kMaxLanes], sc[kMaxLanes], bk[kMaxLanes];
+    hn::Store(best, d32, b);
+    hn::Store(second, d32, sc);
+    hn::Store(best_k, d32, bk);
+    for (int j = 0; j < G; ++j) {  // merge the lanes (two smallest of the union)
+      bt.take(static_cast<std::uint32_t>(b[j]), bk[j]);
+      bt.r.second = std::min(bt.r.second, static_cast<std::uint32_t>(sc[j]));
+    }
+  }
+  for (; k + per <= count; k += per) {  // the rest one vector at a time
+    const auto s = cost4(k, 0);
+    HWY_ALIGN std::uint64_t c[2 * kMaxLanes / 4];
+    hn::Store(hn::Add(s, hn::Shuffle01(s)), d64, c);
+    for (int b = 0; b < per; ++b) {
+      bt.take(static_cast<std::uint32_t>(c[2 * b]), k + per - 1 - b);
+    }
+  }
+#endif
+  for (; k < count; ++k) {
+    bt.take(detail::support_cost_scalar(left, right_at_u, d0 + k), k);
+  }
+  return bt.r;
+}
+
+#if HWY_TARGET != HWY_SCALAR
 
 static void MatchRow(const MatchRowArgs& a) {
   const hn::ScalableTag<std::uint8_t> d8;
