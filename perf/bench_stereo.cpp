@@ -48,6 +48,7 @@ void run_elas(benchmark::State& state, ts::kernels::stereo::ElasPreset preset) {
   state.counters["descriptor_ms"] = st.descriptor_ms;
   state.counters["support_ms"] = st.support_ms;
   state.counters["triangulation_ms"] = st.triangulation_ms;
+  state.counters["grid_ms"] = st.grid_ms;
   state.counters["matching_ms"] = st.matching_ms;
   state.counters["postprocess_ms"] = st.postprocess_ms;
   state.counters["filter_ms"] = st.filter_ms;

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -83,7 +84,9 @@ struct Elas::Impl {
   std::vector<Plane> planes_l, planes_r;
   std::vector<float> packed_l, packed_r;  ///< planes as match_row reads them: a, b, c, valid
   int grid_w, grid_h, grid_stride;
-  std::vector<std::uint8_t> marks;
+  int mark_words = 0;                        ///< 64-bit words of one cell's disparity bitset
+  std::vector<std::uint64_t> marks;          ///< per cell: the disparities marked by its support points
+  std::vector<std::uint64_t> dilated;        ///< one cell's 3x3 union
   std::vector<std::int16_t> grid_l, grid_r;  ///< per cell: count, then sorted disparities
   Image<std::int32_t> tri_map_l, tri_map_r;  ///< index of the triangle covering each pixel
   Image<float> d1, d2, tmp, sub, raw;        ///< sub: sub-pixel offsets of the left matches; raw: d1 as matched
@@ -157,7 +160,9 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
   grid_h = (h + p.grid_size - 1) / p.grid_size;
   grid_stride = p.disp_max + 2;
   const auto cells = static_cast<std::size_t>(grid_w) * static_cast<std::size_t>(grid_h);
-  marks.resize(cells * static_cast<std::size_t>(p.disp_max + 1));
+  mark_words = (p.disp_max + 1 + 63) / 64;
+  marks.resize(cells * static_cast<std::size_t>(mark_words));
+  dilated.resize(static_cast<std::size_t>(mark_words));
   grid_l.resize(cells * static_cast<std::size_t>(grid_stride));
   grid_r.resize(cells * static_cast<std::size_t>(grid_stride));
   d1.reset(w, h);
@@ -366,40 +371,39 @@ void Elas::Impl::triangulate() {
 }
 
 void Elas::Impl::build_grid(bool right_image, std::vector<std::int16_t>& grid) {
-  const int nd = p.disp_max + 1;
+  // Disparity bitsets per cell: each support point marks d - 1, d, d + 1 in its cell; a cell's
+  // candidates are the union over its 3x3 neighbourhood (clamped borders), ascending.
+  const auto words = static_cast<std::size_t>(mark_words);
   std::fill(marks.begin(), marks.end(), 0);
-  auto mark = [&](int cx, int cy, int d) {
-    if (d >= p.disp_min && d <= p.disp_max) {
-      marks[(static_cast<std::size_t>(cy) * static_cast<std::size_t>(grid_w) + static_cast<std::size_t>(cx)) *
-                static_cast<std::size_t>(nd) +
-            static_cast<std::size_t>(d)] = 1;
-    }
+  auto cell_bits = [&](int cx, int cy) {
+    return marks.data() +
+           (static_cast<std::size_t>(cy) * static_cast<std::size_t>(grid_w) + static_cast<std::size_t>(cx)) * words;
   };
   for (const auto& s : supports) {
     const int u = std::clamp(right_image ? s.u - s.d : s.u, 0, w - 1);
-    const int cx = u / p.grid_size, cy = std::clamp(s.v, 0, h - 1) / p.grid_size;
-    for (int dd = -1; dd <= 1; ++dd) {
-      mark(cx, cy, s.d + dd);
+    std::uint64_t* bits = cell_bits(u / p.grid_size, std::clamp(s.v, 0, h - 1) / p.grid_size);
+    for (int d = std::max(s.d - 1, p.disp_min); d <= std::min(s.d + 1, p.disp_max); ++d) {
+      bits[static_cast<std::size_t>(d) >> 6] |= std::uint64_t{1} << (d & 63);
     }
   }
-  // 3x3 dilation with clamped borders, then the sorted candidate list per cell.
   for (int cy = 0; cy < grid_h; ++cy) {
     for (int cx = 0; cx < grid_w; ++cx) {
+      std::fill(dilated.begin(), dilated.end(), 0);
+      for (int y = std::max(0, cy - 1); y <= std::min(grid_h - 1, cy + 1); ++y) {
+        for (int x = std::max(0, cx - 1); x <= std::min(grid_w - 1, cx + 1); ++x) {
+          const std::uint64_t* bits = cell_bits(x, y);
+          for (std::size_t k = 0; k < words; ++k) {
+            dilated[k] |= bits[k];
+          }
+        }
+      }
       std::int16_t* cell = grid.data() + (static_cast<std::size_t>(cy) * static_cast<std::size_t>(grid_w) +
                                           static_cast<std::size_t>(cx)) *
                                              static_cast<std::size_t>(grid_stride);
       int count = 0;
-      for (int d = p.disp_min; d <= p.disp_max; ++d) {
-        bool any = false;
-        for (int y = std::max(0, cy - 1); y <= std::min(grid_h - 1, cy + 1) && !any; ++y) {
-          for (int x = std::max(0, cx - 1); x <= std::min(grid_w - 1, cx + 1) && !any; ++x) {
-            any = marks[(static_cast<std::size_t>(y) * static_cast<std::size_t>(grid_w) + static_cast<std::size_t>(x)) *
-                            static_cast<std::size_t>(nd) +
-                        static_cast<std::size_t>(d)] != 0;
-          }
-        }
-        if (any) {
-          cell[1 + count++] = static_cast<std::int16_t>(d);
+      for (std::size_t k = 0; k < words; ++k) {
+        for (std::uint64_t m = dilated[k]; m != 0; m &= m - 1) {
+          cell[1 + count++] = static_cast<std::int16_t>(64 * static_cast<int>(k) + std::countr_zero(m));
         }
       }
       cell[0] = static_cast<std::int16_t>(count);
