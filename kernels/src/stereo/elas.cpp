@@ -492,18 +492,7 @@ void Elas::Impl::dense_match(bool right_image) {
 void Elas::Impl::lr_check() {
   // Keep a left disparity only if the right map at u - d agrees within lr_threshold.
   for (int v = 0; v < h; ++v) {
-    float* a = d1.row(v);
-    const float* b = d2.row(v);
-    for (int u = 0; u < w; ++u) {
-      const float d = a[u];
-      if (d < 0) {
-        continue;
-      }
-      const int u2 = static_cast<int>(static_cast<float>(u) - d);
-      if (u2 < 0 || u2 >= w || b[u2] < 0 || std::abs(b[u2] - d) > static_cast<float>(p.lr_threshold)) {
-        a[u] = kInvalid;
-      }
-    }
+    lr_check_row(d1.row(v), d2.row(v), w, static_cast<float>(p.lr_threshold), kInvalid);
   }
 }
 
@@ -741,16 +730,8 @@ Status Elas::compute(ImageView<const std::uint8_t> left, ImageView<const std::ui
   // post-processing runs on integer disparities, as in libelas).
   std::size_t valid = 0;
   for (int v = 0; v < m.h; ++v) {
-    const float* src = m.d1.row(v);
-    const float* raw = m.raw.row(v);
-    const float* off = m.sub.row(v);
-    float* dst = disparity.row(v);
-    for (int u = 0; u < m.w; ++u) {
-      const bool ok = src[u] >= 0;
-      const bool refine = ok && m.p.subpixel && raw[u] >= 0 && src[u] == raw[u];
-      dst[u] = ok ? src[u] + (refine ? off[u] : 0.0f) : kNoDisparity;
-      valid += ok ? 1 : 0;
-    }
+    valid += static_cast<std::size_t>(compose_row(m.d1.row(v), m.p.subpixel ? m.raw.row(v) : nullptr, m.sub.row(v),
+                                                  disparity.row(v), m.w, kNoDisparity));
   }
   s.density = static_cast<double>(valid) / (static_cast<double>(m.w) * static_cast<double>(m.h));
   s.total_ms = ms_since(t0);

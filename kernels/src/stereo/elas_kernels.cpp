@@ -193,6 +193,32 @@ inline void check_counts(const ImageView<const std::int16_t>& pad, int r, const 
   }
 }
 
+// lr_check_row and compose_row, pixel by pixel (the references and the SIMD tails).
+inline void lr_check_pixels(float* left, const float* right, int u0, int width, float thr, float invalid) {
+  for (int u = u0; u < width; ++u) {
+    const float d = left[u];
+    if (d < 0) {
+      continue;
+    }
+    const int u2 = static_cast<int>(static_cast<float>(u) - d);
+    if (u2 < 0 || u2 >= width || right[u2] < 0 || std::abs(right[u2] - d) > thr) {
+      left[u] = invalid;
+    }
+  }
+}
+
+inline int compose_pixels(const float* src, const float* raw, const float* off, float* out, int u0, int width,
+                          float no_value) {
+  int valid = 0;
+  for (int u = u0; u < width; ++u) {
+    const bool ok = src[u] >= 0;
+    const bool refine = ok && raw != nullptr && raw[u] >= 0 && src[u] == raw[u];
+    out[u] = ok ? src[u] + (refine ? off[u] : 0.0f) : no_value;
+    valid += ok ? 1 : 0;
+  }
+  return valid;
+}
+
 // Filters: the per-pixel specification (the reference, and the SIMD paths' borders and fallbacks).
 inline float src_at(const ImageView<const float>& s, int u, int v) { return s.row(v)[u]; }
 
@@ -778,6 +804,55 @@ static void SupportCounts(const ImageView<const std::int16_t>& pad, int r, int t
   }
 }
 
+static void LrCheckRow(float* left, const float* right, int width, float thr, float invalid) {
+  int u = 0;
+#if HWY_TARGET != HWY_SCALAR
+  const hn::ScalableTag<float> df;
+  const hn::RebindToSigned<decltype(df)> di;
+  const int N = static_cast<int>(hn::Lanes(df));
+  const auto zero = hn::Zero(df);
+  const auto v_thr = hn::Set(df, thr), v_inv = hn::Set(df, invalid);
+  const auto v_w = hn::Set(di, width);
+  const auto iota = hn::Iota(df, 0.0f);
+  for (; u + N <= width; u += N) {
+    const auto d = hn::LoadU(df, left + u);
+    const auto valid = hn::Not(hn::Lt(d, zero));
+    if (hn::AllFalse(df, valid)) {
+      continue;
+    }
+    const auto u2 = hn::ConvertTo(di, hn::Sub(hn::Add(hn::Set(df, static_cast<float>(u)), iota), d));
+    const auto in = hn::And(valid, hn::RebindMask(df, hn::And(hn::Not(hn::Lt(u2, hn::Zero(di))), hn::Lt(u2, v_w))));
+    const auto r = hn::GatherIndex(df, right, hn::IfThenElseZero(hn::RebindMask(di, in), u2));
+    const auto ok = hn::And(in, hn::And(hn::Not(hn::Lt(r, zero)), hn::Not(hn::Gt(hn::Abs(hn::Sub(r, d)), v_thr))));
+    hn::StoreU(hn::IfThenElse(hn::AndNot(ok, valid), v_inv, d), df, left + u);
+  }
+#endif
+  detail::lr_check_pixels(left, right, u, width, thr, invalid);
+}
+
+static int ComposeRow(const float* src, const float* raw, const float* off, float* out, int width, float no_value) {
+  int u = 0, valid = 0;
+#if HWY_TARGET != HWY_SCALAR
+  const hn::ScalableTag<float> df;
+  const int N = static_cast<int>(hn::Lanes(df));
+  const auto zero = hn::Zero(df);
+  const auto none = hn::Set(df, no_value);
+  for (; u + N <= width; u += N) {
+    const auto s = hn::LoadU(df, src + u);
+    const auto ok = hn::Not(hn::Lt(s, zero));
+    auto v = s;
+    if (raw != nullptr) {
+      const auto r = hn::LoadU(df, raw + u);
+      const auto refine = hn::And(ok, hn::And(hn::Not(hn::Lt(r, zero)), hn::Eq(s, r)));
+      v = hn::Add(s, hn::IfThenElseZero(refine, hn::LoadU(df, off + u)));
+    }
+    hn::StoreU(hn::IfThenElse(ok, v, none), df, out + u);
+    valid += static_cast<int>(hn::CountTrue(df, ok));
+  }
+#endif
+  return valid + detail::compose_pixels(src, raw, off, out, u, width, no_value);
+}
+
 static void AdaptiveMeanPass(const ImageView<const float>& src, const ImageView<float>& dst, bool horizontal) {
   const int w = src.width(), h = src.height();
   for (int v = 0; v < h; ++v) {
@@ -899,6 +974,31 @@ void support_counts(ImageView<const std::int16_t> padded, int radius, int thresh
   }
   detail::check_counts(padded, radius, count);
   HWY_DYNAMIC_DISPATCH(SupportCounts)(padded, radius, threshold, count);
+}
+
+HWY_EXPORT(LrCheckRow);
+HWY_EXPORT(ComposeRow);
+
+void lr_check_row_ref(float* left, const float* right, int width, float threshold, float invalid) noexcept {
+  detail::lr_check_pixels(left, right, 0, width, threshold, invalid);
+}
+void lr_check_row(float* left, const float* right, int width, float threshold, float invalid) noexcept {
+  if (reference_forced()) {
+    lr_check_row_ref(left, right, width, threshold, invalid);
+    return;
+  }
+  HWY_DYNAMIC_DISPATCH(LrCheckRow)(left, right, width, threshold, invalid);
+}
+
+int compose_row_ref(const float* src, const float* raw, const float* off, float* out, int width,
+                    float no_value) noexcept {
+  return detail::compose_pixels(src, raw, off, out, 0, width, no_value);
+}
+int compose_row(const float* src, const float* raw, const float* off, float* out, int width, float no_value) noexcept {
+  if (reference_forced()) {
+    return compose_row_ref(src, raw, off, out, width, no_value);
+  }
+  return HWY_DYNAMIC_DISPATCH(ComposeRow)(src, raw, off, out, width, no_value);
 }
 
 HWY_EXPORT(AdaptiveMeanPass);

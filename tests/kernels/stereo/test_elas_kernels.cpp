@@ -2,6 +2,7 @@
 // at odd sizes and misalignments.
 #include <algorithm>
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <cstdint>
 #include <random>
 #include <stdexcept>
@@ -253,6 +254,45 @@ TEST_CASE("Lattice consistency counts: every target matches the reference", "[ke
   }
   Image<std::int16_t> pad(10, 10), small(4, 4);
   CHECK_THROWS_AS(support_counts(pad.cview(), 2, 5, small), std::invalid_argument);
+}
+
+TEST_CASE("Left/right check and output rows: every target matches the reference", "[kernels][stereo][elas]") {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<float> disp(-3.0f, 40.0f);
+  std::uniform_int_distribution<int> coin(0, 3);
+  for (const int w : {1, 15, 16, 17, 97, 720}) {
+    std::vector<float> left(static_cast<std::size_t>(w)), right(left.size()), raw(left.size()), off(left.size());
+    for (std::size_t i = 0; i < left.size(); ++i) {
+      // Integer disparities mostly (as matched), some fractional and some invalid.
+      left[i] = coin(rng) == 0 ? disp(rng) : std::floor(disp(rng));
+      right[i] = std::floor(disp(rng));
+      raw[i] = coin(rng) == 0 ? -10.0f : left[i] + (coin(rng) == 0 ? 1.0f : 0.0f);
+      off[i] = disp(rng) / 80.0f;
+    }
+    std::vector<float> ref = left;
+    lr_check_row_ref(ref.data(), right.data(), w, 2.0f, -10.0f);
+    std::vector<float> out_ref(left.size()), out_ref2(left.size());
+    const int n_ref = compose_row_ref(ref.data(), raw.data(), off.data(), out_ref.data(), w, -1.0f);
+    const int n_ref2 = compose_row_ref(ref.data(), nullptr, off.data(), out_ref2.data(), w, -1.0f);
+    if (w == 720) {  // the checks keep some and drop some
+      const auto kept = std::count_if(ref.begin(), ref.end(), [](float d) { return d >= 0; });
+      CHECK(kept > 10);
+      CHECK(kept < std::count_if(
+                       left.begin(), left.end(), [](float d) { return d >= 0; }));
+    }
+    for (const auto& t : simd_targets()) {
+      INFO("target " << t.name << " width " << w);
+      const ScopedTarget only(t.id);
+      std::vector<float> got = left;
+      lr_check_row(got.data(), right.data(), w, 2.0f, -10.0f);
+      CHECK(got == ref);
+      std::vector<float> out(left.size()), out2(left.size());
+      CHECK(compose_row(ref.data(), raw.data(), off.data(), out.data(), w, -1.0f) == n_ref);
+      CHECK(out == out_ref);
+      CHECK(compose_row(ref.data(), nullptr, off.data(), out2.data(), w, -1.0f) == n_ref2);
+      CHECK(out2 == out_ref2);
+    }
+  }
 }
 
 TEST_CASE("Adaptive mean and median passes: every target matches the reference", "[kernels][stereo][elas]") {

@@ -95,6 +95,19 @@ struct MatchRowArgs {
 void match_row(const MatchRowArgs& a) noexcept;
 void match_row_ref(const MatchRowArgs& a) noexcept;
 
+/// Left/right consistency of one row (libelas): a left disparity d = left[u] >= 0 is kept only if
+/// u2 = (int)(u - d) lies in [0, width) and right[u2] >= 0 and |right[u2] - d| <= threshold;
+/// otherwise left[u] becomes `invalid`. Negative left values are left as they are.
+void lr_check_row(float* left, const float* right, int width, float threshold, float invalid) noexcept;
+void lr_check_row_ref(float* left, const float* right, int width, float threshold, float invalid) noexcept;
+
+/// The output row: out[u] = src[u] + (refine ? off[u] : 0) where src[u] >= 0, else no_value, with
+/// refine = raw != nullptr && raw[u] >= 0 && src[u] == raw[u] (the pixel's own match survived the
+/// post-processing). Returns the number of pixels with src[u] >= 0.
+int compose_row(const float* src, const float* raw, const float* off, float* out, int width, float no_value) noexcept;
+int compose_row_ref(const float* src, const float* raw, const float* off, float* out, int width,
+                    float no_value) noexcept;
+
 /// One pass of the adaptive mean filter over a disparity map (negative = invalid): each valid
 /// pixel becomes the mean of the valid pixels of the 8-tap window c-4..c+3 along rows
 /// (`horizontal`) or columns, weighted by max(0, 4 - |d - d_c|) (libelas's intent); the window is
