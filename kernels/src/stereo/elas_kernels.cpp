@@ -243,11 +243,11 @@ inline float adaptive_mean_pixel(const ImageView<const float>& s, int u, int v, 
 
 // Knuth's 16-comparator sorting network for 7 values, for scalars and SIMD vectors alike
 // (mn / mx: element-wise minimum and maximum).
+inline constexpr int kSort7Pairs[16][2] = {{0, 6}, {2, 3}, {4, 5}, {0, 2}, {1, 4}, {3, 6}, {0, 1}, {2, 5},
+                                           {3, 4}, {1, 2}, {4, 6}, {2, 3}, {4, 5}, {1, 2}, {3, 4}, {5, 6}};
 template <class T, class Min, class Max>
 inline void sort7(T* x, Min&& mn, Max&& mx) {
-  static constexpr int kPairs[16][2] = {{0, 6}, {2, 3}, {4, 5}, {0, 2}, {1, 4}, {3, 6}, {0, 1}, {2, 5},
-                                        {3, 4}, {1, 2}, {4, 6}, {2, 3}, {4, 5}, {1, 2}, {3, 4}, {5, 6}};
-  for (const auto& p : kPairs) {
+  for (const auto& p : kSort7Pairs) {
     const T a = x[p[0]], b = x[p[1]];
     x[p[0]] = mn(a, b);
     x[p[1]] = mx(a, b);
@@ -918,8 +918,11 @@ static void MedianPass(const ImageView<const float>& src, const ImageView<float>
           }
           continue;
         }
-        detail::sort7(
-            x, [](auto a, auto b) { return hn::Min(a, b); }, [](auto a, auto b) { return hn::Max(a, b); });
+        for (const auto& pr : detail::kSort7Pairs) {  // the network of sort7, inlined in this target
+          const auto lo = hn::Min(x[pr[0]], x[pr[1]]);
+          x[pr[1]] = hn::Max(x[pr[0]], x[pr[1]]);
+          x[pr[0]] = lo;
+        }
         hn::StoreU(x[3], df, out + u);
       }
     }
