@@ -501,14 +501,19 @@ static SupportBest SupportBestRun(const std::uint8_t* const* left, const std::ui
       best = hn::Min(best, c);
       best_k = hn::IfThenElse(better, hn::Add(lane_k, hn::Set(d32, k)), best_k);
     }
-    HWY_ALIGN std::int32_t b[kMaxLanes], sc[kMaxLanes], bk[kMaxLanes];
-    hn::Store(best, d32, b);
-    hn::Store(second, d32, sc);
-    hn::Store(best_k, d32, bk);
-    for (int j = 0; j < G; ++j) {  // merge the lanes (two smallest of the union)
-      bt.take(static_cast<std::uint32_t>(b[j]), bk[j]);
-      bt.r.second = std::min(bt.r.second, static_cast<std::uint32_t>(sc[j]));
-    }
+    // Merge the lanes: the smallest cost, its index by the tie rule among the lanes holding it, and
+    // the second smallest of the union (the smallest again if two lanes hold it).
+    const auto m_best = hn::MinOfLanes(d32, best);
+    const auto at_min = hn::Eq(best, m_best);
+    const auto big = hn::Set(d32, 0x7FFFFFFF);
+    const int k_best = ascending ? hn::GetLane(hn::MinOfLanes(d32, hn::IfThenElse(at_min, best_k, big)))
+                                 : hn::GetLane(hn::MaxOfLanes(d32, hn::IfThenElse(at_min, best_k, hn::Set(d32, -1))));
+    const int others = hn::CountTrue(d32, at_min) > 1
+                           ? hn::GetLane(m_best)
+                           : hn::GetLane(hn::MinOfLanes(d32, hn::IfThenElse(at_min, big, best)));
+    bt.r.best = static_cast<std::uint32_t>(hn::GetLane(m_best));
+    bt.r.index = k_best;
+    bt.r.second = static_cast<std::uint32_t>(std::min(others, hn::GetLane(hn::MinOfLanes(d32, second))));
   }
   for (; k + per <= count; k += per) {  // the rest one vector at a time
     const auto s = cost4(k, 0);
