@@ -621,16 +621,12 @@ void Elas::Impl::interpolate_gaps() {
   for (int v = 0; v < h; ++v) {
     fill_line(w, [&](int u) -> float& { return d1.at(u, v); });
   }
-  for (int u = 0; u < w; ++u) {
-    fill_line(h, [&](int v) -> float& { return d1.at(u, v); });
-  }
+  interpolate_columns(d1, p.ipol_gap_width, false);
   if (p.add_corners) {  // the 2014 release also extrapolates to the borders (rows, then columns)
     for (int v = 0; v < h; ++v) {
       extrapolate_line(w, [&](int u) -> float& { return d1.at(u, v); });
     }
-    for (int u = 0; u < w; ++u) {
-      extrapolate_line(h, [&](int v) -> float& { return d1.at(u, v); });
-    }
+    interpolate_columns(d1, 0, true);
   }
 }
 

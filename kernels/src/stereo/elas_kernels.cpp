@@ -219,6 +219,38 @@ inline int compose_pixels(const float* src, const float* raw, const float* off, 
   return valid;
 }
 
+// interpolate_columns on columns [u0, u1), one column at a time (the reference and the SIMD tail).
+inline float gap_value(float a, float b) { return std::abs(a - b) < 3.0f ? 0.5f * (a + b) : std::min(a, b); }
+
+inline void interpolate_columns_scalar(const ImageView<float>& m, int gap_width, bool extrapolate, int u0, int u1) {
+  const int h = m.height();
+  for (int u = u0; u < u1; ++u) {
+    int first = -1, last = -1;
+    for (int v = 0; v < h; ++v) {
+      const float d = m.row(v)[u];
+      if (d < 0) {
+        continue;
+      }
+      if (!extrapolate && last >= 0 && v - last > 1 && v - last - 1 <= gap_width) {
+        const float f = gap_value(m.row(last)[u], d);
+        for (int k = last + 1; k < v; ++k) {
+          m.row(k)[u] = f;
+        }
+      }
+      first = first < 0 ? v : first;
+      last = v;
+    }
+    if (extrapolate && first >= 0) {
+      for (int v = 0; v < first; ++v) {
+        m.row(v)[u] = m.row(first)[u];
+      }
+      for (int v = last + 1; v < h; ++v) {
+        m.row(v)[u] = m.row(last)[u];
+      }
+    }
+  }
+}
+
 // Filters: the per-pixel specification (the reference, and the SIMD paths' borders and fallbacks).
 inline float src_at(const ImageView<const float>& s, int u, int v) { return s.row(v)[u]; }
 
@@ -858,6 +890,67 @@ static int ComposeRow(const float* src, const float* raw, const float* off, floa
   return valid + detail::compose_pixels(src, raw, off, out, u, width, no_value);
 }
 
+// Lanes are columns: the rows are walked top to bottom with each column's last valid row and
+// value in vectors; the rare gap fills are written column by column.
+static void InterpolateColumns(const ImageView<float>& m, int gap_width, bool extrapolate) {
+  const int w = m.width();
+  int u = 0;
+#if HWY_TARGET != HWY_SCALAR
+  const int h = m.height();
+  const hn::ScalableTag<float> df;
+  const hn::RebindToSigned<decltype(df)> di;
+  constexpr int kMaxN = 16;
+  const int N = static_cast<int>(hn::Lanes(df));
+  const auto zero = hn::Zero(df);
+  const auto none = hn::Set(di, -1);
+  for (; u + N <= w; u += N) {
+    auto last = none, first = none;
+    auto last_val = zero, first_val = zero;
+    for (int v = 0; v < h; ++v) {
+      const auto d = hn::LoadU(df, m.row(v) + u);
+      const auto valid = hn::RebindMask(di, hn::Not(hn::Lt(d, zero)));
+      const auto vv = hn::Set(di, v);
+      if (!extrapolate) {
+        const auto gap = hn::Sub(hn::Sub(vv, last), hn::Set(di, 1));
+        const auto fill = hn::And(hn::And(valid, hn::Not(hn::Lt(last, hn::Zero(di)))),
+                                  hn::And(hn::Gt(gap, hn::Zero(di)), hn::Not(hn::Gt(gap, hn::Set(di, gap_width)))));
+        if (!hn::AllFalse(di, fill)) {
+          HWY_ALIGN std::int32_t lf[kMaxN], lr[kMaxN];
+          HWY_ALIGN float la[kMaxN], lb[kMaxN];
+          hn::Store(hn::VecFromMask(di, fill), di, lf);
+          hn::Store(last, di, lr);
+          hn::Store(last_val, df, la);
+          hn::Store(d, df, lb);
+          for (int i = 0; i < N; ++i) {
+            if (lf[i] != 0) {
+              const float f = detail::gap_value(la[i], lb[i]);
+              for (int k = lr[i] + 1; k < v; ++k) {
+                m.row(k)[u + i] = f;
+              }
+            }
+          }
+        }
+      }
+      first_val = hn::IfThenElse(hn::RebindMask(df, hn::And(valid, hn::Lt(first, hn::Zero(di)))), d, first_val);
+      first = hn::IfThenElse(hn::And(valid, hn::Lt(first, hn::Zero(di))), vv, first);
+      last = hn::IfThenElse(valid, vv, last);
+      last_val = hn::IfThenElse(hn::RebindMask(df, valid), d, last_val);
+    }
+    if (extrapolate) {
+      const auto has = hn::Not(hn::Lt(first, hn::Zero(di)));
+      for (int v = 0; v < h; ++v) {
+        float* row = m.row(v) + u;
+        const auto vv = hn::Set(di, v);
+        const auto above = hn::RebindMask(df, hn::And(has, hn::Lt(vv, first)));
+        const auto below = hn::RebindMask(df, hn::And(has, hn::Gt(vv, last)));
+        hn::StoreU(hn::IfThenElse(above, first_val, hn::IfThenElse(below, last_val, hn::LoadU(df, row))), df, row);
+      }
+    }
+  }
+#endif
+  detail::interpolate_columns_scalar(m, gap_width, extrapolate, u, w);
+}
+
 static void AdaptiveMeanPass(const ImageView<const float>& src, const ImageView<float>& dst, bool horizontal) {
   const int w = src.width(), h = src.height();
   for (int v = 0; v < h; ++v) {
@@ -1007,6 +1100,22 @@ int compose_row(const float* src, const float* raw, const float* off, float* out
     return compose_row_ref(src, raw, off, out, width, no_value);
   }
   return HWY_DYNAMIC_DISPATCH(ComposeRow)(src, raw, off, out, width, no_value);
+}
+
+HWY_EXPORT(InterpolateColumns);
+
+void interpolate_columns_ref(ImageView<float> map, int gap_width, bool extrapolate) {
+  if (map.channels() != 1) {
+    throw std::invalid_argument("interpolate_columns: the map must have one channel");
+  }
+  detail::interpolate_columns_scalar(map, gap_width, extrapolate, 0, map.width());
+}
+void interpolate_columns(ImageView<float> map, int gap_width, bool extrapolate) {
+  if (reference_forced() || map.channels() != 1) {
+    interpolate_columns_ref(map, gap_width, extrapolate);
+    return;
+  }
+  HWY_DYNAMIC_DISPATCH(InterpolateColumns)(map, gap_width, extrapolate);
 }
 
 HWY_EXPORT(AdaptiveMeanPass);

@@ -295,6 +295,41 @@ TEST_CASE("Left/right check and output rows: every target matches the reference"
   }
 }
 
+TEST_CASE("Column gap interpolation: every target matches the reference", "[kernels][stereo][elas]") {
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<float> disp(0.0f, 30.0f);
+  std::uniform_int_distribution<int> run(1, 9), coin(0, 2);
+  for (const int w : {1, 17, 45}) {
+    const int h = 61;
+    Image<float> map(w, h);
+    for (int u = 0; u < w; ++u) {  // columns of valid and invalid runs; one column all invalid
+      for (int v = 0; v < h;) {
+        const bool valid = (w == 1 || u != w / 2) && coin(rng) != 0;
+        for (int e = std::min(h, v + run(rng)); v < e; ++v) {
+          map.row(v)[u] = valid ? std::floor(disp(rng) / 8.0f) * 8.0f + (coin(rng) == 0 ? 1.0f : 0.0f) : -10.0f;
+        }
+      }
+    }
+    // Column 0: invalid at both ends (extrapolated) with a one-pixel gap (interpolated).
+    map.row(0)[0] = map.row(h - 1)[0] = map.row(11)[0] = -10.0f;
+    map.row(10)[0] = map.row(12)[0] = 8.0f;
+    for (const bool extrapolate : {false, true}) {
+      for (const int gap : {3, 5000}) {
+        Image<float> ref = map.clone();
+        interpolate_columns_ref(ref, gap, extrapolate);
+        CHECK_FALSE(same(ref.cview(), map.cview()));  // something was filled
+        for (const auto& t : simd_targets()) {
+          INFO("target " << t.name << " width " << w << " gap " << gap << " extrapolate " << extrapolate);
+          const ScopedTarget only(t.id);
+          Image<float> got = map.clone();
+          interpolate_columns(got, gap, extrapolate);
+          CHECK(same(got.cview(), ref.cview()));
+        }
+      }
+    }
+  }
+}
+
 TEST_CASE("Adaptive mean and median passes: every target matches the reference", "[kernels][stereo][elas]") {
   std::mt19937 rng(21);
   std::uniform_real_distribution<float> disp(10.0f, 14.0f);

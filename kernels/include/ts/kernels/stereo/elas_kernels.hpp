@@ -108,6 +108,14 @@ int compose_row(const float* src, const float* raw, const float* off, float* out
 int compose_row_ref(const float* src, const float* raw, const float* off, float* out, int width,
                     float no_value) noexcept;
 
+/// ELAS gap interpolation down the columns of a disparity map (negative = invalid): in each
+/// column, a run of 1..gap_width invalid pixels between two valid ones a (above) and b (below)
+/// becomes (a + b) / 2 when |a - b| < 3, else min(a, b). With `extrapolate` instead (gap_width
+/// unused): the pixels above a column's first valid pixel take its value, those below its last
+/// valid pixel take that one; columns without a valid pixel stay as they are. 1 channel.
+void interpolate_columns(ImageView<float> map, int gap_width, bool extrapolate);
+void interpolate_columns_ref(ImageView<float> map, int gap_width, bool extrapolate);
+
 /// One pass of the adaptive mean filter over a disparity map (negative = invalid): each valid
 /// pixel becomes the mean of the valid pixels of the 8-tap window c-4..c+3 along rows
 /// (`horizontal`) or columns, weighted by max(0, 4 - |d - d_c|) (libelas's intent); the window is
