@@ -92,6 +92,9 @@ struct Elas::Impl {
   Image<float> d1, d2, tmp, sub, raw;        ///< sub: sub-pixel offsets of the left matches; raw: d1 as matched
   std::vector<std::int32_t> label, queue;
   std::vector<std::int32_t> run_row_a, run_row_b;  ///< run of each pixel of two consecutive rows
+  int seg_words = 0;                               ///< 64-bit words of a row mask
+  std::vector<std::uint64_t> seg_start, seg_left;  ///< per row: run starts, left joins (segments)
+  std::vector<std::uint64_t> seg_up;               ///< one row's joins to the row above
   ElasStats stats;
 
   Impl(const ElasParams& params, int width, int height);
@@ -176,6 +179,10 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
   queue.resize(label.size());
   run_row_a.resize(static_cast<std::size_t>(w));
   run_row_b.resize(static_cast<std::size_t>(w));
+  seg_words = (w + 63) / 64;
+  seg_start.resize(static_cast<std::size_t>(seg_words) * static_cast<std::size_t>(h));
+  seg_left.resize(seg_start.size());
+  seg_up.resize(static_cast<std::size_t>(seg_words));
 }
 
 // Best disparity of lattice point (u, v) by the 4-corner descriptor SAD, or -1 (libelas
@@ -500,10 +507,13 @@ void Elas::Impl::remove_small_segments() {
   // 4-connected segments of similar disparity (neighbours both valid, |delta| <=
   // speckle_sim_threshold) smaller than speckle_size pixels become invalid. The segments are the
   // connected components of that neighbour graph (what libelas's flood fill finds), built as
-  // union-find over the row runs: a run is a horizontal chain of similar neighbours, and every
-  // similar vertical pair unites its two runs. A second pass walks the same runs and clears the
+  // union-find over the row runs (horizontal chains of similar neighbours) from per-row neighbour
+  // bits (segment_masks_row): a run starts where a valid pixel does not join its left neighbour,
+  // and two runs are united where a pixel joins the one above it — once per stretch of such
+  // pixels, since runs only change at run starts. A second pass walks the same runs and clears the
   // small components. parent / size live in `label` / `queue` (a run per pixel at most).
   const float thr = p.speckle_sim_threshold;
+  const int words = seg_words;
   std::int32_t* parent = label.data();
   std::int32_t* size = queue.data();
   auto find = [&](std::int32_t x) {
@@ -513,45 +523,59 @@ void Elas::Impl::remove_small_segments() {
     }
     return x;
   };
+  // First set (or clear) bit at or after `from` in a row mask, or w.
+  auto next_bit = [&](const std::uint64_t* m, int from, bool set) {
+    if (from >= w) {
+      return w;
+    }
+    int k = from >> 6;
+    const std::uint64_t flip = set ? 0 : ~std::uint64_t{0};
+    std::uint64_t x = (m[k] ^ flip) & (~std::uint64_t{0} << (from & 63));
+    while (x == 0) {
+      if (++k >= words) {
+        return w;
+      }
+      x = m[k] ^ flip;
+    }
+    return std::min(w, (k << 6) + std::countr_zero(x));
+  };
   std::int32_t* cur = run_row_a.data();
   std::int32_t* prev = run_row_b.data();
+  std::uint64_t* up_join = seg_up.data();
   std::int32_t runs = 0;
   for (int v = 0; v < h; ++v) {
-    const float* row = d1.row(v);
-    const float* up = d1.row(std::max(v - 1, 0));
-    std::int32_t root = -1, last_up = -1;
-    float left = -1.0f;
-    for (int u = 0; u < w; ++u) {
-      const float d = row[u];
-      if (d < 0) {
-        cur[u] = -1;
-        left = -1.0f;
-        continue;
-      }
-      std::int32_t id;
-      if (left >= 0 && std::abs(d - left) <= thr) {
-        id = cur[u - 1];
-      } else {
-        id = runs++;
-        parent[id] = id;
-        size[id] = 0;
-        root = id;
-        last_up = -1;
-      }
-      cur[u] = id;
-      left = d;
-      ++size[root];
-      const std::int32_t above = v > 0 ? prev[u] : -1;
-      if (above >= 0 && above != last_up && std::abs(d - up[u]) <= thr) {
-        last_up = above;
-        std::int32_t ra = find(above);
-        if (ra != root) {
-          if (size[ra] < size[root]) {
-            std::swap(ra, root);
+    std::uint64_t* start = seg_start.data() + static_cast<std::ptrdiff_t>(v) * words;
+    const std::uint64_t* left = seg_left.data() + static_cast<std::ptrdiff_t>(v) * words;
+    segment_masks_row(d1.row(v), v > 0 ? d1.row(v - 1) : nullptr, w, thr, start,
+                      seg_left.data() + static_cast<std::ptrdiff_t>(v) * words, up_join);
+    for (int k = 0; k < words; ++k) {
+      start[k] &= ~left[k];  // valid and not joined to the left
+    }
+    for (int s = next_bit(start, 0, true); s < w;) {
+      const int e = next_bit(left, s + 1, false);
+      parent[runs] = runs;
+      size[runs] = e - s;
+      std::fill(cur + s, cur + e, runs);
+      ++runs;
+      s = next_bit(start, e, true);
+    }
+    if (v > 0) {
+      const std::uint64_t* start_up = start - words;
+      std::uint64_t carry = 0;
+      for (int k = 0; k < words; ++k) {
+        const std::uint64_t m = up_join[k];
+        std::uint64_t bits = (m & ~((m << 1) | carry)) | (m & (start[k] | start_up[k]));
+        carry = m >> 63;
+        for (; bits != 0; bits &= bits - 1) {
+          const int u = (k << 6) + std::countr_zero(bits);
+          std::int32_t ra = find(cur[u]), rb = find(prev[u]);
+          if (ra != rb) {
+            if (size[ra] < size[rb]) {
+              std::swap(ra, rb);
+            }
+            parent[rb] = ra;
+            size[ra] += size[rb];
           }
-          parent[root] = ra;
-          size[ra] += size[root];
-          root = ra;
         }
       }
     }
@@ -559,24 +583,16 @@ void Elas::Impl::remove_small_segments() {
   }
   // The same runs again, in the same order: clear those of small components.
   runs = 0;
-  const auto small = static_cast<std::int32_t>(p.speckle_size);
   for (int v = 0; v < h; ++v) {
+    const std::uint64_t* start = seg_start.data() + static_cast<std::ptrdiff_t>(v) * words;
+    const std::uint64_t* left = seg_left.data() + static_cast<std::ptrdiff_t>(v) * words;
     float* row = d1.row(v);
-    float left = -1.0f;
-    bool clear = false;
-    for (int u = 0; u < w; ++u) {
-      const float d = row[u];
-      if (d < 0) {
-        left = -1.0f;
-        continue;
+    for (int s = next_bit(start, 0, true); s < w;) {
+      const int e = next_bit(left, s + 1, false);
+      if (size[find(runs++)] < p.speckle_size) {
+        std::fill(row + s, row + e, kInvalid);
       }
-      if (!(left >= 0 && std::abs(d - left) <= thr)) {
-        clear = size[find(runs++)] < small;
-      }
-      left = d;
-      if (clear) {
-        row[u] = kInvalid;
-      }
+      s = next_bit(start, e, true);
     }
   }
 }

@@ -251,6 +251,26 @@ inline void interpolate_columns_scalar(const ImageView<float>& m, int gap_width,
   }
 }
 
+// segment_masks_row for pixels [u0, u1) (the reference and the SIMD head and tail).
+inline void segment_masks_pixels(const float* row, const float* up, float thr, std::uint64_t* valid,
+                                 std::uint64_t* left, std::uint64_t* vert, int u0, int u1) {
+  for (int u = u0; u < u1; ++u) {
+    const float d = row[u];
+    const std::uint64_t bit = std::uint64_t{1} << (u & 63);
+    const auto word = static_cast<std::size_t>(u >> 6);
+    if (d < 0) {
+      continue;
+    }
+    valid[word] |= bit;
+    if (u > 0 && row[u - 1] >= 0 && std::abs(d - row[u - 1]) <= thr) {
+      left[word] |= bit;
+    }
+    if (up != nullptr && up[u] >= 0 && std::abs(d - up[u]) <= thr) {
+      vert[word] |= bit;
+    }
+  }
+}
+
 // Filters: the per-pixel specification (the reference, and the SIMD paths' borders and fallbacks).
 inline float src_at(const ImageView<const float>& s, int u, int v) { return s.row(v)[u]; }
 
@@ -951,6 +971,42 @@ static void InterpolateColumns(const ImageView<float>& m, int gap_width, bool ex
   detail::interpolate_columns_scalar(m, gap_width, extrapolate, u, w);
 }
 
+static void SegmentMasksRow(const float* row, const float* up, int width, float thr, std::uint64_t* valid,
+                            std::uint64_t* left, std::uint64_t* vert) {
+  const int words = (width + 63) / 64;
+  std::fill(valid, valid + words, 0);
+  std::fill(left, left + words, 0);
+  std::fill(vert, vert + words, 0);
+  int u = 0;
+#if HWY_TARGET != HWY_SCALAR
+  const hn::ScalableTag<float> df;
+  const int N = static_cast<int>(hn::Lanes(df));  // 4, 8 or 16: chunks never straddle a word
+  const auto zero = hn::Zero(df), v_thr = hn::Set(df, thr);
+  auto put = [&](std::uint64_t* m, const auto mask) {
+    std::uint8_t bytes[8] = {};
+    hn::StoreMaskBits(df, mask, bytes);
+    std::uint64_t bits = 0;
+    std::memcpy(&bits, bytes, sizeof(bits));
+    m[u >> 6] |= (bits & ((std::uint64_t{1} << N) - 1)) << (u & 63);
+  };
+  if (width >= 2 * N) {
+    detail::segment_masks_pixels(row, up, thr, valid, left, vert, 0, N);  // the first chunk has no row[-1]
+    for (u = N; u + N <= width; u += N) {
+      const auto d = hn::LoadU(df, row + u);
+      const auto ok = hn::Not(hn::Lt(d, zero));
+      const auto l = hn::LoadU(df, row + u - 1);
+      put(valid, ok);
+      put(left, hn::And(ok, hn::And(hn::Not(hn::Lt(l, zero)), hn::Not(hn::Gt(hn::Abs(hn::Sub(d, l)), v_thr)))));
+      if (up != nullptr) {
+        const auto a = hn::LoadU(df, up + u);
+        put(vert, hn::And(ok, hn::And(hn::Not(hn::Lt(a, zero)), hn::Not(hn::Gt(hn::Abs(hn::Sub(d, a)), v_thr)))));
+      }
+    }
+  }
+#endif
+  detail::segment_masks_pixels(row, up, thr, valid, left, vert, u, width);
+}
+
 static void AdaptiveMeanPass(const ImageView<const float>& src, const ImageView<float>& dst, bool horizontal) {
   const int w = src.width(), h = src.height();
   for (int v = 0; v < h; ++v) {
@@ -1116,6 +1172,25 @@ void interpolate_columns(ImageView<float> map, int gap_width, bool extrapolate) 
     return;
   }
   HWY_DYNAMIC_DISPATCH(InterpolateColumns)(map, gap_width, extrapolate);
+}
+
+HWY_EXPORT(SegmentMasksRow);
+
+void segment_masks_row_ref(const float* row, const float* up, int width, float threshold, std::uint64_t* valid,
+                           std::uint64_t* join_left, std::uint64_t* join_up) noexcept {
+  const int words = (width + 63) / 64;
+  std::fill(valid, valid + words, 0);
+  std::fill(join_left, join_left + words, 0);
+  std::fill(join_up, join_up + words, 0);
+  detail::segment_masks_pixels(row, up, threshold, valid, join_left, join_up, 0, width);
+}
+void segment_masks_row(const float* row, const float* up, int width, float threshold, std::uint64_t* valid,
+                       std::uint64_t* join_left, std::uint64_t* join_up) noexcept {
+  if (reference_forced()) {
+    segment_masks_row_ref(row, up, width, threshold, valid, join_left, join_up);
+    return;
+  }
+  HWY_DYNAMIC_DISPATCH(SegmentMasksRow)(row, up, width, threshold, valid, join_left, join_up);
 }
 
 HWY_EXPORT(AdaptiveMeanPass);

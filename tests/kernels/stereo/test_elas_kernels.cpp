@@ -1,6 +1,7 @@
 // The ELAS integer kernels: every compiled SIMD target bit-exact against the scalar reference,
 // at odd sizes and misalignments.
 #include <algorithm>
+#include <bit>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdint>
@@ -325,6 +326,38 @@ TEST_CASE("Column gap interpolation: every target matches the reference", "[kern
           interpolate_columns(got, gap, extrapolate);
           CHECK(same(got.cview(), ref.cview()));
         }
+      }
+    }
+  }
+}
+
+TEST_CASE("Segment neighbour bits: every target matches the reference", "[kernels][stereo][elas]") {
+  std::mt19937 rng(29);
+  std::uniform_int_distribution<int> disp(-2, 6);
+  for (const int w : {1, 5, 31, 32, 33, 130, 720}) {
+    std::vector<float> row(static_cast<std::size_t>(w)), up(row.size());
+    for (std::size_t i = 0; i < row.size(); ++i) {
+      row[i] = static_cast<float>(disp(rng)) * 0.75f;  // steps of 0.75: some within 1, some not
+      up[i] = static_cast<float>(disp(rng)) * 0.75f;
+    }
+    const std::size_t words = static_cast<std::size_t>((w + 63) / 64);
+    for (const bool with_up : {true, false}) {
+      std::vector<std::uint64_t> v_ref(words, ~0ull), l_ref(words, ~0ull), u_ref(words, ~0ull);
+      segment_masks_row_ref(row.data(), with_up ? up.data() : nullptr, w, 1.0f, v_ref.data(), l_ref.data(),
+                            u_ref.data());
+      int ones = 0;
+      for (std::size_t k = 0; k < words; ++k) {
+        ones += std::popcount(l_ref[k]) + std::popcount(u_ref[k]);
+      }
+      CHECK((w < 31 || ones > w / 8));
+      for (const auto& t : simd_targets()) {
+        INFO("target " << t.name << " width " << w << " up " << with_up);
+        const ScopedTarget only(t.id);
+        std::vector<std::uint64_t> v(words, ~0ull), l(words, ~0ull), u(words, ~0ull);
+        segment_masks_row(row.data(), with_up ? up.data() : nullptr, w, 1.0f, v.data(), l.data(), u.data());
+        CHECK(v == v_ref);
+        CHECK(l == l_ref);
+        CHECK(u == u_ref);
       }
     }
   }

@@ -116,6 +116,16 @@ int compose_row_ref(const float* src, const float* raw, const float* off, float*
 void interpolate_columns(ImageView<float> map, int gap_width, bool extrapolate);
 void interpolate_columns_ref(ImageView<float> map, int gap_width, bool extrapolate);
 
+/// Neighbour bits of one disparity row for ELAS's small-segment removal (negative = invalid):
+/// bit u of `valid` is row[u] >= 0; of `join_left`, that u > 0 and row[u] and row[u-1] are both
+/// valid with |row[u] - row[u-1]| <= threshold; of `join_up`, the same against up[u] (the row
+/// above; nullptr: no bits). Each mask holds (width + 63) / 64 words, bit u in word u / 64; bits
+/// at and beyond width are 0.
+void segment_masks_row(const float* row, const float* up, int width, float threshold, std::uint64_t* valid,
+                       std::uint64_t* join_left, std::uint64_t* join_up) noexcept;
+void segment_masks_row_ref(const float* row, const float* up, int width, float threshold, std::uint64_t* valid,
+                           std::uint64_t* join_left, std::uint64_t* join_up) noexcept;
+
 /// One pass of the adaptive mean filter over a disparity map (negative = invalid): each valid
 /// pixel becomes the mean of the valid pixels of the 8-tap window c-4..c+3 along rows
 /// (`horizontal`) or columns, weighted by max(0, 4 - |d - d_c|) (libelas's intent); the window is
