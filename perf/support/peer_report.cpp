@@ -2,6 +2,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -45,6 +46,15 @@ int run_peer_benchmarks(int argc, char** argv, const std::string& suite, const s
     } else {
       args.push_back(argv[i]);
     }
+  }
+  // Repetitions of ours and the peer interleaved in random order by default, so that a machine
+  // whose speed drifts during the run (a VM, a laptop throttling) slows both alike and the ratio holds.
+  static char interleave[] = "--benchmark_enable_random_interleaving=true";
+  const bool user_order = std::any_of(args.begin(), args.end(), [](const char* a) {
+    return std::string(a).rfind("--benchmark_enable_random_interleaving", 0) == 0;
+  });
+  if (!user_order) {
+    args.push_back(interleave);
   }
   int n = static_cast<int>(args.size());
   benchmark::Initialize(&n, args.data());
