@@ -1,6 +1,7 @@
 #include "ts/kernels/geometry/delaunay.hpp"
 
 #include <algorithm>
+#include <cmath>
 
 namespace ts::kernels {
 namespace {
@@ -8,6 +9,7 @@ constexpr std::int32_t kSuper = 1 << 24;
 constexpr std::int32_t kMaxCoord = 1 << 20;
 inline int next(int i) { return i == 2 ? 0 : i + 1; }
 inline int prev(int i) { return i == 0 ? 2 : i - 1; }
+
 }  // namespace
 
 std::int64_t orient2d(const IPoint& a, const IPoint& b, const IPoint& c) noexcept {
@@ -29,6 +31,28 @@ int incircle_sign(const IPoint& a, const IPoint& b, const IPoint& c, const IPoin
                                (bdx * bdx + bdy * bdy) * (cdx * ady - adx * cdy) +
                                (cdx * cdx + cdy * cdy) * (adx * bdy - bdx * ady);
       return det > 0 ? 1 : det < 0 ? -1 : 0;
+    }
+  }
+  // Farther points (the super-triangle's): the determinant in double first, trusted when it
+  // exceeds Shewchuk's static error bound for incircle (Robust Predicates, 1997: (10 + 96 eps) eps
+  // times the permanent); 128-bit integers only when it does not.
+  {
+    const double adx = static_cast<double>(a.x) - d.x, ady = static_cast<double>(a.y) - d.y;
+    const double bdx = static_cast<double>(b.x) - d.x, bdy = static_cast<double>(b.y) - d.y;
+    const double cdx = static_cast<double>(c.x) - d.x, cdy = static_cast<double>(c.y) - d.y;
+    const double alift = adx * adx + ady * ady, blift = bdx * bdx + bdy * bdy, clift = cdx * cdx + cdy * cdy;
+    const double det =
+        alift * (bdx * cdy - cdx * bdy) + blift * (cdx * ady - adx * cdy) + clift * (adx * bdy - bdx * ady);
+    const double permanent = alift * (std::abs(bdx * cdy) + std::abs(cdx * bdy)) +
+                             blift * (std::abs(cdx * ady) + std::abs(adx * cdy)) +
+                             clift * (std::abs(adx * bdy) + std::abs(bdx * ady));
+    constexpr double kEps = 1.1102230246251565e-16;  // 2^-53
+    const double bound = (10.0 + 96.0 * kEps) * kEps * permanent;
+    if (det > bound) {
+      return 1;
+    }
+    if (-det > bound) {
+      return -1;
     }
   }
   __extension__ typedef __int128 i128;

@@ -46,7 +46,7 @@ TEST_CASE("Exact predicates", "[kernels][geometry][delaunay]") {
 TEST_CASE("The in-circle sign is exact on both sides of its 64-bit fast path", "[kernels][geometry][delaunay]") {
   // The determinant in 128 bits from first principles, against incircle_sign on quadruples whose
   // coordinate differences fall below and above 2^14 (the 64-bit path's bound), cocircular ones
-  // (rectangle corners) included.
+  // (rectangle corners) included; beyond 2^14 the double filter decides or defers to 128 bits.
   __extension__ typedef __int128 i128;
   auto sign128 = [](IPoint a, IPoint b, IPoint c, IPoint d) {
     const i128 m[3][3] = {{i128{a.x} - d.x, i128{a.y} - d.y, 0},
@@ -62,7 +62,7 @@ TEST_CASE("The in-circle sign is exact on both sides of its 64-bit fast path", "
     return det > 0 ? 1 : det < 0 ? -1 : 0;
   };
   std::mt19937 rng(9);
-  for (const int span : {100, 16383, 16384, 30000}) {
+  for (const int span : {100, 16383, 16384, 30000, 1 << 25}) {  // the last: the double filter and 128 bits
     std::uniform_int_distribution<int> c(-span / 2, span / 2);
     int zeros = 0;
     for (int k = 0; k < 3000; ++k) {
