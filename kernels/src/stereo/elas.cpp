@@ -600,48 +600,10 @@ void Elas::Impl::remove_small_segments() {
 void Elas::Impl::interpolate_gaps() {
   // Fill runs of 1..ipol_gap_width invalid pixels between two valid ones: their mean when close
   // (< 3 px apart), else the smaller (background) one. Rows, then columns.
-  auto fill_line = [&](int n, auto&& at) {
-    int last = -1;
-    for (int i = 0; i < n; ++i) {
-      if (at(i) < 0) {
-        continue;
-      }
-      if (last >= 0 && i - last > 1 && i - last - 1 <= p.ipol_gap_width) {
-        const float a = at(last), b = at(i);
-        const float f = std::abs(a - b) < 3.0f ? 0.5f * (a + b) : std::min(a, b);
-        for (int k = last + 1; k < i; ++k) {
-          at(k) = f;
-        }
-      }
-      last = i;
-    }
-  };
-  auto extrapolate_line = [&](int n, auto&& at) {
-    int first = -1, last = -1;
-    for (int i = 0; i < n; ++i) {
-      if (at(i) >= 0) {
-        first = first < 0 ? i : first;
-        last = i;
-      }
-    }
-    if (first < 0) {
-      return;
-    }
-    for (int i = 0; i < first; ++i) {
-      at(i) = at(first);
-    }
-    for (int i = last + 1; i < n; ++i) {
-      at(i) = at(last);
-    }
-  };
-  for (int v = 0; v < h; ++v) {
-    fill_line(w, [&](int u) -> float& { return d1.at(u, v); });
-  }
+  interpolate_rows(d1, p.ipol_gap_width, false);
   interpolate_columns(d1, p.ipol_gap_width, false);
   if (p.add_corners) {  // the 2014 release also extrapolates to the borders (rows, then columns)
-    for (int v = 0; v < h; ++v) {
-      extrapolate_line(w, [&](int u) -> float& { return d1.at(u, v); });
-    }
+    interpolate_rows(d1, 0, true);
     interpolate_columns(d1, 0, true);
   }
 }

@@ -1,5 +1,6 @@
 // ELAS integer kernels: scalar references and Highway SIMD paths (see elas_kernels.hpp).
 #include <algorithm>
+#include <bit>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -268,6 +269,25 @@ inline void segment_masks_pixels(const float* row, const float* up, float thr, s
     if (up != nullptr && up[u] >= 0 && std::abs(d - up[u]) <= thr) {
       vert[word] |= bit;
     }
+  }
+}
+
+// interpolate_rows on one row (the reference).
+inline void interpolate_row_scalar(float* row, int w, int gap_width, bool extrapolate) {
+  int first = -1, last = -1;
+  for (int u = 0; u < w; ++u) {
+    if (row[u] < 0) {
+      continue;
+    }
+    if (!extrapolate && last >= 0 && u - last > 1 && u - last - 1 <= gap_width) {
+      std::fill(row + last + 1, row + u, gap_value(row[last], row[u]));
+    }
+    first = first < 0 ? u : first;
+    last = u;
+  }
+  if (extrapolate && first >= 0) {
+    std::fill(row, row + first, row[first]);
+    std::fill(row + last + 1, row + w, row[last]);
   }
 }
 
@@ -1007,6 +1027,76 @@ static void SegmentMasksRow(const float* row, const float* up, int width, float 
   detail::segment_masks_pixels(row, up, thr, valid, left, vert, u, width);
 }
 
+// Rows: the validity of a row as bits (one compare per vector), then its gaps by bit scans.
+static void InterpolateRows(const ImageView<float>& m, int gap_width, bool extrapolate) {
+  const int w = m.width(), h = m.height();
+#if HWY_TARGET == HWY_SCALAR
+  for (int v = 0; v < h; ++v) {
+    detail::interpolate_row_scalar(m.row(v), w, gap_width, extrapolate);
+  }
+#else
+  const hn::ScalableTag<float> df;
+  const int N = static_cast<int>(hn::Lanes(df));
+  const auto zero = hn::Zero(df);
+  constexpr int kMaxWords = 512;  // rows up to 32768 pixels
+  const int words = (w + 63) / 64;
+  std::uint64_t bits[kMaxWords];
+  auto next = [&](int from, bool set) {  // first valid (set) / invalid pixel at or after from, or w
+    if (from >= w) {
+      return w;
+    }
+    int k = from >> 6;
+    const std::uint64_t flip = set ? 0 : ~std::uint64_t{0};
+    std::uint64_t x = (bits[k] ^ flip) & (~std::uint64_t{0} << (from & 63));
+    while (x == 0) {
+      if (++k >= words) {
+        return w;
+      }
+      x = bits[k] ^ flip;
+    }
+    return std::min(w, (k << 6) + std::countr_zero(x));
+  };
+  for (int v = 0; v < h; ++v) {
+    float* row = m.row(v);
+    std::fill(bits, bits + words, 0);
+    int u = 0;
+    for (; u + N <= w; u += N) {
+      std::uint8_t b[8] = {};
+      hn::StoreMaskBits(df, hn::Not(hn::Lt(hn::LoadU(df, row + u), zero)), b);
+      std::uint64_t x = 0;
+      std::memcpy(&x, b, sizeof(x));
+      bits[u >> 6] |= (x & ((std::uint64_t{1} << N) - 1)) << (u & 63);
+    }
+    for (; u < w; ++u) {
+      bits[u >> 6] |= row[u] >= 0 ? std::uint64_t{1} << (u & 63) : 0;
+    }
+    const int first = next(0, true);
+    if (first >= w) {
+      continue;
+    }
+    if (extrapolate) {
+      int last = w - 1;
+      while (row[last] < 0) {
+        --last;
+      }
+      std::fill(row, row + first, row[first]);
+      std::fill(row + last + 1, row + w, row[last]);
+      continue;
+    }
+    for (int a = next(first, false); a < w;) {  // a: first invalid pixel of a gap, after a valid one
+      const int b = next(a, true);
+      if (b >= w) {
+        break;
+      }
+      if (b - a <= gap_width) {
+        std::fill(row + a, row + b, detail::gap_value(row[a - 1], row[b]));
+      }
+      a = next(b, false);
+    }
+  }
+#endif
+}
+
 static void AdaptiveMeanPass(const ImageView<const float>& src, const ImageView<float>& dst, bool horizontal) {
   const int w = src.width(), h = src.height();
   for (int v = 0; v < h; ++v) {
@@ -1191,6 +1281,24 @@ void segment_masks_row(const float* row, const float* up, int width, float thres
     return;
   }
   HWY_DYNAMIC_DISPATCH(SegmentMasksRow)(row, up, width, threshold, valid, join_left, join_up);
+}
+
+HWY_EXPORT(InterpolateRows);
+
+void interpolate_rows_ref(ImageView<float> map, int gap_width, bool extrapolate) {
+  if (map.channels() != 1) {
+    throw std::invalid_argument("interpolate_rows: the map must have one channel");
+  }
+  for (int v = 0; v < map.height(); ++v) {
+    detail::interpolate_row_scalar(map.row(v), map.width(), gap_width, extrapolate);
+  }
+}
+void interpolate_rows(ImageView<float> map, int gap_width, bool extrapolate) {
+  if (reference_forced() || map.channels() != 1 || map.width() > 32768) {
+    interpolate_rows_ref(map, gap_width, extrapolate);
+    return;
+  }
+  HWY_DYNAMIC_DISPATCH(InterpolateRows)(map, gap_width, extrapolate);
 }
 
 HWY_EXPORT(AdaptiveMeanPass);

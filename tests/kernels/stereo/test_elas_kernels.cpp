@@ -296,7 +296,7 @@ TEST_CASE("Left/right check and output rows: every target matches the reference"
   }
 }
 
-TEST_CASE("Column gap interpolation: every target matches the reference", "[kernels][stereo][elas]") {
+TEST_CASE("Row and column gap interpolation: every target matches the reference", "[kernels][stereo][elas]") {
   std::mt19937 rng(23);
   std::uniform_real_distribution<float> disp(0.0f, 30.0f);
   std::uniform_int_distribution<int> run(1, 9), coin(0, 2);
@@ -314,17 +314,32 @@ TEST_CASE("Column gap interpolation: every target matches the reference", "[kern
     // Column 0: invalid at both ends (extrapolated) with a one-pixel gap (interpolated).
     map.row(0)[0] = map.row(h - 1)[0] = map.row(11)[0] = -10.0f;
     map.row(10)[0] = map.row(12)[0] = 8.0f;
-    for (const bool extrapolate : {false, true}) {
-      for (const int gap : {3, 5000}) {
-        Image<float> ref = map.clone();
-        interpolate_columns_ref(ref, gap, extrapolate);
-        CHECK_FALSE(same(ref.cview(), map.cview()));  // something was filled
-        for (const auto& t : simd_targets()) {
-          INFO("target " << t.name << " width " << w << " gap " << gap << " extrapolate " << extrapolate);
-          const ScopedTarget only(t.id);
-          Image<float> got = map.clone();
-          interpolate_columns(got, gap, extrapolate);
-          CHECK(same(got.cview(), ref.cview()));
+    // Row 1: invalid at both ends with a one-pixel gap, for the rows (when the row is long enough).
+    if (w >= 5) {
+      map.row(1)[0] = map.row(1)[w - 1] = map.row(1)[2] = -10.0f;
+      map.row(1)[1] = map.row(1)[3] = 16.0f;
+    }
+    for (const bool rows : {false, true}) {
+      for (const bool extrapolate : {false, true}) {
+        for (const int gap : {3, 5000}) {
+          auto apply = [&](Image<float>& m, bool reference) {
+            if (rows) {
+              reference ? interpolate_rows_ref(m, gap, extrapolate) : interpolate_rows(m, gap, extrapolate);
+            } else {
+              reference ? interpolate_columns_ref(m, gap, extrapolate) : interpolate_columns(m, gap, extrapolate);
+            }
+          };
+          Image<float> ref = map.clone();
+          apply(ref, true);
+          CHECK((same(ref.cview(), map.cview()) == (rows && w < 5)));  // something was filled
+          for (const auto& t : simd_targets()) {
+            INFO("target " << t.name << " width " << w << " gap " << gap << " extrapolate " << extrapolate << " rows "
+                           << rows);
+            const ScopedTarget only(t.id);
+            Image<float> got = map.clone();
+            apply(got, false);
+            CHECK(same(got.cview(), ref.cview()));
+          }
         }
       }
     }

@@ -115,6 +115,9 @@ int compose_row_ref(const float* src, const float* raw, const float* off, float*
 /// valid pixel take that one; columns without a valid pixel stay as they are. 1 channel.
 void interpolate_columns(ImageView<float> map, int gap_width, bool extrapolate);
 void interpolate_columns_ref(ImageView<float> map, int gap_width, bool extrapolate);
+/// The same along the rows (left = above, right = below).
+void interpolate_rows(ImageView<float> map, int gap_width, bool extrapolate);
+void interpolate_rows_ref(ImageView<float> map, int gap_width, bool extrapolate);
 
 /// Neighbour bits of one disparity row for ELAS's small-segment removal (negative = invalid):
 /// bit u of `valid` is row[u] >= 0; of `join_left`, that u > 0 and row[u] and row[u-1] are both
