@@ -523,22 +523,7 @@ void Elas::Impl::remove_small_segments() {
     }
     return x;
   };
-  // First set (or clear) bit at or after `from` in a row mask, or w.
-  auto next_bit = [&](const std::uint64_t* m, int from, bool set) {
-    if (from >= w) {
-      return w;
-    }
-    int k = from >> 6;
-    const std::uint64_t flip = set ? 0 : ~std::uint64_t{0};
-    std::uint64_t x = (m[k] ^ flip) & (~std::uint64_t{0} << (from & 63));
-    while (x == 0) {
-      if (++k >= words) {
-        return w;
-      }
-      x = m[k] ^ flip;
-    }
-    return std::min(w, (k << 6) + std::countr_zero(x));
-  };
+  auto next = [&](const std::uint64_t* m, int from, bool set) { return next_bit(m, w, from, set); };
   std::int32_t* cur = run_row_a.data();
   std::int32_t* prev = run_row_b.data();
   std::uint64_t* up_join = seg_up.data();
@@ -551,13 +536,13 @@ void Elas::Impl::remove_small_segments() {
     for (int k = 0; k < words; ++k) {
       start[k] &= ~left[k];  // valid and not joined to the left
     }
-    for (int s = next_bit(start, 0, true); s < w;) {
-      const int e = next_bit(left, s + 1, false);
+    for (int s = next(start, 0, true); s < w;) {
+      const int e = next(left, s + 1, false);
       parent[runs] = runs;
       size[runs] = e - s;
       std::fill(cur + s, cur + e, runs);
       ++runs;
-      s = next_bit(start, e, true);
+      s = next(start, e, true);
     }
     if (v > 0) {
       const std::uint64_t* start_up = start - words;
@@ -587,12 +572,12 @@ void Elas::Impl::remove_small_segments() {
     const std::uint64_t* start = seg_start.data() + static_cast<std::ptrdiff_t>(v) * words;
     const std::uint64_t* left = seg_left.data() + static_cast<std::ptrdiff_t>(v) * words;
     float* row = d1.row(v);
-    for (int s = next_bit(start, 0, true); s < w;) {
-      const int e = next_bit(left, s + 1, false);
+    for (int s = next(start, 0, true); s < w;) {
+      const int e = next(left, s + 1, false);
       if (size[find(runs++)] < p.speckle_size) {
         std::fill(row + s, row + e, kInvalid);
       }
-      s = next_bit(start, e, true);
+      s = next(start, e, true);
     }
   }
 }

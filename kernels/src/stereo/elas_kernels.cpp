@@ -1040,22 +1040,8 @@ static void InterpolateRows(const ImageView<float>& m, int gap_width, bool extra
   const auto zero = hn::Zero(df);
   constexpr int kMaxWords = 512;  // rows up to 32768 pixels
   const int words = (w + 63) / 64;
-  std::uint64_t bits[kMaxWords];
-  auto next = [&](int from, bool set) {  // first valid (set) / invalid pixel at or after from, or w
-    if (from >= w) {
-      return w;
-    }
-    int k = from >> 6;
-    const std::uint64_t flip = set ? 0 : ~std::uint64_t{0};
-    std::uint64_t x = (bits[k] ^ flip) & (~std::uint64_t{0} << (from & 63));
-    while (x == 0) {
-      if (++k >= words) {
-        return w;
-      }
-      x = bits[k] ^ flip;
-    }
-    return std::min(w, (k << 6) + std::countr_zero(x));
-  };
+  std::uint64_t bits[kMaxWords];                                                 // bit u: row[u] is valid
+  auto next = [&](int from, bool set) { return next_bit(bits, w, from, set); };  // valid / invalid pixel
   for (int v = 0; v < h; ++v) {
     float* row = m.row(v);
     std::fill(bits, bits + words, 0);

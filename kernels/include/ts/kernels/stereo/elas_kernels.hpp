@@ -3,6 +3,8 @@
 // bit-exact across targets. Facts: ../shared/research/elas_anchor.md section 7.
 #pragma once
 
+#include <algorithm>
+#include <bit>
 #include <cstdint>
 #include <span>
 
@@ -124,6 +126,25 @@ void interpolate_rows_ref(ImageView<float> map, int gap_width, bool extrapolate)
 /// valid with |row[u] - row[u-1]| <= threshold; of `join_up`, the same against up[u] (the row
 /// above; nullptr: no bits). Each mask holds (width + 63) / 64 words, bit u in word u / 64; bits
 /// at and beyond width are 0.
+/// First set (`set`) or clear bit at or after `from` in a row mask of `width` bits ((width + 63) /
+/// 64 words, bit u in word u / 64), or width when there is none.
+[[nodiscard]] inline int next_bit(const std::uint64_t* mask, int width, int from, bool set) noexcept {
+  if (from >= width) {
+    return width;
+  }
+  const int words = (width + 63) / 64;
+  int k = from >> 6;
+  const std::uint64_t flip = set ? 0 : ~std::uint64_t{0};
+  std::uint64_t x = (mask[k] ^ flip) & (~std::uint64_t{0} << (from & 63));
+  while (x == 0) {
+    if (++k >= words) {
+      return width;
+    }
+    x = mask[k] ^ flip;
+  }
+  return std::min(width, (k << 6) + std::countr_zero(x));
+}
+
 void segment_masks_row(const float* row, const float* up, int width, float threshold, std::uint64_t* valid,
                        std::uint64_t* join_left, std::uint64_t* join_up) noexcept;
 void segment_masks_row_ref(const float* row, const float* up, int width, float threshold, std::uint64_t* valid,
