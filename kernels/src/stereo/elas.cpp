@@ -84,13 +84,13 @@ struct Elas::Impl {
   std::vector<Plane> planes_l, planes_r;
   std::vector<float> packed_l, packed_r;  ///< planes as match_row reads them: a, b, c, valid
   int grid_w, grid_h, grid_stride;
-  int mark_words = 0;                        ///< 64-bit words of one cell's disparity bitset
-  std::vector<std::uint64_t> marks;          ///< per cell: the disparities marked by its support points
-  std::vector<std::uint64_t> dilated;        ///< one cell's 3x3 union
-  std::vector<std::int16_t> grid_l, grid_r;  ///< per cell: count, then sorted disparities
-  Image<std::int32_t> tri_map_l, tri_map_r;  ///< index of the triangle covering each pixel
-  Image<float> d1, d2, tmp, sub, raw;        ///< sub: sub-pixel offsets of the left matches; raw: d1 as matched
-  std::vector<std::int32_t> label, queue;
+  int mark_words = 0;                              ///< 64-bit words of one cell's disparity bitset
+  std::vector<std::uint64_t> marks;                ///< per cell: the disparities marked by its support points
+  std::vector<std::uint64_t> dilated;              ///< one cell's 3x3 union
+  std::vector<std::int16_t> grid_l, grid_r;        ///< per cell: count, then sorted disparities
+  Image<std::int32_t> tri_map_l, tri_map_r;        ///< index of the triangle covering each pixel
+  Image<float> d1, d2, tmp, sub, raw;              ///< sub: sub-pixel offsets of the left matches; raw: d1 as matched
+  std::vector<std::int32_t> seg_parent, seg_size;  ///< union-find over the row runs (a run per pixel at most)
   std::vector<std::int32_t> run_row_a, run_row_b;  ///< run of each pixel of two consecutive rows
   int seg_words = 0;                               ///< 64-bit words of a row mask
   std::vector<std::uint64_t> seg_start, seg_left;  ///< per row: run starts, left joins (segments)
@@ -175,8 +175,8 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
   raw.reset(w, h);
   d2.reset(w, h);
   tmp.reset(w, h);
-  label.resize(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
-  queue.resize(label.size());
+  seg_parent.resize(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
+  seg_size.resize(seg_parent.size());
   run_row_a.resize(static_cast<std::size_t>(w));
   run_row_b.resize(static_cast<std::size_t>(w));
   seg_words = (w + 63) / 64;
@@ -511,11 +511,11 @@ void Elas::Impl::remove_small_segments() {
   // bits (segment_masks_row): a run starts where a valid pixel does not join its left neighbour,
   // and two runs are united where a pixel joins the one above it — once per stretch of such
   // pixels, since runs only change at run starts. A second pass walks the same runs and clears the
-  // small components. parent / size live in `label` / `queue` (a run per pixel at most).
+  // small components.
   const float thr = p.speckle_sim_threshold;
   const int words = seg_words;
-  std::int32_t* parent = label.data();
-  std::int32_t* size = queue.data();
+  std::int32_t* parent = seg_parent.data();
+  std::int32_t* size = seg_size.data();
   auto find = [&](std::int32_t x) {
     while (parent[x] != x) {
       parent[x] = parent[parent[x]];
@@ -530,9 +530,8 @@ void Elas::Impl::remove_small_segments() {
   std::int32_t runs = 0;
   for (int v = 0; v < h; ++v) {
     std::uint64_t* start = seg_start.data() + static_cast<std::ptrdiff_t>(v) * words;
-    const std::uint64_t* left = seg_left.data() + static_cast<std::ptrdiff_t>(v) * words;
-    segment_masks_row(d1.row(v), v > 0 ? d1.row(v - 1) : nullptr, w, thr, start,
-                      seg_left.data() + static_cast<std::ptrdiff_t>(v) * words, up_join);
+    std::uint64_t* left = seg_left.data() + static_cast<std::ptrdiff_t>(v) * words;
+    segment_masks_row(d1.row(v), v > 0 ? d1.row(v - 1) : nullptr, w, thr, start, left, up_join);
     for (int k = 0; k < words; ++k) {
       start[k] &= ~left[k];  // valid and not joined to the left
     }

@@ -85,9 +85,8 @@ inline PixelSetup pixel_setup(const MatchRowArgs& a, int u) {
   return p;
 }
 
-// Writes the winner of pixel u and its sub-pixel offset (sad(l, r) of two descriptors).
-template <class Sad>
-inline void finish_pixel(const MatchRowArgs& a, int u, const PixelSetup& p, int best_d, Sad&& sad) {
+// Writes the winner of pixel u and its sub-pixel offset.
+inline void finish_pixel(const MatchRowArgs& a, int u, const PixelSetup& p, int best_d) {
   if (best_d < 0) {
     return;
   }
@@ -100,9 +99,9 @@ inline void finish_pixel(const MatchRowArgs& a, int u, const PixelSetup& p, int 
     const std::uint8_t* l = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
     const std::uint8_t* r = a.other_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
     const std::ptrdiff_t step = -static_cast<std::ptrdiff_t>(a.other_sign) * kDescBytes;
-    const int cm = sad(l, r + step * (best_d - 1));
-    const int c0 = sad(l, r + step * best_d);
-    const int cp = sad(l, r + step * (best_d + 1));
+    const int cm = sad16_scalar(l, r + step * (best_d - 1));
+    const int c0 = sad16_scalar(l, r + step * best_d);
+    const int cp = sad16_scalar(l, r + step * (best_d + 1));
     const int denom = cm - 2 * c0 + cp;
     if (denom > 0) {
       off = std::clamp(0.5f * static_cast<float>(cm - cp) / static_cast<float>(denom), -0.5f, 0.5f);
@@ -111,9 +110,8 @@ inline void finish_pixel(const MatchRowArgs& a, int u, const PixelSetup& p, int 
   a.sub_row[u] = off;
 }
 
-// The specification of one pixel (the reference, and the SIMD paths' remainder).
-template <class Sad>
-inline void match_pixel(const MatchRowArgs& a, int u, Sad&& sad) {
+// The specification of one pixel (the reference and the scalar target).
+inline void match_pixel(const MatchRowArgs& a, int u) {
   const PixelSetup p = pixel_setup(a, u);
   if (!p.active) {
     return;
@@ -124,7 +122,7 @@ inline void match_pixel(const MatchRowArgs& a, int u, Sad&& sad) {
   int best = 10000;
   int best_d = -1;
   auto consider = [&](int d, bool prior) {
-    const int c = sad(l, r + step * d) + (prior && p.plane_valid ? a.prior[std::abs(d - p.d_plane)] : 0);
+    const int c = sad16_scalar(l, r + step * d) + (prior && p.plane_valid ? a.prior[std::abs(d - p.d_plane)] : 0);
     const bool better = c < best;
     best = better ? c : best;
     best_d = better ? d : best_d;
@@ -142,10 +140,8 @@ inline void match_pixel(const MatchRowArgs& a, int u, Sad&& sad) {
       consider(d, true);
     }
   }
-  finish_pixel(a, u, p, best_d, sad);
+  finish_pixel(a, u, p, best_d);
 }
-
-inline int sad_scalar_int(const std::uint8_t* x, const std::uint8_t* y) { return sad16_scalar(x, y); }
 
 // Two-smallest bookkeeping with the tie rule of support_best_run.
 struct BestTwo {
@@ -527,6 +523,20 @@ struct GroupPacker {
     auto unused = hn::Zero(d32);
     return hn::ReorderWidenMulAccumulate(d32, p, ones, hn::Zero(d32), unused);
   }
+  // The packed lanes of label(k, b), the value put in block b of source vector k (k < 4): how
+  // Pack orders its inputs on this target, measured rather than assumed.
+  template <class Label>
+  HWY_INLINE hn::Vec<D32> Lanes(Label&& label) const {
+    const hn::Repartition<std::uint64_t, D8> d64;
+    const int blocks = static_cast<int>(hn::Lanes(D8())) / 16;
+    HWY_ALIGN std::uint64_t id[4][8] = {};  // 2 u64 per block, at most 4 blocks
+    for (int k = 0; k < 4; ++k) {
+      for (int b = 0; b < blocks; ++b) {
+        id[k][2 * b] = static_cast<std::uint64_t>(label(k, b));
+      }
+    }
+    return Pack(hn::Load(d64, id[0]), hn::Load(d64, id[1]), hn::Load(d64, id[2]), hn::Load(d64, id[3]));
+  }
 };
 #endif
 
@@ -555,14 +565,7 @@ static SupportBest SupportBestRun(const std::uint8_t* const* left, const std::ui
     return hn::Add(s, SadU8(l3, hn::LoadU(d8, right_at_u[3] + off)));
   };
   if (count >= G) {
-    HWY_ALIGN std::uint64_t id[4][2 * kMaxLanes / 4];
-    for (int i = 0; i < 4; ++i) {
-      for (int b = 0; b < per; ++b) {
-        id[i][2 * b] = static_cast<std::uint64_t>(i * per + per - 1 - b);
-        id[i][2 * b + 1] = 0;
-      }
-    }
-    const auto lane_k = pk.Pack(hn::Load(d64, id[0]), hn::Load(d64, id[1]), hn::Load(d64, id[2]), hn::Load(d64, id[3]));
+    const auto lane_k = pk.Lanes([per](int i, int b) { return i * per + per - 1 - b; });
     // Per lane: best, its run index, second best. Within a lane run indices only grow: ties keep
     // the earlier index when ascending, the later one otherwise.
     auto best = hn::Set(d32, 0x7FFFFFFF), second = best, best_k = hn::Set(d32, -1);
@@ -609,7 +612,6 @@ static void MatchRow(const MatchRowArgs& a) {
   const hn::Repartition<std::int32_t, decltype(d8)> d32;
   const hn::Repartition<std::uint32_t, decltype(d8)> du32;
   const hn::Repartition<float, decltype(d8)> df;
-  const hn::Repartition<std::uint64_t, decltype(d8)> d64;
   using V32 = hn::Vec<decltype(d32)>;
   const GroupPacker<decltype(d8)> pk;
   constexpr int kMaxG = 16;
@@ -621,19 +623,9 @@ static void MatchRow(const MatchRowArgs& a) {
 
   // Lane j <-> pixel perm[j] of the group: pixel numbers sent through the packing.
   HWY_ALIGN std::int32_t perm[kMaxG], inv[kMaxG];
-  {
-    HWY_ALIGN std::uint64_t id[4][2 * kMaxG / 4];
-    for (int k = 0; k < 4; ++k) {
-      for (int b = 0; b < B; ++b) {
-        id[k][2 * b] = static_cast<std::uint64_t>(k * B + b);
-        id[k][2 * b + 1] = 0;
-      }
-    }
-    hn::Store(pk.Pack(hn::Load(d64, id[0]), hn::Load(d64, id[1]), hn::Load(d64, id[2]), hn::Load(d64, id[3])), d32,
-              perm);
-    for (int j = 0; j < G; ++j) {
-      inv[perm[j]] = j;
-    }
+  hn::Store(pk.Lanes([B](int k, int b) { return k * B + b; }), d32, perm);
+  for (int j = 0; j < G; ++j) {
+    inv[perm[j]] = j;
   }
   const V32 v_perm = hn::Load(d32, perm);
   const auto to_perm = hn::IndicesFromVec(d32, v_perm);
@@ -660,7 +652,6 @@ static void MatchRow(const MatchRowArgs& a) {
   HWY_ALIGN std::int32_t tri_buf[kMaxG];
   HWY_ALIGN std::uint8_t own_buf[kMaxG * kDescBytes];
 
-  // Groups never straddle a grid cell (non-dense): they share the cell's candidate list.
   // A group spans at most two grid cells (non-dense): pixels before `cut` take the first cell's
   // candidates, the others the next cell's. The two sorted lists are merged, each disparity
   // flagged with the cells it belongs to (1 first, 2 next, 3 both), and evaluated once, valid only
@@ -844,7 +835,7 @@ static void MatchRow(const MatchRowArgs& a) {
 #else
 static void MatchRow(const MatchRowArgs& a) {
   for (int u = a.u_begin; u < a.u_end; ++u) {
-    detail::match_pixel(a, u, detail::sad_scalar_int);
+    detail::match_pixel(a, u);
   }
 }
 #endif
@@ -1325,7 +1316,7 @@ void median_pass(ImageView<const float> src, ImageView<float> dst, bool horizont
 
 void match_row_ref(const MatchRowArgs& a) noexcept {
   for (int u = a.u_begin; u < a.u_end; ++u) {
-    detail::match_pixel(a, u, detail::sad_scalar_int);
+    detail::match_pixel(a, u);
   }
 }
 void match_row(const MatchRowArgs& a) noexcept {
