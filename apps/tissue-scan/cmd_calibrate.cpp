@@ -1,6 +1,8 @@
-// `tissue-scan calibrate hand-eye --hal mock [--poses N] [--seed S] [--trials K] [-o FILE.yaml] [--json]`:
-// collects (B_T_E, C_T_M) pairs by moving the arm through a spread of poses and watching the probe's
-// marker with the project's detector, solves Shah's hand-eye problem and writes the result.
+// `tissue-scan calibrate hand-eye --hal mock [--poses N] [--seed S] [--trials K] [--method shah|kinematic]
+// [-o FILE.yaml] [--json]`: collects (B_T_E, C_T_M) pairs by moving the arm through a spread of poses
+// and watching the probe's marker with the project's detector, solves Shah's hand-eye problem
+// (leaving out poses that do not fit), refines it with the arm's joint offsets (kinematic, the
+// default; control::refine_kinematics) and writes the result.
 //
 // The mock: the bench world renders the probe where the simulated arm holds it, C_T_M = C_T_B *
 // B_T_E_true(q) * E_T_M, with the arm's true kinematics carrying seeded model errors the controller
@@ -40,6 +42,7 @@ struct CalibrateOptions {
   bool json = false;
   std::string tool;
   std::string kinematics;
+  std::string method = "kinematic";
 };
 
 double median(std::vector<double> v) {
@@ -53,27 +56,55 @@ int run_calibrate(const CalibrateOptions& o) {
                          ": the hand-eye collection watches the marker with a camera, and on the real boards that is "
                          "a real camera (the io issue, not built yet); use --hal mock");
   }
+  if (o.method == "kinematic" && o.poses < 6) {
+    throw io::InputError("calibrate hand-eye: --poses " + std::to_string(o.poses) +
+                         ": the kinematic calibration needs at least 6 poses (15 or more recommended); collect more "
+                         "or use --method shah");
+  }
   const control::PsmKinematics kinematics = load_kinematics(o.tool, o.kinematics);
   std::vector<MockHandEye> trials;
   for (int k = 0; k < o.trials; ++k) {
     const std::uint64_t seed = o.seed + static_cast<std::uint64_t>(k);
-    trials.push_back(run_mock_hand_eye(seed, o.poses, o.model_errors, kinematics));
+    trials.push_back(run_mock_hand_eye(seed, o.poses, o.model_errors, kinematics, o.method == "kinematic"));
     const auto& t = trials.back();
     std::fprintf(stderr,
                  "calibrate hand-eye: trial %d/%d (seed %llu): %zu poses (%d visited, %d without the marker), C_T_B "
-                 "error %.3f deg / %.3f mm\n",
+                 "error %.3f deg / %.3f mm (Shah alone %.3f deg / %.3f mm)\n",
                  k + 1, o.trials, static_cast<unsigned long long>(seed), t.collection.samples.size(),
                  t.collection.visited, t.collection.unseen, rad_to_deg(t.C_T_B.rotation_rad),
-                 m_to_mm(t.C_T_B.translation_m));
+                 m_to_mm(t.C_T_B.translation_m), rad_to_deg(t.shah_C_T_B.rotation_rad),
+                 m_to_mm(t.shah_C_T_B.translation_m));
   }
-  std::vector<double> br, bt, mr, mt;
+  const auto& first = trials.front();
+  std::vector<double> br, bt, mr, mt, sbr, sbt, obr, obt, omr, omt;
   for (const auto& t : trials) {
     br.push_back(rad_to_deg(t.C_T_B.rotation_rad));
     bt.push_back(m_to_mm(t.C_T_B.translation_m));
     mr.push_back(rad_to_deg(t.E_T_M.rotation_rad));
     mt.push_back(m_to_mm(t.E_T_M.translation_m));
+    sbr.push_back(rad_to_deg(t.shah_C_T_B.rotation_rad));
+    sbt.push_back(m_to_mm(t.shah_C_T_B.translation_m));
+    obr.push_back(rad_to_deg(t.observable_C_T_B.rotation_rad));
+    obt.push_back(m_to_mm(t.observable_C_T_B.translation_m));
+    omr.push_back(rad_to_deg(t.observable_E_T_M.rotation_rad));
+    omt.push_back(m_to_mm(t.observable_E_T_M.translation_m));
   }
-  const auto& first = trials.front();
+  nlohmann::json corrections = nullptr;
+  if (first.kinematic) {
+    const auto& c = first.kinematic->corrections;
+    const auto& sd = first.kinematic->sigma;
+    nlohmann::json off = nlohmann::json::array(), sig = nlohmann::json::array();
+    for (std::size_t i = 0; i < c.joint_offset.size(); ++i) {
+      off.push_back(i == 2 ? m_to_mm(c.joint_offset[i]) : rad_to_deg(c.joint_offset[i]));
+      sig.push_back(i == 2 ? m_to_mm(sd.joint_offset[i]) : rad_to_deg(sd.joint_offset[i]));
+    }
+    corrections = nlohmann::json{{"joint_offset", off},
+                                 {"joint_offset_sigma", sig},
+                                 {"units", "deg, insertion mm"},
+                                 {"wrist_link_mm", m_to_mm(c.wrist_link_m)},
+                                 {"wrist_link_sigma_mm", m_to_mm(sd.wrist_link_m)},
+                                 {"iterations", first.kinematic->iterations}};
+  }
   if (!o.out.empty()) {
     io::HandEyeFile f;
     f.C_T_B = first.solution.C_T_B;
@@ -82,6 +113,12 @@ int run_calibrate(const CalibrateOptions& o) {
     f.rms_rotation_deg = first.solution.rms_rotation_deg;
     f.rms_translation_mm = first.solution.rms_translation_mm;
     f.source = "mock (seed " + std::to_string(o.seed) + ")";
+    f.method = first.kinematic ? "shah+kinematic" : "shah";
+    if (first.kinematic) {
+      f.joint_offsets = first.kinematic->corrections.joint_offset;
+      f.shaft_length_m = first.kinematic->corrections.shaft_length_m;
+      f.wrist_link_m = first.kinematic->corrections.wrist_link_m;
+    }
     io::write_hand_eye_file(o.out, f);
   }
   if (o.json) {
@@ -90,6 +127,8 @@ int run_calibrate(const CalibrateOptions& o) {
       per.push_back({{"seed", o.seed + k},
                      {"rotation_error_deg", br[k]},
                      {"translation_error_mm", bt[k]},
+                     {"shah", {{"rotation_error_deg", sbr[k]}, {"translation_error_mm", sbt[k]}}},
+                     {"observable", {{"rotation_error_deg", obr[k]}, {"translation_error_mm", obt[k]}}},
                      {"marker", {{"rotation_error_deg", mr[k]}, {"translation_error_mm", mt[k]}}}});
     }
     io::emit_json_object({{"hal", o.hal},
@@ -101,17 +140,39 @@ int run_calibrate(const CalibrateOptions& o) {
                           {"rotation_error_deg", median(br)},
                           {"translation_error_mm", median(bt)},
                           {"marker", {{"rotation_error_deg", median(mr)}, {"translation_error_mm", median(mt)}}},
+                          {"method", o.method},
+                          {"shah", {{"rotation_error_deg", median(sbr)}, {"translation_error_mm", median(sbt)}}},
+                          {"observable",
+                           {{"rotation_error_deg", median(obr)},
+                            {"translation_error_mm", median(obt)},
+                            {"marker", {{"rotation_error_deg", median(omr)}, {"translation_error_mm", median(omt)}}}}},
+                          {"kinematics", corrections},
+                          {"kept", first.kept.size()},
                           {"residuals",
                            {{"rms_rotation_deg", first.solution.rms_rotation_deg},
                             {"rms_translation_mm", first.solution.rms_translation_mm}}},
                           {"per_trial", per},
                           {"output", o.out}});
   } else {
-    std::printf("hand-eye calibration (Shah), --hal %s, %d poses, %d trial(s) from seed %llu\n", o.hal.c_str(), o.poses,
-                o.trials, static_cast<unsigned long long>(o.seed));
+    std::printf("hand-eye calibration (%s), --hal %s, %d poses, %d trial(s) from seed %llu\n",
+                first.kinematic ? "Shah, then kinematic" : "Shah", o.hal.c_str(), o.poses, o.trials,
+                static_cast<unsigned long long>(o.seed));
     std::printf("  %-22s median %.3f deg, %.3f mm (against the simulator's truth)\n", "C_T_B error", median(br),
                 median(bt));
     std::printf("  %-22s median %.3f deg, %.3f mm\n", "E_T_M error", median(mr), median(mt));
+    std::printf("  %-22s median %.3f deg, %.3f mm\n", "Shah alone, C_T_B", median(sbr), median(sbt));
+    if (first.kinematic) {
+      std::printf(
+          "  %-22s median %.3f deg, %.3f mm (E_T_M %.3f deg, %.3f mm): the truth with the outer and wrist "
+          "yaw offsets, which no camera observes, moved into it\n",
+          "observable C_T_B error", median(obr), median(obt), median(omr), median(omt));
+      const auto& c = first.kinematic->corrections;
+      std::printf(
+          "  %-22s outer pitch %+.3f, roll %+.3f, wrist pitch %+.3f deg; insertion %+.3f mm, wrist link %+.3f "
+          "mm (seed %llu)\n",
+          "joint offsets", rad_to_deg(c.joint_offset[1]), rad_to_deg(c.joint_offset[3]), rad_to_deg(c.joint_offset[4]),
+          m_to_mm(c.joint_offset[2]), m_to_mm(c.wrist_link_m), static_cast<unsigned long long>(o.seed));
+    }
     std::printf("  %-22s %.3f deg, %.3f mm RMS over the poses (seed %llu)\n", "residuals",
                 first.solution.rms_rotation_deg, first.solution.rms_translation_mm,
                 static_cast<unsigned long long>(o.seed));
@@ -143,6 +204,11 @@ Subcommand calibrate_subcommand() {
                            "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
             he->add_option("--kinematics", o->kinematics, "The arm's dVRK kinematics file (default: the Classic PSM's)")
                 ->check(CLI::ExistingFile);
+            he->add_option("--method", o->method,
+                           "shah: Shah's hand-eye solution alone; kinematic: then C_T_B, E_T_M and the arm's joint "
+                           "offsets refined together")
+                ->check(CLI::IsMember({"shah", "kinematic"}))
+                ->capture_default_str();
             he->add_option("-o,--output", o->out, "Write the result to this YAML file (read by the scan)");
             he->add_flag("--json", o->json, "Print one JSON object on stdout");
             return [o] { return run_calibrate(*o); };

@@ -11,7 +11,8 @@
 //                   transform (frozen at identity with --no-mc)
 // The sequence (control::ScanSequence): approach 10 mm above the first plan point, descend into
 // contact, the task (hold / sweep), retreat. The mock arm carries seeded model errors; the
-// controller knows the nominal kinematics and the hand-eye calibration it runs at start-up.
+// controller knows the nominal kinematics, corrected by the hand-eye and kinematic calibration it
+// runs at start-up.
 // Errors against the bench world's truth from the first contact on, as the paper defines them.
 #include <unistd.h>
 
@@ -346,6 +347,14 @@ int run_scan(const ScanOptions& o) {
   const control::PsmKinematics kinematics = load_kinematics(o.tool, o.kinematics);
   const control::ToolModel& tool = kinematics.tool();
   const MockArm arm = make_mock_arm(cfg, o.seed, true, kinematics);
+  // Start-up: the hand-eye and kinematic calibration of this arm (Shah, then the joint offsets
+  // refined with C_T_B and E_T_M); the controller runs on the corrected kinematics from then on.
+  std::fprintf(stderr, "scan: start-up: hand-eye calibration on the mock (15 poses)\n");
+  const MockHandEye he = run_mock_hand_eye(o.seed, 15, true, kinematics);
+  const control::PsmKinematics controller_kin =
+      he.kinematic ? kinematics.corrected(he.kinematic->corrections) : kinematics;
+  std::fprintf(stderr, "scan: hand-eye E_T_M error %.3f deg / %.3f mm against the truth\n",
+               rad_to_deg(he.E_T_M.rotation_rad), m_to_mm(he.E_T_M.translation_m));
   const control::ProbeGeometry probe = control::plate_probe_geometry(cfg.probe.marker, cfg.probe.body_height_m);
 
   // Start-up: the arm, driven through the boards: the mock boards (MockArmIO: the register-level QLA
@@ -391,7 +400,7 @@ int run_scan(const ScanOptions& o) {
   arm_config.home_jp = arm.centre;
   arm_config.engage_tool = false;
   arm_config.jaw_effort_Nm = -0.1;  // the jaw holds the probe closed by effort
-  control::PsmArm psm(link.io(), arm.kin, servo_dt, arm_config);
+  control::PsmArm psm(link.io(), controller_kin, servo_dt, arm_config);
   std::string arm_log_note;
   auto save_arm_log = [&]() {
     if (o.out.empty()) return;
@@ -519,12 +528,6 @@ int run_scan(const ScanOptions& o) {
       throw io::InputError("scan: the tissue tracker could not start on the reference frame: " + e.reason);
   }
 
-  // Start-up: the hand-eye calibration of this arm, the probe picked up and its marker watched (once
-  // the plan is known to be good).
-  std::fprintf(stderr, "scan: start-up: hand-eye calibration on the mock (15 poses)\n");
-  const MockHandEye he = run_mock_hand_eye(o.seed, 15, true, kinematics);
-  std::fprintf(stderr, "scan: hand-eye E_T_M error %.3f deg / %.3f mm against the truth\n",
-               rad_to_deg(he.E_T_M.rotation_rad), m_to_mm(he.E_T_M.translation_m));
   control::PbvsController pbvs(he.solution.E_T_M, probe);
 
   // The run.

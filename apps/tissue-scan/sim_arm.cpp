@@ -3,6 +3,7 @@
 #include <opencv2/imgproc.hpp>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "ts/control/marker_tracker.hpp"
 #include "ts/io/dvrk_tool.hpp"
@@ -61,7 +62,8 @@ MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, boo
   return arm;
 }
 
-MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, const control::PsmKinematics& kin) {
+MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, const control::PsmKinematics& kin,
+                              bool refine) {
   hal::mock::BenchConfig cfg;
   cfg.motion = {hal::MotionKind::still, hal::Axis::x, seed};
   cfg.seed = seed;
@@ -76,7 +78,7 @@ MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, 
   std::uint64_t frame = 0;
   control::HandEyeCollectionParams params;
   params.poses = poses;
-  params.max_targets = 4 * poses + 20;
+  params.max_targets = 8 * poses + 20;
   params.seed = seed;
   const auto targets = control::hand_eye_targets(centre, kin, params);
   MockHandEye r;
@@ -106,12 +108,32 @@ MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, 
                          "): reduce --poses or check that the probe is in view");
   }
   try {
-    r.solution = control::solve_hand_eye_shah(r.collection.samples);
+    r.shah = control::solve_hand_eye_shah_robust(r.collection.samples, r.kept);
+    r.solution = r.shah;
+    if (refine) {
+      std::vector<control::KinematicSample> ks;
+      for (const std::size_t i : r.kept) ks.push_back({r.collection.joints[i], r.collection.samples[i].C_T_M});
+      r.kinematic = control::refine_kinematics(ks, kin, r.shah);
+      r.solution = r.kinematic->hand_eye;
+    }
   } catch (const std::invalid_argument& e) {
     throw io::InputError(std::string("calibrate hand-eye: ") + e.what());
   }
   r.C_T_B = pose_error(arm.C_T_B, r.solution.C_T_B);
   r.E_T_M = pose_error(arm.E_T_M, r.solution.E_T_M);
+  // The outer yaw offset d: A_1(q + d) = M Rz(d) M^-1 A_1(q) with M = Rx(alpha) Tx(a) of the first row;
+  // the wrist yaw's: FK = FK' Rt^T Rz(d) Rt with Rt the tooltip rotation (the last row has D = 0).
+  const auto& row0 = kin.rows()[0];
+  const Pose M0 = make_pose(Eigen::AngleAxisd(row0.alpha, Vec3::UnitX()).toRotationMatrix(), Vec3::Zero()) *
+                  make_pose(Mat3::Identity(), Vec3(row0.a, 0.0, 0.0));
+  const Pose G = M0 * make_pose(Vec3::UnitZ(), arm.errors.joint_offset[0], Vec3::Zero()) * M0.inverse();
+  const Mat3 Rt = kin.tool().tooltip_rotation;
+  const Pose H =
+      make_pose(Rt.transpose() * Eigen::AngleAxisd(arm.errors.joint_offset[5], Vec3::UnitZ()) * Rt, Vec3::Zero());
+  r.observable_C_T_B = pose_error(arm.C_T_B * G, r.solution.C_T_B);
+  r.observable_E_T_M = pose_error(H * arm.E_T_M, r.solution.E_T_M);
+  r.shah_C_T_B = pose_error(arm.C_T_B, r.shah.C_T_B);
+  r.shah_E_T_M = pose_error(arm.E_T_M, r.shah.E_T_M);
   return r;
 }
 

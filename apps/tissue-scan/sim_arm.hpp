@@ -7,7 +7,9 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "ts/control/hand_eye.hpp"
 #include "ts/control/psm_kinematics.hpp"
@@ -51,14 +53,24 @@ struct MockArm {
                                     const control::PsmKinematics& kin = control::PsmKinematics{});
 
 struct MockHandEye {
-  control::HandEyeResult solution;
+  control::HandEyeResult solution;  ///< what the run uses: the kinematic calibration's, else Shah's
+  control::HandEyeResult shah;      ///< Shah's solution with the nominal kinematics
+  std::optional<control::KinematicCalibration> kinematic;  ///< when refined
   control::HandEyeCollection collection;
-  PoseError C_T_B, E_T_M;  ///< against the simulator's truth
+  std::vector<std::size_t> kept;     ///< the collected poses the solution uses (the others did not fit)
+  PoseError C_T_B, E_T_M;            ///< of `solution`, against the simulator's truth
+  PoseError shah_C_T_B, shah_E_T_M;  ///< of Shah's
+  /// Of `solution`, against the truth with the offsets no camera can observe moved into it: the
+  /// outer yaw's into C_T_B, the wrist yaw's into E_T_M (control::refine_kinematics). The error
+  /// the calibration itself makes; C_T_B above is this plus the arm's outer yaw offset.
+  PoseError observable_C_T_B, observable_E_T_M;
 };
 /// Hand-eye calibration on a still bench world of `seed`: the arm visits the collection targets
 /// (reaching each exactly: the plant is not in this loop), the marker tracker watches the rendered
-/// probe, Shah's method solves. Throws io::InputError when too few poses show the marker.
+/// probe, Shah's method solves, and (refine) the kinematic calibration refines C_T_B, E_T_M and the
+/// arm's joint offsets together. Throws io::InputError when too few poses show the marker.
 [[nodiscard]] MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors,
-                                            const control::PsmKinematics& kin = control::PsmKinematics{});
+                                            const control::PsmKinematics& kin = control::PsmKinematics{},
+                                            bool refine = true);
 
 }  // namespace ts::app

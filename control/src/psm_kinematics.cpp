@@ -60,6 +60,14 @@ PsmKinematics::PsmKinematics(const std::array<DhRow, 3>& arm_rows, ToolModel too
   }
 }
 
+PsmKinematics PsmKinematics::corrected(const KinematicCorrections& c) const {
+  PsmKinematics k = *this;
+  for (std::size_t i = 0; i < k.rows_.size(); ++i) k.rows_[i].offset += c.joint_offset[i];
+  k.rows_[3].d += c.shaft_length_m;
+  k.rows_[5].a += c.wrist_link_m;
+  return k;
+}
+
 Pose PsmKinematics::forward(const JointVector& q) const {
   Pose P;
   P.matrix() = kernels::geometry::dh_chain(rows_.data(), q.data(), 6);

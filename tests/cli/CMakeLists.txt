@@ -124,12 +124,19 @@ ts_cli_test(sim_track_truth 0 ARGS sim track --seconds 1 --depth truth --every 5
             FILE_REGEX "frame,t_s,state,active,stopped,reinitialised,inliers,rms_mm,err_mm,err_deg,step_ms,reason\n0,0.0000,tracking,30,")
 ts_cli_test(sim_track_bad_depth 2 ARGS sim track --depth lidar -o x STDERR "--depth")
 # calibrate hand-eye on the mock: the rendered marker, the project's detector, Shah's solution.
-ts_cli_test(calibrate_hand_eye_json 0 ARGS calibrate hand-eye --poses 10 --seed 3 --model-errors false
+ts_cli_test(calibrate_hand_eye_json 0 ARGS calibrate hand-eye --poses 10 --seed 3 --model-errors false --method shah
             -o ${CMAKE_CURRENT_BINARY_DIR}/hand_eye.yaml --json
-            STDOUT "^{.*\"marker\":{\"rotation_error_deg\":0\\.0[0-9]+,\"translation_error_mm\":0\\.[01][0-9]+}.*\"poses\":10,.*\"rotation_error_deg\":0\\.0[0-9]+,\"translation_error_mm\":0\\.[01][0-9]+,.*}\n$"
+            STDOUT "^{.*\"marker\":{\"rotation_error_deg\":0\\.0[0-9]+,\"translation_error_mm\":0\\.[01][0-9]+}.*\"poses\":10,.*\"rotation_error_deg\":0\\.0[0-9]+,\"shah\":.*\"translation_error_mm\":0\\.[01][0-9]+,\"trials\".*}\n$"
             FILE ${CMAKE_CURRENT_BINARY_DIR}/hand_eye.yaml FILE_REGEX "C_T_B: !!opencv-matrix.*E_T_M: !!opencv-matrix.*poses: 10")
 ts_cli_test(calibrate_hand_eye_model_errors 0 ARGS calibrate hand-eye --poses 10 --seed 3 --json
             STDOUT "\"rotation_error_deg\":[01]\\.[0-9]+,\"translation_error_mm\":[01]\\.[0-9]+")
+# ... refined with the joint offsets (the default): the corrections in the JSON and the file.
+ts_cli_test(calibrate_hand_eye_kinematic 0 ARGS calibrate hand-eye --poses 15 --seed 2 --json
+            -o ${CMAKE_CURRENT_BINARY_DIR}/hand_eye_kinematic.yaml
+            STDOUT "\"kinematics\":{\"iterations\":[0-9]+,\"joint_offset\":.0\\.0,[-0-9.e]+,.*\"method\":\"kinematic\",.*\"observable\":{.*\"rotation_error_deg\":0\\.[0-2][0-9]+,.*\"shah\":{"
+            FILE ${CMAKE_CURRENT_BINARY_DIR}/hand_eye_kinematic.yaml
+            FILE_REGEX "method: \"?shah\\+kinematic\"?.*joint_offsets: !!opencv-matrix")
+ts_cli_test(calibrate_hand_eye_kinematic_few 1 ARGS calibrate hand-eye --poses 5 STDERR "--poses 5: the kinematic calibration needs at least 6 poses.*--method shah")
 ts_cli_test(calibrate_hand_eye_qla 1 ARGS calibrate hand-eye --hal qla STDERR "a real camera .*; use --hal mock")
 ts_cli_test(calibrate_hand_eye_two_poses 2 ARGS calibrate hand-eye --poses 2 STDERR "--poses")
 # plan: the polyline on the reference image, saved for the scan (spaces separate the points here:

@@ -1,4 +1,6 @@
+#include <algorithm>
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <random>
 #include <vector>
@@ -116,4 +118,155 @@ TEST_CASE("hand-eye: too few poses and degenerate pose sets are refused with a r
   CHECK_THROWS_WITH(solve_hand_eye_shah(one_axis), Catch::Contains("two different axes"));
   s[3].C_T_M.translation().x() = std::numeric_limits<double>::quiet_NaN();
   CHECK_THROWS_WITH(solve_hand_eye_shah(s), Catch::Contains("pose 3 is not finite"));
+}
+
+namespace {
+
+// A PSM whose real kinematics differ from the nominal by `truth_c`, observed through the marker at
+// the hand-eye collection's joint targets, with PnP noise.
+struct KinematicBench {
+  PsmKinematics nominal;
+  KinematicCorrections truth_c;
+  Truth g;
+  std::vector<KinematicSample> samples;
+  std::vector<HandEyeSample> nominal_samples;
+};
+
+KinematicBench kinematic_bench(const KinematicCorrections& c, std::uint64_t seed, double pnp_deg, double pnp_mm) {
+  KinematicBench b;
+  b.truth_c = c;
+  const PsmKinematics real = b.nominal.corrected(c);
+  const JointVector centre{0.0, 0.0, 0.12, 0.0, 0.0, 0.0};
+  HandEyeCollectionParams p;
+  p.seed = seed;
+  p.max_targets = 15;
+  const auto targets = hand_eye_targets(centre, b.nominal, p);
+  // The base 70 mm behind and beside the camera's view, the marker 30 mm from the tip.
+  b.g.E_T_M = make_pose(Vec3(1.0, 0.2, 0.3), deg_to_rad(60.0), Vec3(0.01, 0.02, -0.03));
+  b.g.C_T_B = make_pose(Vec3(0.3, 1.0, 0.2), deg_to_rad(120.0), Vec3::Zero());
+  b.g.C_T_B.translation() = Vec3(0.0, 0.0, 0.07) - (b.g.C_T_B * real.forward(centre) * b.g.E_T_M).translation();
+  std::mt19937 rng(static_cast<std::mt19937::result_type>(seed));
+  std::normal_distribution<double> N(0.0, 1.0);
+  for (const auto& q : targets) {
+    const Pose jitter = make_pose(Vec3(N(rng), N(rng), N(rng)), deg_to_rad(pnp_deg) * std::abs(N(rng)),
+                                  mm_to_m(pnp_mm) * Vec3(N(rng), N(rng), N(rng)));
+    const Pose C_T_M = b.g.C_T_B * real.forward(q) * b.g.E_T_M * jitter;
+    b.samples.push_back({q, C_T_M});
+    b.nominal_samples.push_back({b.nominal.forward(q), C_T_M});
+  }
+  return b;
+}
+
+KinematicCorrections some_offsets(bool with_gauges) {
+  KinematicCorrections c;
+  c.joint_offset = {with_gauges ? deg_to_rad(0.4) : 0.0, deg_to_rad(-0.35), 0.8e-3, deg_to_rad(0.45), deg_to_rad(-0.3),
+                    with_gauges ? deg_to_rad(0.25) : 0.0};
+  c.shaft_length_m = with_gauges ? 0.2e-3 : 0.0;
+  c.wrist_link_m = 0.1e-3;
+  return c;
+}
+
+}  // namespace
+
+TEST_CASE("kinematic calibration: recovers the identifiable joint offsets exactly from noise-free poses",
+          "[control][hand_eye]") {
+  const auto b = kinematic_bench(some_offsets(false), 3, 0.0, 0.0);
+  const auto shah = solve_hand_eye_shah(b.nominal_samples);
+  // Shah alone leaves the offsets in C_T_B and E_T_M: residuals well above zero.
+  CHECK(shah.rms_rotation_deg > 0.05);
+  KinematicCalibrationParams wide;  // priors so wide that they do not pull the estimate
+  wide.joint_offset_prior_deg = 1e4;
+  wide.insertion_prior_mm = 1e4;
+  wide.wrist_link_prior_mm = 1e4;
+  const auto k = refine_kinematics(b.samples, b.nominal, shah, wide);
+  for (std::size_t i = 1; i < 5; ++i) CHECK(std::abs(k.corrections.joint_offset[i] - b.truth_c.joint_offset[i]) < 1e-7);
+  CHECK(std::abs(k.corrections.wrist_link_m - b.truth_c.wrist_link_m) < 1e-7);
+  CHECK(k.corrections.joint_offset[0] == 0.0);
+  CHECK(k.corrections.joint_offset[5] == 0.0);
+  CHECK(k.corrections.shaft_length_m == 0.0);
+  CHECK(pose_error(k.hand_eye.C_T_B, b.g.C_T_B).rotation_rad < 1e-7);
+  CHECK(pose_error(k.hand_eye.C_T_B, b.g.C_T_B).translation_m < 1e-7);
+  CHECK(pose_error(k.hand_eye.E_T_M, b.g.E_T_M).rotation_rad < 1e-7);
+  CHECK(k.hand_eye.rms_rotation_deg < 1e-5);
+  CHECK(k.hand_eye.rms_translation_mm < 1e-5);
+  CHECK(k.sigma.joint_offset[1] > 0.0);
+  CHECK(k.sigma.joint_offset[0] == 0.0);
+}
+
+TEST_CASE(
+    "kinematic calibration: the outer yaw and wrist yaw offsets go into C_T_B and E_T_M, the shaft into "
+    "the insertion",
+    "[control][hand_eye]") {
+  const KinematicCorrections c = some_offsets(true);
+  const auto b = kinematic_bench(c, 4, 0.0, 0.0);
+  KinematicCalibrationParams wide;
+  wide.joint_offset_prior_deg = 1e4;
+  wide.insertion_prior_mm = 1e4;
+  wide.wrist_link_prior_mm = 1e4;
+  const auto k = refine_kinematics(b.samples, b.nominal, solve_hand_eye_shah(b.nominal_samples), wide);
+  // Every pose is explained exactly ...
+  CHECK(k.hand_eye.rms_rotation_deg < 1e-5);
+  CHECK(k.hand_eye.rms_translation_mm < 1e-5);
+  // ... with the insertion carrying the shaft and the poses the gauges.
+  CHECK(std::abs(k.corrections.joint_offset[2] - (c.joint_offset[2] + c.shaft_length_m)) < 1e-7);
+  CHECK(std::abs(k.corrections.joint_offset[3] - c.joint_offset[3]) < 1e-7);
+  CHECK(std::abs(pose_error(k.hand_eye.C_T_B, b.g.C_T_B).rotation_rad - c.joint_offset[0]) < 1e-7);
+  CHECK(std::abs(pose_error(k.hand_eye.E_T_M, b.g.E_T_M).rotation_rad - c.joint_offset[5]) < 1e-7);
+}
+
+TEST_CASE("kinematic calibration: with marker noise it beats Shah alone on C_T_B", "[control][hand_eye]") {
+  std::vector<double> shah_deg, refined_deg, refined_mm, offset_err_deg;
+  for (std::uint64_t seed = 1; seed <= 9; ++seed) {
+    const auto b = kinematic_bench(some_offsets(false), seed, 0.1, 0.2);
+    const auto shah = solve_hand_eye_shah(b.nominal_samples);
+    const auto k = refine_kinematics(b.samples, b.nominal, shah);
+    shah_deg.push_back(rad_to_deg(pose_error(shah.C_T_B, b.g.C_T_B).rotation_rad));
+    refined_deg.push_back(rad_to_deg(pose_error(k.hand_eye.C_T_B, b.g.C_T_B).rotation_rad));
+    refined_mm.push_back(m_to_mm(pose_error(k.hand_eye.C_T_B, b.g.C_T_B).translation_m));
+    for (std::size_t i = 1; i < 5; i += 2) {
+      offset_err_deg.push_back(rad_to_deg(std::abs(k.corrections.joint_offset[i] - b.truth_c.joint_offset[i])));
+    }
+  }
+  auto med = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  INFO("Shah " << med(shah_deg) << " deg, refined " << med(refined_deg) << " deg / " << med(refined_mm)
+               << " mm, offset error " << med(offset_err_deg) << " deg");
+  CHECK(med(refined_deg) < 0.5 * med(shah_deg));
+  CHECK(med(refined_deg) < 0.25);
+  CHECK(med(refined_mm) < 1.0);
+  CHECK(med(offset_err_deg) < 0.2);
+}
+
+TEST_CASE("kinematic calibration: too few, non-finite and degenerate pose sets are refused", "[control][hand_eye]") {
+  const auto b = kinematic_bench(some_offsets(false), 2, 0.0, 0.0);
+  const auto shah = solve_hand_eye_shah(b.nominal_samples);
+  const std::vector<KinematicSample> five(b.samples.begin(), b.samples.begin() + 5);
+  CHECK_THROWS_WITH(refine_kinematics(five, b.nominal, shah), Catch::Contains("at least 6"));
+  auto bad = b.samples;
+  bad[3].q[4] = std::nan("");
+  CHECK_THROWS_WITH(refine_kinematics(bad, b.nominal, shah), Catch::Contains("pose 3 is not finite"));
+  std::vector<KinematicSample> still(8, b.samples[0]);
+  for (std::size_t i = 0; i < still.size(); ++i) still[i].q[2] += 1e-3 * static_cast<double>(i);
+  CHECK_THROWS_WITH(refine_kinematics(still, b.nominal, shah), Catch::Contains("pure translation"));
+}
+
+TEST_CASE("hand-eye (Shah, robust): a wrong marker pose is left out, good poses are all kept", "[control][hand_eye]") {
+  std::mt19937 rng(9);
+  const Truth g = truth();
+  auto s = samples(g, 15, rng, 45.0, 0.1, 0.2, 0.05, 0.2);
+  std::vector<std::size_t> kept;
+  const auto clean = solve_hand_eye_shah_robust(s, kept);
+  CHECK(kept.size() == s.size());
+  CHECK(pose_error(clean.C_T_B, g.C_T_B).rotation_rad < deg_to_rad(0.3));
+  // The tracker flips one pose (a mirrored plate, 20 degrees off).
+  s[6].C_T_M = s[6].C_T_M * make_pose(Vec3(1.0, 0.0, 0.0), deg_to_rad(20.0), Vec3(0.0, 0.004, 0.0));
+  const auto plain = solve_hand_eye_shah(s);
+  const auto robust = solve_hand_eye_shah_robust(s, kept);
+  CHECK(pose_error(plain.C_T_B, g.C_T_B).rotation_rad > deg_to_rad(0.5));
+  CHECK(pose_error(robust.C_T_B, g.C_T_B).rotation_rad < deg_to_rad(0.3));
+  REQUIRE(kept.size() == s.size() - 1);
+  CHECK(std::find(kept.begin(), kept.end(), std::size_t{6}) == kept.end());
+  CHECK(robust.poses == static_cast<int>(s.size()) - 1);
 }

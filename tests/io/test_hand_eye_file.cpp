@@ -31,3 +31,32 @@ TEST_CASE("hand-eye file: written and read back exactly; bad fields are named", 
   CHECK_THROWS_WITH(io::read_hand_eye_file(bad), Catch::Contains("'C_T_B' is not a rigid transform"));
   CHECK_THROWS_AS(io::write_hand_eye_file("/nonexistent/dir/x.yaml", f), io::InputError);
 }
+
+TEST_CASE("hand-eye file: the kinematic corrections round-trip; older files read as none; implausible ones refused",
+          "[io][hand_eye]") {
+  const auto dir = std::filesystem::temp_directory_path();
+  const std::string path = (dir / "ts_hand_eye_kin.yaml").string();
+  io::HandEyeFile f;
+  f.method = "shah+kinematic";
+  f.joint_offsets = {0.0, -0.003, 0.0008, 0.006, -0.005, 0.0};
+  f.wrist_link_m = 1e-4;
+  io::write_hand_eye_file(path, f);
+  const auto g = io::read_hand_eye_file(path);
+  CHECK(g.method == "shah+kinematic");
+  CHECK(g.joint_offsets == f.joint_offsets);
+  CHECK(g.wrist_link_m == f.wrist_link_m);
+  CHECK(g.shaft_length_m == 0.0);
+
+  const std::string identity =
+      "!!opencv-matrix\n   rows: 4\n   cols: 4\n   dt: d\n   data: [ 1., 0., 0., 0., 0., 1., "
+      "0., 0., 0., 0., 1., 0., 0., 0., 0., 1. ]\n";
+  const std::string old = (dir / "ts_hand_eye_old.yaml").string();
+  std::ofstream(old) << "%YAML:1.0\n---\nC_T_B: " << identity << "E_T_M: " << identity << "method: shah\n";
+  const auto h = io::read_hand_eye_file(old);
+  CHECK(h.joint_offsets == std::array<double, 6>{});
+  const std::string degrees = (dir / "ts_hand_eye_deg.yaml").string();
+  std::ofstream(degrees) << "%YAML:1.0\n---\nC_T_B: " << identity << "E_T_M: " << identity
+                         << "joint_offsets: !!opencv-matrix\n   rows: 1\n   cols: 6\n   dt: d\n   data: [ 0., 0.3, 0., "
+                            "0.4, 0., 0. ]\n";
+  CHECK_THROWS_WITH(io::read_hand_eye_file(degrees), Catch::Contains("'joint_offsets' entry 1"));
+}

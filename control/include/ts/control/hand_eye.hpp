@@ -57,6 +57,16 @@ struct HandEyeResult {
 /// non-finite poses, a degenerate pose set: the pose_diversity() reason).
 [[nodiscard]] HandEyeResult solve_hand_eye_shah(std::span<const HandEyeSample> samples);
 
+/// Shah's solution without the poses that do not fit it (a marker pose the tracker got wrong spoils
+/// every rotation of a least-squares solution): while the worst pose's residual exceeds
+/// max_rotation_deg or max_translation_mm, and more than min_poses would remain, that pose is left
+/// out and the rest solved again. The thresholds are well above what unmodelled joint offsets leave
+/// (tenths of a degree, a millimetre). `kept` gets the indices (into samples) of the poses used.
+/// Throws like solve_hand_eye_shah.
+[[nodiscard]] HandEyeResult solve_hand_eye_shah_robust(std::span<const HandEyeSample> samples,
+                                                       std::vector<std::size_t>& kept, double max_rotation_deg = 1.5,
+                                                       double max_translation_mm = 3.0, std::size_t min_poses = 6);
+
 /// The spread of arm poses the collection visits: rotations about the shaft (roll) and across it
 /// (wrist pitch and yaw), small outer yaw / pitch and insertion changes around a centre
 /// configuration, so that the marker stays in view while the rotations span several axes
@@ -66,7 +76,7 @@ struct HandEyeCollectionParams {
   int max_targets = 60;       ///< targets tried before giving up
   double roll_deg = 40.0;     ///< +- about the shaft
   double wrist_deg = 30.0;    ///< +- wrist pitch and yaw
-  double outer_deg = 4.0;     ///< +- outer yaw and pitch
+  double outer_deg = 10.0;    ///< +- outer yaw and pitch
   double insertion_mm = 8.0;  ///< +- insertion
   std::uint64_t seed = 1;
 };
@@ -77,8 +87,9 @@ struct HandEyeCollectionParams {
 
 struct HandEyeCollection {
   std::vector<HandEyeSample> samples;
-  int visited = 0;  ///< targets the arm reached
-  int unseen = 0;   ///< of those, how many had no marker pose
+  std::vector<JointVector> joints;  ///< the measured joints of each sample (for refine_kinematics)
+  int visited = 0;                  ///< targets the arm reached
+  int unseen = 0;                   ///< of those, how many had no marker pose
 };
 
 /// Visits targets until params.poses samples are collected: move(q, measured) moves the arm and
@@ -88,5 +99,49 @@ struct HandEyeCollection {
                                                  int wanted,
                                                  const std::function<bool(const JointVector&, JointVector&)>& move,
                                                  const std::function<std::optional<Pose>()>& observe);
+
+/// Kinematic calibration on top of the hand-eye one. A hand-eye solution alone cannot absorb offsets
+/// of the joints between the base and the tool (the outer pitch, the insertion, the roll, the wrist
+/// pitch: their effect on the tip changes with the other joints), so they stay in its C_T_B and
+/// E_T_M. This refines C_T_B, E_T_M and those offsets together: maximum a posteriori over
+///     C_T_M_i = C_T_B * FK(q_i; corrections) * E_T_M,
+/// residuals the rotation vector and translation of (C_T_B FK E_T_M)^-1 C_T_M_i scaled by the marker's
+/// noise, each correction with a zero-mean Gaussian prior, Levenberg-Marquardt from Shah's solution.
+///
+/// What it cannot identify, by the geometry of the PSM (dvrk_protocol.md section 7), is fixed at 0:
+/// - the outer yaw's offset is a rotation about the base's first axis, the same for every pose: any
+///   value is matched exactly by turning C_T_B. C_T_B therefore carries it, and its error against
+///   a ground truth is at least that offset (the base frame it gives is the one the arm's zero
+///   defines);
+/// - the wrist yaw's offset is a rotation about the last axis, absorbed by E_T_M the same way;
+/// - the shaft length moves the tip along the insertion axis exactly as the insertion offset does:
+///   the two are one correction (reported as the insertion's).
+struct KinematicSample {
+  JointVector q{};                ///< measured joints
+  Pose C_T_M = Pose::Identity();  ///< marker in the camera at the same instant
+};
+
+struct KinematicCalibrationParams {
+  double marker_rotation_sigma_deg = 0.2;    ///< the marker pose's noise (PnP)
+  double marker_translation_sigma_mm = 0.3;  ///< (and of the arm's repeatability)
+  double joint_offset_prior_deg = 1.0;       ///< prior 1-sigma of the outer pitch, roll and wrist pitch offsets
+  double insertion_prior_mm = 2.0;           ///< of the insertion offset (with the shaft length)
+  double wrist_link_prior_mm = 0.5;          ///< of the wrist link's length error
+  int max_iterations = 60;
+};
+
+struct KinematicCalibration {
+  HandEyeResult hand_eye;            ///< C_T_B and E_T_M with the corrections; residuals with them
+  KinematicCorrections corrections;  ///< joints 2-5 and the wrist link (joints 1 and 6, the shaft: 0)
+  KinematicCorrections sigma;        ///< 1-sigma of each identified correction (posterior, linearised)
+  int iterations = 0;
+};
+
+/// Throws std::invalid_argument for fewer than 6 samples (the 17 unknowns need at least 3 poses'
+/// worth of constraints beyond the priors, and more to be meaningful; 15 or more recommended),
+/// non-finite input, or a pose set that fails pose_diversity().
+[[nodiscard]] KinematicCalibration refine_kinematics(std::span<const KinematicSample> samples,
+                                                     const PsmKinematics& nominal, const HandEyeResult& initial,
+                                                     const KinematicCalibrationParams& params = {});
 
 }  // namespace ts::control

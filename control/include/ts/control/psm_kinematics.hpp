@@ -39,6 +39,17 @@ struct ToolModel {
 
 using JointVector = std::array<double, 6>;
 
+/// How a particular arm differs from its nominal model, as a kinematic calibration identifies it
+/// (control/hand_eye refine_kinematics): each joint's offset added to its DH row's offset (rad;
+/// the insertion's in m), the tool shaft's length added to the roll row's D and the wrist link
+/// added to the wrist yaw row's A (m). The same convention as the bench world's model errors
+/// (hal/mock PsmModelErrors).
+struct KinematicCorrections {
+  JointVector joint_offset{};
+  double shaft_length_m = 0.0;
+  double wrist_link_m = 0.0;
+};
+
 class PsmKinematics {
  public:
   /// RCM rules of the dVRK: no Cartesian goal within 1 mm of the RCM, and the shaft's end (the
@@ -65,6 +76,9 @@ class PsmKinematics {
   [[nodiscard]] Status check_limits(const JointVector& q) const;
   /// Distance of the shaft's end inside the RCM along the shaft (m) for insertion q3.
   [[nodiscard]] double shaft_inside(double insertion) const noexcept;
+
+  /// These kinematics with the corrections applied to the rows (the joint limits stay).
+  [[nodiscard]] PsmKinematics corrected(const KinematicCorrections& c) const;
 
   [[nodiscard]] const std::array<DhRow, 6>& rows() const noexcept { return rows_; }
   [[nodiscard]] const ToolModel& tool() const noexcept { return tool_; }
