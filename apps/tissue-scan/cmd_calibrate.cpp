@@ -28,6 +28,7 @@
 #include "ts/io/errors.hpp"
 #include "ts/io/hand_eye_file.hpp"
 #include "ts/io/json_output.hpp"
+#include "ts/io/probe_file.hpp"
 
 namespace ts::app {
 namespace {
@@ -181,10 +182,69 @@ int run_calibrate(const CalibrateOptions& o) {
   return kExitOk;
 }
 
+struct PivotOptions {
+  std::string hal = "mock";
+  int poses = 20;
+  std::uint64_t seed = 1;
+  double tilt_deg = 25.0;
+  std::string probe;
+  std::string out;
+  bool json = false;
+};
+
+int run_pivot(const PivotOptions& o) {
+  if (o.hal != "mock") {
+    throw io::InputError("calibrate pivot: --hal " + o.hal +
+                         ": the pivot calibration watches the marker while the probe is rocked about its contact "
+                         "point; on the real set-up that needs the live camera in this command (not built yet); use "
+                         "--hal mock");
+  }
+  const control::ProbeGeometry nominal = load_probe(o.probe);
+  std::fprintf(stderr, "calibrate pivot: %s, %d poses rocked up to %.0f deg about the contact point (seed %llu)\n",
+               nominal.name.c_str(), o.poses, o.tilt_deg, static_cast<unsigned long long>(o.seed));
+  const MockPivot r = run_mock_pivot(o.seed, o.poses, nominal, o.tilt_deg);
+  const Vec3 p = r.result.p_M;
+  if (!o.out.empty()) {
+    io::ProbeFile f;
+    f.name = r.calibrated.name;
+    f.M_T_P = r.calibrated.M_T_P;
+    f.contact_source = "pivot";
+    f.pivot_poses = o.poses;
+    f.pivot_rms_mm = r.result.rms_mm;
+    if (!o.probe.empty()) f.array_length_mm = io::read_probe_file(o.probe).array_length_mm;
+    io::write_probe_file(o.out, f);
+  }
+  if (o.json) {
+    io::emit_json_object({{"hal", o.hal},
+                          {"seed", o.seed},
+                          {"poses", o.poses},
+                          {"visited", r.visited},
+                          {"unseen", r.unseen},
+                          {"contact_point_mm", {m_to_mm(p.x()), m_to_mm(p.y()), m_to_mm(p.z())}},
+                          {"contact_error_mm", r.contact_error_mm},
+                          {"pivot_error_mm", r.pivot_error_mm},
+                          {"rms_mm", r.result.rms_mm},
+                          {"probe", r.calibrated.name},
+                          {"output", o.out}});
+  } else {
+    std::printf("pivot calibration, --hal %s, %d poses (%d visited, %d without the marker), seed %llu\n", o.hal.c_str(),
+                o.poses, r.visited, r.unseen, static_cast<unsigned long long>(o.seed));
+    std::printf("  %-22s (%.3f, %.3f, %.3f) mm in the marker frame\n", "contact point", m_to_mm(p.x()), m_to_mm(p.y()),
+                m_to_mm(p.z()));
+    std::printf("  %-22s %.3f mm (pivot %.3f mm) against the simulator's truth\n", "contact point error",
+                r.contact_error_mm, r.pivot_error_mm);
+    std::printf("  %-22s %.3f mm RMS over the poses\n", "residual", r.result.rms_mm);
+    if (!o.out.empty()) std::printf("  written: %s\n", o.out.c_str());
+  }
+  return kExitOk;
+}
+
 }  // namespace
 
 Subcommand calibrate_subcommand() {
-  return {"calibrate", "Calibrations: hand-eye (the PSM base in the camera, the marker on the tool)",
+  return {"calibrate",
+          "Calibrations: hand-eye (the PSM base in the camera, the marker on the tool, the arm's joint offsets), "
+          "pivot (the probe's contact point)",
           [](CLI::App& sub) -> Action {
             sub.require_subcommand(1);
             CLI::App* he = sub.add_subcommand("hand-eye", "Collect poses and solve the hand-eye calibration (Shah)");
@@ -211,7 +271,23 @@ Subcommand calibrate_subcommand() {
                 ->capture_default_str();
             he->add_option("-o,--output", o->out, "Write the result to this YAML file (read by the scan)");
             he->add_flag("--json", o->json, "Print one JSON object on stdout");
-            return [o] { return run_calibrate(*o); };
+            CLI::App* pv = sub.add_subcommand(
+                "pivot", "Rock the probe about its contact point and find that point in the marker frame");
+            auto po = std::make_shared<PivotOptions>();
+            pv->add_option("--hal", po->hal, "Camera backend (mock: the bench world)")->capture_default_str();
+            pv->add_option("--poses", po->poses, "Marker poses to collect")
+                ->check(CLI::Range(4, 200))
+                ->capture_default_str();
+            pv->add_option("--seed", po->seed, "Seed of the tilts")->capture_default_str();
+            pv->add_option("--tilt", po->tilt_deg, "Largest tilt about the contact point (deg)")
+                ->check(CLI::Range(5.0, 45.0))
+                ->capture_default_str();
+            pv->add_option("--probe", po->probe,
+                           "The probe description file whose contact point is refined (default: the bench world's "
+                           "KeyDot plate probe)");
+            pv->add_option("-o,--output", po->out, "Write the probe file with the calibrated contact point");
+            pv->add_flag("--json", po->json, "Print one JSON object on stdout");
+            return [o, po, pv]() -> int { return pv->parsed() ? run_pivot(*po) : run_calibrate(*o); };
           }};
 }
 

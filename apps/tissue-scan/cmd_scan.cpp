@@ -82,6 +82,7 @@ struct ScanOptions {
   std::string task = "sweep";
   bool task_given = false;
   std::string plan;
+  std::string probe;
   bool no_mc = false;
   bool realtime = false;
   bool no_predict = false;
@@ -355,7 +356,15 @@ int run_scan(const ScanOptions& o) {
       he.kinematic ? kinematics.corrected(he.kinematic->corrections) : kinematics;
   std::fprintf(stderr, "scan: hand-eye E_T_M error %.3f deg / %.3f mm against the truth\n",
                rad_to_deg(he.E_T_M.rotation_rad), m_to_mm(he.E_T_M.translation_m));
-  const control::ProbeGeometry probe = control::plate_probe_geometry(cfg.probe.marker, cfg.probe.body_height_m);
+  // The probe as the controller knows it (--probe: a description file, e.g. pivot-calibrated), and
+  // as the bench world builds it (what the ultrasound and the errors are computed from).
+  const control::ProbeGeometry probe = load_probe(o.probe);
+  const control::ProbeGeometry true_probe = control::plate_probe_geometry(cfg.probe.marker, cfg.probe.body_height_m);
+  if (!o.probe.empty()) {
+    const Vec3 d = probe.M_T_P.translation() - true_probe.M_T_P.translation();
+    std::fprintf(stderr, "scan: probe '%s' from %s (its contact point %.2f mm from the bench probe's)\n",
+                 probe.name.c_str(), o.probe.c_str(), m_to_mm(d.norm()));
+  }
 
   // Start-up: the arm, driven through the boards: the mock boards (MockArmIO: the register-level QLA
   // model in front of the actuator plant, bits in and bits out), or over UDP (--hal qla: the board
@@ -652,7 +661,7 @@ int run_scan(const ScanOptions& o) {
       t_marker.add(wall_ms(a));
       // The ultrasound frame of this exposure (the probe where it truly was).
       const auto au = std::chrono::steady_clock::now();
-      const Pose T_T_P = ex.C_T_T_true.inverse() * ex.C_T_M_true * probe.M_T_P;
+      const Pose T_T_P = ex.C_T_T_true.inverse() * ex.C_T_M_true * true_probe.M_T_P;
       const auto contact = us.render(T_T_P, static_cast<std::uint64_t>(ex.t_ns / camera_ns), us_frame);
       t_us.add(wall_ms(au));
       if (rec) {
@@ -710,7 +719,7 @@ int run_scan(const ScanOptions& o) {
           vs_deg.add(rad_to_deg(ve.rotation_rad));
           // Placement: the desired pose from the tissue's true motion (same lift and press).
           const Pose T_true = ex.C_T_T_true * C_T_T0.inverse();
-          const Pose C_T_P_true_star = pbvs.desired_contact(wp, T_true, ex.C_T_M_true * probe.M_T_P) * lift;
+          const Pose C_T_P_true_star = pbvs.desired_contact(wp, T_true, ex.C_T_M_true * true_probe.M_T_P) * lift;
           const auto pe = pose_error(ex.C_T_M_true,
                                      pbvs.step(ex.C_T_M_true, *B_T_E_capture, C_T_P_true_star, goal, 0.04).C_T_M_star);
           place_mm.add(m_to_mm(pe.translation_m));
@@ -735,7 +744,7 @@ int run_scan(const ScanOptions& o) {
             const double next = snapshot_us.empty() ? 1.0 : snapshot_us.size() == 1 ? 0.5 * task_len : task_len - 1.0;
             if (snapshot_us.size() < 3 && task_t >= next) {
               snapshot_us.emplace_back(
-                  t, ultrasound_overlay(ex.pair.left, us_frame, ex.C_T_M_true * probe.M_T_P, cam, us.params()));
+                  t, ultrasound_overlay(ex.pair.left, us_frame, ex.C_T_M_true * true_probe.M_T_P, cam, us.params()));
             }
             if (snapshot_rois.empty() && task_t >= 0.5 * task_len) snapshot_rois = draw_view(ex, me, t);
           }
@@ -1162,6 +1171,9 @@ Subcommand scan_subcommand() {
             ->check(CLI::IsMember({"hold", "sweep"}))
             ->capture_default_str()
             ->each([o](const std::string&) { o->task_given = true; });
+        sub.add_option("--probe", o->probe,
+                       "Probe description file (`calibrate pivot -o`; default: the bench world's KeyDot plate probe)")
+            ->check(CLI::ExistingFile);
         sub.add_option("--plan", o->plan, "Plan file from `tissue-scan plan` (default: a 20 mm line, 3 mm/s)");
         sub.add_flag("--no-mc", o->no_mc, "Motion compensation off: the tissue transform frozen at identity");
         sub.add_flag("--realtime", o->realtime, "Pace the simulation to the wall clock");

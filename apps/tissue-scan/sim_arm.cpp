@@ -6,8 +6,10 @@
 #include <vector>
 
 #include "ts/control/marker_tracker.hpp"
+#include "ts/core/splitmix.hpp"
 #include "ts/io/dvrk_tool.hpp"
 #include "ts/io/errors.hpp"
+#include "ts/io/probe_file.hpp"
 
 namespace ts::app {
 
@@ -49,6 +51,15 @@ control::PsmKinematics load_kinematics(const std::string& tool_path, const std::
   const control::ToolModel tool = load_tool(tool_path);
   if (arm_path.empty()) return control::PsmKinematics(tool);
   return control::PsmKinematics(io::read_dvrk_psm_kinematics(arm_path).rows, tool);
+}
+
+control::ProbeGeometry load_probe(const std::string& path) {
+  if (path.empty()) {
+    const hal::mock::ProbeModel bench;
+    return control::plate_probe_geometry(bench.marker, bench.body_height_m);
+  }
+  const io::ProbeFile f = io::read_probe_file(path);
+  return {f.name, f.M_T_P};
 }
 
 MockArm make_mock_arm(const hal::mock::BenchConfig& cfg, std::uint64_t seed, bool model_errors,
@@ -134,6 +145,62 @@ MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, 
   r.observable_E_T_M = pose_error(H * arm.E_T_M, r.solution.E_T_M);
   r.shah_C_T_B = pose_error(arm.C_T_B, r.shah.C_T_B);
   r.shah_E_T_M = pose_error(arm.E_T_M, r.shah.E_T_M);
+  return r;
+}
+
+MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeometry& nominal, double max_tilt_deg) {
+  hal::mock::BenchConfig cfg;
+  cfg.motion = {hal::MotionKind::still, hal::Axis::x, seed};
+  cfg.seed = seed;
+  hal::mock::BenchWorld world(cfg);
+  MockPivot r;
+  r.truth = control::plate_probe_geometry(cfg.probe.marker, cfg.probe.body_height_m);
+  // The contact frame at the start, and the pivot: its origin, fixed in the camera.
+  const Pose C_T_P0 = cfg.C_T_M * r.truth.M_T_P;
+  const Vec3 pivot = C_T_P0.translation();
+  Pose C_T_M = cfg.C_T_M;
+  world.set_probe_source([&](double) { return C_T_M; });
+  control::MarkerTracker tracker(cfg.rig.camera);
+  hal::mock::RenderedPair pair;
+  cv::Mat grey;
+  SplitMix64 rng(seed * 0x2545F4914F6CDD1DULL + 11);  // the same tilts on every machine
+  auto uniform = [&rng]() { return rng.symmetric(); };
+  std::vector<Pose> seen;
+  const int max_targets = 4 * poses + 20;
+  for (int k = 0; k < max_targets && static_cast<int>(seen.size()) < poses; ++k) {
+    // A tilt about an axis across the face (in the contact frame's x-y plane) and a twist about its
+    // normal, applied about the pivot.
+    const double heading = kPi * uniform();
+    const Vec3 across = C_T_P0.linear() * Vec3(std::cos(heading), std::sin(heading), 0.0);
+    const Mat3 R = Eigen::AngleAxisd(deg_to_rad(max_tilt_deg) * uniform(), across).toRotationMatrix() *
+                   Eigen::AngleAxisd(deg_to_rad(15.0) * uniform(), C_T_P0.linear().col(2)).toRotationMatrix();
+    C_T_M = make_pose(R * cfg.C_T_M.linear(), pivot + R * (cfg.C_T_M.translation() - pivot));
+    ++r.visited;
+    const auto t_ns = static_cast<std::int64_t>(k) * 40'000'000;
+    world.render(1e-9 * static_cast<double>(t_ns), static_cast<std::uint64_t>(k), pair);
+    cv::cvtColor(pair.left, grey, cv::COLOR_BGR2GRAY);
+    const auto e = tracker.update(
+        ImageView<const std::uint8_t>(grey.data, grey.cols, grey.rows, static_cast<std::ptrdiff_t>(grey.step), 1),
+        t_ns);
+    if (!e.found) {
+      ++r.unseen;
+      continue;
+    }
+    seen.push_back(e.C_T_M);
+  }
+  if (static_cast<int>(seen.size()) < poses) {
+    throw io::InputError("calibrate pivot: the marker was seen at only " + std::to_string(seen.size()) + " of " +
+                         std::to_string(r.visited) + " probe poses (wanted " + std::to_string(poses) +
+                         "): reduce --poses or the tilt");
+  }
+  try {
+    r.result = control::pivot_calibration(seen);
+  } catch (const std::invalid_argument& e) {
+    throw io::InputError(std::string("calibrate pivot: ") + e.what());
+  }
+  r.calibrated = control::with_contact_point(nominal, r.result.p_M);
+  r.contact_error_mm = m_to_mm((r.result.p_M - r.truth.M_T_P.translation()).norm());
+  r.pivot_error_mm = m_to_mm((r.result.p_C - pivot).norm());
   return r;
 }
 

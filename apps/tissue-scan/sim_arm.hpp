@@ -13,6 +13,7 @@
 
 #include "ts/control/hand_eye.hpp"
 #include "ts/control/psm_kinematics.hpp"
+#include "ts/control/servoing.hpp"
 #include "ts/hal/mock/bench_world.hpp"
 #include "ts/hal/mock/psm_plant.hpp"
 
@@ -30,6 +31,10 @@ namespace ts::app {
 /// Classic PSM's) and the tool from its file (`--tool`, default the Cadiere forceps). Throws
 /// io::InputError naming the file.
 [[nodiscard]] control::PsmKinematics load_kinematics(const std::string& tool_path, const std::string& arm_path);
+
+/// The probe: a probe description file (io::read_probe_file; throws io::InputError naming the file),
+/// or the bench world's KeyDot plate probe for an empty path.
+[[nodiscard]] control::ProbeGeometry load_probe(const std::string& path);
 
 /// The nominal PSM model of the controller's kinematics, as the bench world's plant takes it.
 [[nodiscard]] hal::mock::PsmArmModel model_of(const control::PsmKinematics& kin);
@@ -72,5 +77,22 @@ struct MockHandEye {
 [[nodiscard]] MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors,
                                             const control::PsmKinematics& kin = control::PsmKinematics{},
                                             bool refine = true);
+
+struct MockPivot {
+  control::PivotResult result;
+  control::ProbeGeometry truth;       ///< the bench probe's contact frame
+  control::ProbeGeometry calibrated;  ///< `nominal` with the pivot-calibrated contact point
+  int visited = 0, unseen = 0;
+  double contact_error_mm = 0.0;  ///< |p_M - truth|
+  double pivot_error_mm = 0.0;    ///< |p_C - truth|
+};
+/// Pivot calibration on a still bench world of `seed`: the probe rests its contact point on a fixed
+/// point and is rocked about it through `poses` seeded tilts (up to max_tilt_deg from the start,
+/// about axes across the face, with a twist about the face normal); the marker tracker watches the
+/// rendered probe and control::pivot_calibration solves. `nominal` is the probe description whose
+/// contact point is refined. Throws io::InputError when too few poses show the marker or the
+/// solution is refused.
+[[nodiscard]] MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeometry& nominal,
+                                       double max_tilt_deg = 25.0);
 
 }  // namespace ts::app

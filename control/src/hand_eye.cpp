@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "ts/core/splitmix.hpp"
+
 namespace ts::control {
 
 namespace {
@@ -147,15 +149,8 @@ HandEyeResult solve_hand_eye_shah_robust(std::span<const HandEyeSample> samples,
 
 std::vector<JointVector> hand_eye_targets(const JointVector& centre, const PsmKinematics& kin,
                                           const HandEyeCollectionParams& p) {
-  // SplitMix64 (the same generator on every platform) for reproducible targets.
-  std::uint64_t state = p.seed;
-  auto uniform = [&state]() {
-    std::uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    z ^= z >> 31;
-    return 2.0 * (static_cast<double>(z >> 11) * 0x1.0p-53) - 1.0;  // [-1, 1)
-  };
+  SplitMix64 rng(p.seed);  // reproducible targets on every platform
+  auto uniform = [&rng]() { return rng.symmetric(); };
   std::vector<JointVector> out;
   for (int k = 0; k < p.max_targets; ++k) {
     JointVector q = centre;

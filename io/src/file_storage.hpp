@@ -2,9 +2,12 @@
 // (internal to io).
 #pragma once
 
+#include <cmath>
+#include <ctime>
 #include <opencv2/core.hpp>
 #include <string>
 
+#include "ts/core/pose.hpp"
 #include "ts/io/errors.hpp"
 
 namespace ts::io {
@@ -44,6 +47,44 @@ inline cv::Mat read_storage_matrix(const cv::FileStorage& fs, const char* kind, 
   m.convertTo(m, CV_64F);
   if (!cv::checkRange(m)) throw InputError(where + "holds a non-finite value");
   return m;
+}
+
+/// The current time in UTC, ISO 8601 ("2026-12-18T02:14:52Z"), for the files' "created" field.
+inline std::string utc_now_iso8601() {
+  const std::time_t now = std::time(nullptr);
+  char b[32];
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  std::strftime(b, sizeof b, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return b;
+}
+
+/// A pose as the 4x4 homogeneous matrix the files store.
+inline cv::Mat pose_to_mat(const Pose& T) {
+  cv::Mat m(4, 4, CV_64F);
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) m.at<double>(r, c) = T.matrix()(r, c);
+  return m;
+}
+
+/// Field `name` as a rigid transform: 4x4, the rotation block orthonormal with det +1 (to 1e-6), the
+/// last row 0 0 0 1. Throws InputError "<kind> '<path>': field '<name>' ..." otherwise.
+inline Pose read_storage_pose(const cv::FileStorage& fs, const char* kind, const std::string& path, const char* name) {
+  const cv::Mat m = read_storage_matrix(fs, kind, path, name, 4, 4, "a 4x4 homogeneous transform");
+  Mat3 R;
+  Vec3 t;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) R(r, c) = m.at<double>(r, c);
+    t(r) = m.at<double>(r, 3);
+  }
+  const bool last_row =
+      m.at<double>(3, 0) == 0.0 && m.at<double>(3, 1) == 0.0 && m.at<double>(3, 2) == 0.0 && m.at<double>(3, 3) == 1.0;
+  if (!last_row || (R.transpose() * R - Mat3::Identity()).norm() > 1e-6 || std::abs(R.determinant() - 1.0) > 1e-6) {
+    throw InputError(
+        std::string(kind) + " '" + path + "': field '" + name +
+        "' is not a rigid transform (rotation block not orthonormal with det +1, or last row not 0 0 0 1)");
+  }
+  return make_pose(R, t);
 }
 
 }  // namespace ts::io

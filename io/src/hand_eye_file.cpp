@@ -1,7 +1,6 @@
 #include "ts/io/hand_eye_file.hpp"
 
 #include <cmath>
-#include <ctime>
 #include <opencv2/core.hpp>
 #include <utility>
 
@@ -10,46 +9,10 @@
 
 namespace ts::io {
 
-namespace {
-
-cv::Mat to_mat(const Pose& T) {
-  cv::Mat m(4, 4, CV_64F);
-  for (int r = 0; r < 4; ++r)
-    for (int c = 0; c < 4; ++c) m.at<double>(r, c) = T.matrix()(r, c);
-  return m;
-}
-
-Pose read_pose(const cv::FileStorage& fs, const std::string& path, const char* name) {
-  const cv::Mat m = read_storage_matrix(fs, "hand-eye file", path, name, 4, 4, "a 4x4 homogeneous transform");
-  Mat3 R;
-  Vec3 t;
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) R(r, c) = m.at<double>(r, c);
-    t(r) = m.at<double>(r, 3);
-  }
-  const bool last_row =
-      m.at<double>(3, 0) == 0.0 && m.at<double>(3, 1) == 0.0 && m.at<double>(3, 2) == 0.0 && m.at<double>(3, 3) == 1.0;
-  if (!last_row || (R.transpose() * R - Mat3::Identity()).norm() > 1e-6 || std::abs(R.determinant() - 1.0) > 1e-6) {
-    throw InputError(
-        "hand-eye file '" + path + "': field '" + name +
-        "' is not a rigid transform (rotation block not orthonormal with det +1, or last row not 0 0 0 1)");
-  }
-  return make_pose(R, t);
-}
-
-}  // namespace
-
 void write_hand_eye_file(const std::string& path, HandEyeFile f) {
-  if (f.created.empty()) {
-    const std::time_t now = std::time(nullptr);
-    char b[32];
-    std::tm tm{};
-    gmtime_r(&now, &tm);
-    std::strftime(b, sizeof b, "%Y-%m-%dT%H:%M:%SZ", &tm);
-    f.created = b;
-  }
+  if (f.created.empty()) f.created = utc_now_iso8601();
   cv::FileStorage fs = open_storage(path, true, "hand-eye file");
-  fs << "C_T_B" << to_mat(f.C_T_B) << "E_T_M" << to_mat(f.E_T_M) << "poses" << f.poses << "rms_rotation_deg"
+  fs << "C_T_B" << pose_to_mat(f.C_T_B) << "E_T_M" << pose_to_mat(f.E_T_M) << "poses" << f.poses << "rms_rotation_deg"
      << f.rms_rotation_deg << "rms_translation_mm" << f.rms_translation_mm << "method" << f.method << "source"
      << f.source << "created" << f.created;
   cv::Mat offsets(1, 6, CV_64F);
@@ -61,8 +24,8 @@ void write_hand_eye_file(const std::string& path, HandEyeFile f) {
 HandEyeFile read_hand_eye_file(const std::string& path) {
   cv::FileStorage fs = open_storage(path, false, "hand-eye file");
   HandEyeFile f;
-  f.C_T_B = read_pose(fs, path, "C_T_B");
-  f.E_T_M = read_pose(fs, path, "E_T_M");
+  f.C_T_B = read_storage_pose(fs, "hand-eye file", path, "C_T_B");
+  f.E_T_M = read_storage_pose(fs, "hand-eye file", path, "E_T_M");
   fs["poses"] >> f.poses;
   fs["rms_rotation_deg"] >> f.rms_rotation_deg;
   fs["rms_translation_mm"] >> f.rms_translation_mm;

@@ -137,6 +137,15 @@ ts_cli_test(calibrate_hand_eye_kinematic 0 ARGS calibrate hand-eye --poses 15 --
             FILE ${CMAKE_CURRENT_BINARY_DIR}/hand_eye_kinematic.yaml
             FILE_REGEX "method: \"?shah\\+kinematic\"?.*joint_offsets: !!opencv-matrix")
 ts_cli_test(calibrate_hand_eye_kinematic_few 1 ARGS calibrate hand-eye --poses 5 STDERR "--poses 5: the kinematic calibration needs at least 6 poses.*--method shah")
+# calibrate pivot on the mock: the probe rocked about its contact point, the point found in the
+# marker frame within half a millimetre and written to a probe file the scan reads.
+ts_cli_test(calibrate_pivot_json 0 ARGS calibrate pivot --poses 12 --seed 2 -o ${CMAKE_CURRENT_BINARY_DIR}/probe.yaml --json
+            STDOUT "^{.*\"contact_error_mm\":0\\.[0-4][0-9]*,.*\"poses\":12,.*\"rms_mm\":0\\.[0-9]+.*}\n$"
+            FILE ${CMAKE_CURRENT_BINARY_DIR}/probe.yaml
+            FILE_REGEX "name: \"?KeyDot plate probe.*pivot-calibrated.*M_T_P: !!opencv-matrix.*contact_source: pivot")
+ts_cli_test(calibrate_pivot_qla 1 ARGS calibrate pivot --hal qla STDERR "live camera.*use --hal mock")
+ts_cli_test(calibrate_pivot_bad_probe 1 ARGS calibrate pivot --probe ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt
+            STDERR "probe file '.*CMakeLists.txt'")
 ts_cli_test(calibrate_hand_eye_qla 1 ARGS calibrate hand-eye --hal qla STDERR "a real camera .*; use --hal mock")
 ts_cli_test(calibrate_hand_eye_two_poses 2 ARGS calibrate hand-eye --poses 2 STDERR "--poses")
 # plan: the polyline on the reference image, saved for the scan (spaces separate the points here:
@@ -160,6 +169,12 @@ ts_cli_test(scan_qla_arm_fault 1 ARGS scan --hal qla --port udp:127.0.0.1:9 --fa
 ts_cli_test(scan_bad_port 2 ARGS scan --hal qla --port 127.0.0.1 STDERR "expected udp:IP\\[:PORT\\]")
 ts_cli_test(scan_bad_texture 1 ARGS scan --texture /nonexistent/phantom.png STDERR "/nonexistent/phantom.png")
 ts_cli_test(scan_bad_plan 1 ARGS scan --plan /nonexistent/plan.yaml STDERR "/nonexistent/plan.yaml")
+ts_cli_test(scan_bad_probe 1 ARGS scan --probe ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt STDERR "probe file '.*CMakeLists.txt'")
+# The scan with the pivot-calibrated probe file: the controller's contact point within half a mm of the bench's.
+ts_cli_test(scan_probe_file 0 ARGS scan --task hold --seconds 6 --seed 2 --probe ${CMAKE_CURRENT_BINARY_DIR}/probe.yaml
+            STDERR "probe 'KeyDot plate probe \\(bench world\\) \\(pivot-calibrated contact point\\)' from .*probe.yaml \\(its contact point 0\\.[0-4][0-9] mm from the bench probe's\\)")
+set_tests_properties(cli:calibrate_pivot_json PROPERTIES FIXTURES_SETUP probe_file)
+set_tests_properties(cli:scan_probe_file PROPERTIES FIXTURES_REQUIRED probe_file)
 # A short hold on the bench world: contact is reached and the results file carries the contract's
 # fields (the figures themselves are measured by the scan, not asserted here).
 set(TS_SCAN_JSON ${CMAKE_CURRENT_BINARY_DIR}/scan_short.json)

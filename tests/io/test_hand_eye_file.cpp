@@ -4,6 +4,7 @@
 
 #include "ts/io/errors.hpp"
 #include "ts/io/hand_eye_file.hpp"
+#include "ts/io/probe_file.hpp"
 
 using namespace ts;
 
@@ -59,4 +60,44 @@ TEST_CASE("hand-eye file: the kinematic corrections round-trip; older files read
                          << "joint_offsets: !!opencv-matrix\n   rows: 1\n   cols: 6\n   dt: d\n   data: [ 0., 0.3, 0., "
                             "0.4, 0., 0. ]\n";
   CHECK_THROWS_WITH(io::read_hand_eye_file(degrees), Catch::Contains("'joint_offsets' entry 1"));
+}
+
+TEST_CASE("probe file: written and read back; missing name, millimetres and bad sources are named", "[io][probe]") {
+  const auto dir = std::filesystem::temp_directory_path();
+  const std::string path = (dir / "ts_probe.yaml").string();
+  io::ProbeFile f;
+  f.name = "KeyDot plate probe";
+  f.M_T_P = make_pose(Vec3(1, 0, 0), 3.14159, Vec3(0.01625, 0.0025, -0.010));
+  f.array_length_mm = 40.0;
+  f.contact_source = "pivot";
+  f.pivot_poses = 20;
+  f.pivot_rms_mm = 0.12;
+  io::write_probe_file(path, f);
+  const auto g = io::read_probe_file(path);
+  CHECK(g.name == f.name);
+  CHECK((g.M_T_P.matrix() - f.M_T_P.matrix()).norm() < 1e-12);
+  CHECK(g.array_length_mm == 40.0);
+  CHECK(g.contact_source == "pivot");
+  CHECK(g.pivot_poses == 20);
+  CHECK_FALSE(g.created.empty());
+
+  auto write = [&](const std::string& name, const std::string& body) {
+    const std::string p = (dir / name).string();
+    std::ofstream(p) << "%YAML:1.0\n---\n" << body;
+    return p;
+  };
+  const std::string mm =
+      "M_T_P: !!opencv-matrix\n   rows: 4\n   cols: 4\n   dt: d\n   data: [ 1., 0., 0., 16.25, 0., 1., "
+      "0., 2.5, 0., 0., 1., -10., 0., 0., 0., 1. ]\n";
+  const std::string ok =
+      "M_T_P: !!opencv-matrix\n   rows: 4\n   cols: 4\n   dt: d\n   data: [ 1., 0., 0., 0.016, 0., 1., "
+      "0., 0.0025, 0., 0., 1., -0.01, 0., 0., 0., 1. ]\n";
+  CHECK_THROWS_WITH(io::read_probe_file(write("ts_probe_noname.yaml", ok)), Catch::Contains("field 'name'"));
+  CHECK_THROWS_WITH(io::read_probe_file(write("ts_probe_mm.yaml", "name: p\n" + mm)),
+                    Catch::Contains("millimetres given?"));
+  CHECK_THROWS_WITH(io::read_probe_file(write("ts_probe_src.yaml", "name: p\ncontact_source: guess\n" + ok)),
+                    Catch::Contains("'contact_source' is 'guess'"));
+  CHECK_THROWS_WITH(io::read_probe_file(write("ts_probe_nomat.yaml", "name: p\n")),
+                    Catch::Contains("'M_T_P' is missing"));
+  CHECK(io::read_probe_file(write("ts_probe_min.yaml", "name: p\n" + ok)).contact_source == "nominal");
 }

@@ -4,31 +4,17 @@
 #include <cmath>
 #include <numbers>
 
+#include "ts/core/splitmix.hpp"
+
 namespace ts::hal::mock {
 namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-/// SplitMix64 uniform in [-1, 1): the same sequence on every machine and build.
-class SplitMix {
- public:
-  explicit SplitMix(std::uint64_t seed) noexcept : state_(seed * 0x2545F4914F6CDD1DULL + 7) {}
-  double symmetric() noexcept {
-    std::uint64_t z = (state_ += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    z ^= z >> 31;
-    return 2.0 * (static_cast<double>(z >> 11) * 0x1.0p-53) - 1.0;
-  }
-
- private:
-  std::uint64_t state_;
-};
-
 }  // namespace
 
 PsmModelErrors seeded_model_errors(std::uint64_t seed) noexcept {
-  SplitMix rng(seed);
+  SplitMix64 rng(seed * 0x2545F4914F6CDD1DULL + 7);
   PsmModelErrors e;
   for (std::size_t i = 0; i < e.joint_offset.size(); ++i) {
     e.joint_offset[i] = i == 2 ? 1e-3 * rng.symmetric() : 0.5 * kDeg * rng.symmetric();

@@ -7,23 +7,13 @@
 #include <stdexcept>
 #include <string>
 
+#include "ts/core/splitmix.hpp"
+
 namespace ts::kernels {
 
 namespace {
 
 bool finite(const Vec3& v) { return v.allFinite(); }
-
-// SplitMix64: a small, well-mixed, seedable generator (identical on every platform).
-struct SplitMix64 {
-  std::uint64_t s;
-  std::uint64_t next() {
-    std::uint64_t z = (s += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-  }
-  std::size_t below(std::size_t n) { return static_cast<std::size_t>(next() % n); }
-};
 
 }  // namespace
 
@@ -101,7 +91,7 @@ RansacRigidResult ransac_rigid(std::span<const Vec3> src, std::span<const Vec3> 
   const std::size_t all = n * (n - 1) * (n - 2) / 6;
   const bool exhaustive = all <= static_cast<std::size_t>(std::max(p.max_iterations, 0));
   const std::size_t tries = exhaustive ? all : static_cast<std::size_t>(p.max_iterations);
-  SplitMix64 rng{p.seed};
+  SplitMix64 rng(p.seed);
   Mask mask{}, best_mask{};
   int best = -1;
   double best_sum2 = 0.0;
