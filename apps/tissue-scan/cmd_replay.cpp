@@ -75,7 +75,14 @@ int run_replay(const ReplayOptions& o) {
                      : "");
   }
 
-  VisionPipeline vision(cam, w, h);
+  // The recording's ELAS preset (recordings from before it was recorded: robotics, the scan's then).
+  std::string preset = "robotics";
+  if (meta.contains("vision") && meta["vision"].is_object()) preset = meta["vision"].value("elas_preset", preset);
+  if (preset != "robotics" && preset != "middlebury") {
+    throw io::InputError("replay: '" + o.file + "': metadata field 'vision.elas_preset' is '" + preset +
+                         "', expected robotics or middlebury");
+  }
+  VisionPipeline vision(cam, w, h, preset);
   std::map<std::uint64_t, io::StereoRecord> pairs;  // the newest few, by sequence
   Difference tissue_diff, marker_diff;
   long long frames = 0, ultrasound = 0, arm = 0, events = 0, tissue_n = 0, marker_n = 0, unknown = 0;

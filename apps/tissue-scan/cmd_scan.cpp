@@ -513,11 +513,20 @@ int run_scan(const ScanOptions& o) {
   exposures[0].C_T_M_true = world.marker_pose(0.0);
   exposures[0].C_T_T_true = C_T_T0;
   reconstruct(exposures[0].pair, true);
+  {
+    // The tracker first: its segmentation of the reference image says where the tissue is.
+    const auto e = vision.init_tissue(exposures[0].pair.left);
+    record_stereo(0, exposures[0]);
+    record_tissue(0, io::ScanRecordType::tissue_init, 0, e);
+    if (!e.T_now_init)
+      throw io::InputError("scan: the tissue tracker could not start on the reference frame: " + e.reason);
+  }
   std::vector<control::Waypoint> plan;
   try {
     control::ScanPlanParams pp;
     pp.spacing_m = spacing_m;
-    plan = control::build_scan_plan(polyline, vision.cloud().cview(), vision.normals().cview(), cam, pp);
+    plan = control::build_scan_plan(polyline, vision.cloud().cview(), vision.normals().cview(), cam, pp,
+                                    vision.tissue().mask());
   } catch (const std::invalid_argument& e) {
     throw io::InputError(std::string("scan: the plan") + (o.plan.empty() ? "" : " '" + o.plan + "'") +
                          " does not lie on the reconstructed tissue: " + e.what());
@@ -529,13 +538,6 @@ int run_scan(const ScanOptions& o) {
   // time of each (newer) marker image.
   Pose T_prev = Pose::Identity();
   std::int64_t T_prev_ns = -1, T_now_ns = 0;
-  {
-    const auto e = vision.init_tissue(exposures[0].pair.left);
-    record_stereo(0, exposures[0]);
-    record_tissue(0, io::ScanRecordType::tissue_init, 0, e);
-    if (!e.T_now_init)
-      throw io::InputError("scan: the tissue tracker could not start on the reference frame: " + e.reason);
-  }
 
   control::PbvsController pbvs(he.solution.E_T_M, probe);
 

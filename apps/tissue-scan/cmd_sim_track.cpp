@@ -28,6 +28,7 @@
 #include "ts/kernels/color.hpp"
 #include "ts/kernels/geometry/cloud.hpp"
 #include "ts/kernels/stereo/elas.hpp"
+#include "vision_pipeline.hpp"
 
 namespace ts::app {
 
@@ -96,7 +97,7 @@ int run_sim_track(const SimTrackOptions& o) {
       << " Hz, depth " << o.depth << (o.occlude ? ", occluder" : "") << "\n"
       << "frame,t_s,state,active,stopped,reinitialised,inliers,rms_mm,err_mm,err_deg,step_ms,reason\n";
 
-  kernels::stereo::Elas elas(elas_params_of(ElasOptions{"robotics", 128}), w, h);
+  kernels::stereo::Elas elas(elas_params_of(ElasOptions{kScanElasPreset, kScanMaxDisparity}), w, h);
   Image<std::uint8_t> gl(w, h), gr(w, h);
   Image<float> disparity(w, h), cloud(w, h, 3);
   hal::mock::RenderedPair pair;

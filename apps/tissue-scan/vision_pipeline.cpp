@@ -13,9 +13,9 @@ namespace ts::app {
 
 using io::view_of;
 
-VisionPipeline::VisionPipeline(const kernels::RectifiedCamera& camera, int w, int h)
+VisionPipeline::VisionPipeline(const kernels::RectifiedCamera& camera, int w, int h, const std::string& preset)
     : cam_(camera),
-      elas_(elas_params_of(ElasOptions{kScanElasPreset, kScanMaxDisparity}), w, h),
+      elas_(elas_params_of(ElasOptions{preset, kScanMaxDisparity}), w, h),
       gl_(w, h),
       gr_(w, h),
       disparity_(w, h),

@@ -1,10 +1,11 @@
 // The scan's vision pipeline in one place, so that `scan` and `replay` run exactly the same code:
-// grey conversion, ELAS (robotics preset, disparities 0-128), the organised cloud and normals, the
+// grey conversion, ELAS (middlebury preset, disparities 0-128), the organised cloud and normals, the
 // tissue tracker, and the marker tracker on the grey left image.
 #pragma once
 
 #include <cstdint>
 #include <opencv2/core.hpp>
+#include <string>
 
 #include "ts/control/marker_tracker.hpp"
 #include "ts/control/tissue_tracker.hpp"
@@ -15,13 +16,19 @@
 
 namespace ts::app {
 
-inline constexpr const char* kScanElasPreset = "robotics";
+/// The scan's ELAS preset: middlebury. Its adaptive-mean filter and narrower gap interpolation give
+/// smoother depth than robotics, and the tissue tracker's rotation follows the depth: `sim track
+/// --seconds 10` medians with robotics / middlebury: free-form 0.50 / 0.30 deg, in-hand 0.71 / 0.43,
+/// profile 3 along y 0.61 / 0.36, along z 0.54 / 0.39, along x 0.13 / 0.15 (docs/scan.md). It costs
+/// 1-2 ms more per pair.
+inline constexpr const char* kScanElasPreset = "middlebury";
 inline constexpr int kScanMaxDisparity = 128;
 
 class VisionPipeline {
  public:
-  /// camera: the rectified left camera of w x h pairs.
-  VisionPipeline(const kernels::RectifiedCamera& camera, int w, int h);
+  /// camera: the rectified left camera of w x h pairs; preset: the ELAS preset (robotics or
+  /// middlebury; a replay uses the recording's).
+  VisionPipeline(const kernels::RectifiedCamera& camera, int w, int h, const std::string& preset = kScanElasPreset);
 
   /// ELAS on a rectified BGR pair, then the cloud (and, with `with_normals`, the normals). Throws
   /// std::runtime_error when ELAS refuses the pair (wrong size).

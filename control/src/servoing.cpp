@@ -91,14 +91,31 @@ Pose limited_step(const Pose& from, const Pose& to, double max_dist, double max_
   return out;
 }
 
+// The fraction of tissue pixels in the window x window square around px (clipped to the image).
+double tissue_fraction(ImageView<const std::uint8_t> mask, const Eigen::Vector2d& px, int window) {
+  const int cu = static_cast<int>(std::lround(px.x())), cv = static_cast<int>(std::lround(px.y())), r = window / 2;
+  int n = 0, tissue = 0;
+  for (int v = std::max(0, cv - r); v <= std::min(mask.height() - 1, cv + r); ++v) {
+    for (int u = std::max(0, cu - r); u <= std::min(mask.width() - 1, cu + r); ++u) {
+      ++n;
+      tissue += mask.at(u, v) != 0 ? 1 : 0;
+    }
+  }
+  return n > 0 ? static_cast<double>(tissue) / n : 0.0;
+}
+
 }  // namespace
 
 std::vector<Waypoint> build_scan_plan(std::span<const Eigen::Vector2d> polyline, ImageView<const float> cloud,
                                       ImageView<const float> normals, const kernels::RectifiedCamera& cam,
-                                      const ScanPlanParams& p) {
+                                      const ScanPlanParams& p, ImageView<const std::uint8_t> tissue_mask) {
   if (polyline.empty()) throw std::invalid_argument("scan plan: the polyline has no points");
   if (!(p.spacing_m > 0.0)) throw std::invalid_argument("scan plan: spacing must be > 0");
   if (!normals.same_shape(cloud)) throw std::invalid_argument("scan plan: the normals and the cloud differ in size");
+  const bool masked = tissue_mask.width() > 0;
+  if (masked && (tissue_mask.width() != cloud.width() || tissue_mask.height() != cloud.height())) {
+    throw std::invalid_argument("scan plan: the tissue mask and the cloud differ in size");
+  }
   std::vector<Waypoint> vertices;
   for (std::size_t i = 0; i < polyline.size(); ++i) {
     const auto& px = polyline[i];
@@ -107,6 +124,12 @@ std::vector<Waypoint> build_scan_plan(std::span<const Eigen::Vector2d> polyline,
                                                        static_cast<float>(px.y()), p.cloud_window, p.min_cloud_points)
                               : std::nullopt;
     const auto n = inside ? normal_at(normals, px.x(), px.y(), p.cloud_window) : std::nullopt;
+    if (inside && masked && tissue_fraction(tissue_mask, px, p.mask_window) < p.min_tissue_fraction) {
+      throw std::invalid_argument("scan plan: point " + std::to_string(i + 1) + " (" + std::to_string(px.x()) + ", " +
+                                  std::to_string(px.y()) +
+                                  ") is not on the tissue (the tissue segmentation of the reference image leaves it "
+                                  "out): put the polyline on the tissue");
+    }
     if (!point || !n) {
       throw std::invalid_argument("scan plan: point " + std::to_string(i + 1) + " (" + std::to_string(px.x()) + ", " +
                                   std::to_string(px.y()) +

@@ -119,6 +119,17 @@ TEST_CASE("scan plan: lifted from the reference cloud, resampled every mm, norma
   CHECK_THROWS_WITH(build_scan_plan(line, xyz.cview(), nrm.cview(), cam), Catch::Contains("point 3 (100"));
   const std::vector<Eigen::Vector2d> outside{{-5.0, 10.0}};
   CHECK_THROWS_WITH(build_scan_plan(outside, xyz.cview(), nrm.cview(), cam), Catch::Contains("point 1"));
+  // A vertex with depth but off the tissue's segmentation: refused, naming it; on it: accepted.
+  Image<std::uint8_t> mask(128, 96, 1);
+  for (int v = 0; v < 96; ++v)
+    for (int u = 0; u < 128; ++u) mask.at(u, v) = u < 110 && v < 60 ? 255 : 0;
+  const std::vector<Eigen::Vector2d> on{{30.0, 40.0}, {100.0, 40.0}}, off{{30.0, 40.0}, {100.0, 40.0}, {40.0, 70.0}};
+  CHECK(build_scan_plan(on, xyz.cview(), nrm.cview(), cam, {}, mask.cview()).size() == 10);
+  CHECK_THROWS_WITH(build_scan_plan(off, xyz.cview(), nrm.cview(), cam, {}, mask.cview()),
+                    Catch::Contains("point 3 (40") && Catch::Contains("not on the tissue"));
+  Image<std::uint8_t> small(64, 48, 1);
+  CHECK_THROWS_WITH(build_scan_plan(on, xyz.cview(), nrm.cview(), cam, {}, small.cview()),
+                    Catch::Contains("differ in size"));
 }
 
 TEST_CASE("pivot calibration: the contact point from rocking the probe about it", "[control][servoing]") {

@@ -7,7 +7,7 @@ points: !!opencv-matrix
    rows: 2
    cols: 2
    dt: d
-   data: [ 8., 8., 40., 8. ]
+   data: [ 20., 540., 60., 540. ]
 task: hold
 spacing_mm: 1.
 speed_mm_s: 2.

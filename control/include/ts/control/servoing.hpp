@@ -54,6 +54,10 @@ struct ScanPlanParams {
   double spacing_m = 0.001;  ///< waypoints along the 3-D polyline
   int cloud_window = 11;     ///< robust point lifting (kernels::surface_point)
   int min_cloud_points = 5;
+  /// With a tissue mask: a vertex needs this share of tissue pixels in the mask_window square
+  /// around it (the segmentation has holes at specular highlights; background has none).
+  int mask_window = 31;
+  double min_tissue_fraction = 0.2;
 };
 
 /// Lifts a polyline of reference-image pixels (u, v) to the reference surface: each vertex through
@@ -61,11 +65,14 @@ struct ScanPlanParams {
 /// vertex is a waypoint, and between two of them waypoints every spacing_m from the first (the
 /// last piece shorter), normals interpolated and renormalised.
 /// Throws std::invalid_argument naming the vertex when one has no surface point or normal (outside
-/// the tissue, in a hole of the cloud), or when the polyline is empty.
+/// the tissue, in a hole of the cloud), when `tissue_mask` (optional, 0 = not tissue; the tissue
+/// tracker's segmentation of the reference image) has less than min_tissue_fraction of tissue around
+/// it, or when the polyline is empty.
 [[nodiscard]] std::vector<Waypoint> build_scan_plan(std::span<const Eigen::Vector2d> polyline_px,
                                                     ImageView<const float> cloud, ImageView<const float> normals,
                                                     const kernels::RectifiedCamera& camera,
-                                                    const ScanPlanParams& params = {});
+                                                    const ScanPlanParams& params = {},
+                                                    ImageView<const std::uint8_t> tissue_mask = {});
 
 enum class ScanTask { hold, sweep };
 /// The plan point at time t_s of the task: hold = the first waypoint always (the paper's
