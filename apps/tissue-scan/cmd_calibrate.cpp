@@ -199,7 +199,11 @@ int run_pivot(const PivotOptions& o) {
                          "point; on the real set-up that needs the live camera in this command (not built yet); use "
                          "--hal mock");
   }
-  const control::ProbeGeometry nominal = load_probe(o.probe);
+  // The probe described by --probe (read once: its geometry and its array length), or the bench's.
+  io::ProbeFile described;
+  if (!o.probe.empty()) described = io::read_probe_file(o.probe);
+  const control::ProbeGeometry nominal =
+      o.probe.empty() ? load_probe("") : control::ProbeGeometry{described.name, described.M_T_P};
   std::fprintf(stderr, "calibrate pivot: %s, %d poses rocked up to %.0f deg about the contact point (seed %llu)\n",
                nominal.name.c_str(), o.poses, o.tilt_deg, static_cast<unsigned long long>(o.seed));
   const MockPivot r = run_mock_pivot(o.seed, o.poses, nominal, o.tilt_deg);
@@ -211,7 +215,7 @@ int run_pivot(const PivotOptions& o) {
     f.contact_source = "pivot";
     f.pivot_poses = o.poses;
     f.pivot_rms_mm = r.result.rms_mm;
-    if (!o.probe.empty()) f.array_length_mm = io::read_probe_file(o.probe).array_length_mm;
+    f.array_length_mm = described.array_length_mm;
     io::write_probe_file(o.out, f);
   }
   if (o.json) {

@@ -13,6 +13,25 @@
 
 namespace ts::app {
 
+namespace {
+
+/// The bench camera watching the probe: render frame `frame` at t_s, the tracker on its grey left
+/// image (buffers kept between calls).
+struct MarkerWatch {
+  hal::mock::RenderedPair pair;
+  cv::Mat grey;
+  control::MarkerEstimate look(hal::mock::BenchWorld& world, control::MarkerTracker& tracker, double t_s,
+                               std::uint64_t frame, std::int64_t capture_ns) {
+    world.render(t_s, frame, pair);
+    cv::cvtColor(pair.left, grey, cv::COLOR_BGR2GRAY);
+    return tracker.update(
+        ImageView<const std::uint8_t>(grey.data, grey.cols, grey.rows, static_cast<std::ptrdiff_t>(grey.step), 1),
+        capture_ns);
+  }
+};
+
+}  // namespace
+
 Pose marker_T_tip(const hal::mock::ProbeModel& probe) {
   const Vec3 z = -probe.shaft_direction_M.normalized();
   const Vec3 x = Vec3::UnitZ().cross(z).normalized();
@@ -84,8 +103,7 @@ MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, 
   control::JointVector q = centre;
   world.set_probe_source([&](double) { return arm.marker_in_camera(q); });
   control::MarkerTracker tracker(cfg.rig.camera);
-  hal::mock::RenderedPair pair;
-  cv::Mat grey;
+  MarkerWatch watch;
   std::uint64_t frame = 0;
   control::HandEyeCollectionParams params;
   params.poses = poses;
@@ -102,12 +120,8 @@ MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, 
         return true;
       },
       [&]() -> std::optional<Pose> {
-        const double t = 0.04 * static_cast<double>(frame);
-        world.render(t, frame, pair);
-        cv::cvtColor(pair.left, grey, cv::COLOR_BGR2GRAY);
-        const auto e = tracker.update(
-            ImageView<const std::uint8_t>(grey.data, grey.cols, grey.rows, static_cast<std::ptrdiff_t>(grey.step), 1),
-            static_cast<std::int64_t>(frame) * 40'000'000);
+        const auto e = watch.look(world, tracker, 0.04 * static_cast<double>(frame), frame,
+                                  static_cast<std::int64_t>(frame) * 40'000'000);
         ++frame;
         if (!e.found) return std::nullopt;
         return e.C_T_M;
@@ -161,8 +175,7 @@ MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeom
   Pose C_T_M = cfg.C_T_M;
   world.set_probe_source([&](double) { return C_T_M; });
   control::MarkerTracker tracker(cfg.rig.camera);
-  hal::mock::RenderedPair pair;
-  cv::Mat grey;
+  MarkerWatch watch;
   SplitMix64 rng(seed * 0x2545F4914F6CDD1DULL + 11);  // the same tilts on every machine
   auto uniform = [&rng]() { return rng.symmetric(); };
   std::vector<Pose> seen;
@@ -177,11 +190,7 @@ MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeom
     C_T_M = make_pose(R * cfg.C_T_M.linear(), pivot + R * (cfg.C_T_M.translation() - pivot));
     ++r.visited;
     const auto t_ns = static_cast<std::int64_t>(k) * 40'000'000;
-    world.render(1e-9 * static_cast<double>(t_ns), static_cast<std::uint64_t>(k), pair);
-    cv::cvtColor(pair.left, grey, cv::COLOR_BGR2GRAY);
-    const auto e = tracker.update(
-        ImageView<const std::uint8_t>(grey.data, grey.cols, grey.rows, static_cast<std::ptrdiff_t>(grey.step), 1),
-        t_ns);
+    const auto e = watch.look(world, tracker, 1e-9 * static_cast<double>(t_ns), static_cast<std::uint64_t>(k), t_ns);
     if (!e.found) {
       ++r.unseen;
       continue;
