@@ -646,6 +646,18 @@ static void MatchRow(const MatchRowArgs& a) {
     tab_band[r + 1] = tab_band[2 * r + 3] = 1 << 20;
   }
   const V32 v_tab_band = hn::Load(d32, tab_band), v_tab_dense = hn::Load(d32, tab_dense);
+  // The band prior by signed offset k = d - d_plane + r + 1: big at k = 0 and 2r + 2 (outside),
+  // prior[|k - r - 1|] between; then the same span without a prior (zeros between).
+  const bool signed_tab_ok = 2 * (2 * r + 3) <= G;
+  HWY_ALIGN std::int32_t tab_signed[kMaxG] = {};
+  if (signed_tab_ok) {
+    for (int k = 0; k <= 2 * r + 2; ++k) {
+      const bool out = k == 0 || k == 2 * r + 2;
+      tab_signed[k] = out ? 1 << 20 : a.prior[std::abs(k - r - 1)];
+      tab_signed[2 * r + 3 + k] = out ? 1 << 20 : 0;
+    }
+  }
+  const V32 v_tab_signed = hn::Load(d32, tab_signed);
   const V32 v_r1 = hn::Set(d32, r + 1);
   const auto vf = hn::Set(df, static_cast<float>(a.v));
   HWY_ALIGN std::int32_t lane[kMaxG];
@@ -763,19 +775,52 @@ static void MatchRow(const MatchRowArgs& a) {
       const std::int16_t* ca = a.cells + static_cast<std::ptrdiff_t>(u / a.grid_size) * a.cell_stride;
       const std::int16_t* cb = ca + a.cell_stride;
       const int na = ca[0], nb = u + n > cut ? cb[0] : 0;
-      for (int i = 1, k = 1;;) {
-        const int da = i <= na ? ca[i] : 1 << 20, db = k <= nb ? cb[k] : 1 << 20;
-        const int d = std::min(da, db);
-        if (d > d_max) {
-          break;
+      // Whole groups whose every lane can take every candidate up to `top` (all in one cell for
+      // the cell list) skip the per-lane limits: inactive lanes are not written anyway, and every
+      // read stays in the row.
+      const int lim_lo = std::min(a.disp_max, a.other_sign > 0 ? u : a.width - u - G);
+      const bool whole = inside && n == G;
+      auto sad_in = [&](int d) -> V32 {
+        const std::uint8_t* q = r_base + step * d;
+        return pk.Pack(SadU8(l0, hn::LoadU(d8, q)), SadU8(l1, hn::LoadU(d8, q + N8)),
+                       SadU8(l2, hn::LoadU(d8, q + 2 * N8)), SadU8(l3, hn::LoadU(d8, q + 3 * N8)));
+      };
+      auto take = [&](int d, V32 cost) {
+        const V32 vd = hn::Set(d32, d);
+        const auto better = hn::Lt(cost, best);
+        best = hn::Min(cost, best);
+        best_d = hn::IfThenElse(better, vd, best_d);
+      };
+      if (whole && u + n <= cut && lim_lo >= d_max) {
+        for (int i = 1; i <= na && ca[i] <= d_max; ++i) {
+          take(ca[i], sad_in(ca[i]));
         }
-        const int flags = (da == d ? 1 : 0) | (db == d ? 2 : 0);
-        i += flags & 1;
-        k += flags >> 1;
-        consider(d, 0, hn::Load(d32, lim_sel + flags * G));
-      }
-      for (int d = lo_min; d <= hi_max; ++d) {
-        consider(d, 1, lim);
+      } else
+        for (int i = 1, k = 1;;) {
+          const int da = i <= na ? ca[i] : 1 << 20, db = k <= nb ? cb[k] : 1 << 20;
+          const int d = std::min(da, db);
+          if (d > d_max) {
+            break;
+          }
+          const int flags = (da == d ? 1 : 0) | (db == d ? 2 : 0);
+          i += flags & 1;
+          k += flags >> 1;
+          consider(d, 0, hn::Load(d32, lim_sel + flags * G));
+        }
+      if (whole && lim_lo >= hi_max && signed_tab_ok) {
+        // dd = d - d_plane + r + 1 (+ 2r + 3 without a prior) indexes the signed table.
+        const V32 base = hn::IfThenZeroElse(pvalid, hn::Set(d32, 2 * r + 3));
+        const V32 top = hn::Add(base, hn::Set(d32, 2 * r + 2));
+        V32 dd = hn::Add(hn::Sub(hn::Set(d32, lo_min + r + 1), d_plane), base);
+        for (int d = lo_min; d <= hi_max; ++d) {
+          const auto idx = hn::IndicesFromVec(d32, hn::Min(hn::Max(dd, base), top));
+          take(d, hn::Add(sad_in(d), hn::TableLookupLanes(v_tab_signed, idx)));
+          dd = hn::Add(dd, hn::Set(d32, 1));
+        }
+      } else {
+        for (int d = lo_min; d <= hi_max; ++d) {
+          consider(d, 1, lim);
+        }
       }
     }
     const auto written = hn::And(active, hn::Not(hn::Lt(best_d, hn::Zero(d32))));

@@ -134,18 +134,34 @@ TEST_CASE("Support decisions keep the smaller disparity on ties", "[kernels][ste
 
 TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][stereo][elas]") {
   std::mt19937 rng(3);
-  const int w = 97, h = 23;
+  // Wide enough that whole 16-pixel groups lie past disp_max from both edges (the paths without
+  // per-lane limits) and narrow cells still straddle groups.
+  const int w = 211, h = 23;
   Gray a(w, h, 0, rng), b(w, h, 0, rng);
   Image<std::uint8_t> du(w, h), dv(w, h), dl(w, h, kDescBytes), dr(w, h, kDescBytes);
   sobel_ref(a.view, du, dv);
   descriptor_ref(du.cview(), dv.cview(), dl);
   sobel_ref(b.view, du, dv);
   descriptor_ref(du.cview(), dv.cview(), dr);
-  // A grid row of cells (stride 8: count, then up to 7 sorted disparities), some empty.
+  // A grid row of cells (stride 8: count, then up to 7 sorted disparities in 0..66), every fourth
+  // one empty.
   constexpr int kStride = 8;
-  const std::vector<std::int16_t> cells{5, 0, 9, 20, 41, 63, 0,  0,  3, 10, 11, 12, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
-                                        7, 1, 2, 3,  30, 31, 32, 64, 1, 33, 0,  0,  0, 0, 0, 0, 4, 5, 6, 7, 8, 0, 0, 0};
-  const int n_cells = static_cast<int>(cells.size()) / kStride;
+  const int n_cells = 13;
+  std::vector<std::int16_t> cells(static_cast<std::size_t>(n_cells * kStride), 0);
+  std::uniform_int_distribution<int> cell_len(1, kStride - 1), cell_d(0, 66);
+  for (int c = 0; c < n_cells; ++c) {
+    std::vector<int> ds;
+    const int len = c % 4 == 1 ? 0 : cell_len(rng);
+    for (int k = 0; k < len; ++k) {
+      ds.push_back(cell_d(rng));
+    }
+    std::sort(ds.begin(), ds.end());
+    ds.erase(std::unique(ds.begin(), ds.end()), ds.end());
+    cells[static_cast<std::size_t>(c * kStride)] = static_cast<std::int16_t>(ds.size());
+    for (std::size_t k = 0; k < ds.size(); ++k) {
+      cells[static_cast<std::size_t>(c * kStride) + 1 + k] = static_cast<std::int16_t>(ds[k]);
+    }
+  }
   // Planes (a, b, c, valid): gentle, falling, steep, and two without a prior.
   const std::vector<float> planes{0.05f, 0.3f, 12.0f, 1.0f,  -0.2f, 0.1f, 30.0f, 1.0f, 0.0f,  0.0f,
                                   40.0f, 0.0f, 0.6f,  -0.2f, 5.0f,  1.0f, 0.01f, 0.5f, 50.0f, 0.0f};
