@@ -11,6 +11,7 @@ add_library(ts_kernels STATIC
   src/geometry/surface_point.cpp
   src/stereo/elas_kernels.cpp
   src/stereo/elas.cpp
+  src/stereo/disparity_refine.cpp
   src/tracking/optical_flow.cpp
   src/tracking/median_flow.cpp
   src/tracking/appearance.cpp)

@@ -22,6 +22,7 @@ endfunction()
 ts_add_test_suite(test_kernels
   SOURCES kernels/test_image.cpp kernels/test_pose.cpp kernels/test_status.cpp kernels/test_color.cpp
           kernels/stereo/test_elas_accuracy.cpp kernels/stereo/test_elas_kernels.cpp
+          kernels/stereo/test_disparity_refine.cpp
           kernels/geometry/test_delaunay.cpp kernels/geometry/test_cloud.cpp kernels/geometry/test_rigid.cpp
           kernels/tracking/test_optical_flow.cpp kernels/tracking/test_median_flow.cpp kernels/tracking/test_appearance.cpp
   LIBS ts_kernels ${OpenCV_LIBS})

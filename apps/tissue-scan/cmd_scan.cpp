@@ -91,6 +91,8 @@ struct ScanOptions {
   bool realtime = false;
   bool no_coupling = false;
   bool no_predict = false;
+  bool no_depth_refine = false;
+  double goal_lead_ms = 30.0;
   std::string json;
   std::string out;
   std::vector<std::string> faults;
@@ -418,7 +420,9 @@ int run_scan(const ScanOptions& o) {
       }
     }
   }
-  ArmLink link("scan", o.link, arm, o.seed, arm_clock, arm.centre, true);
+  ArmLinkOptions link_options = o.link;
+  link_options.realtime = o.realtime;
+  ArmLink link("scan", link_options, arm, o.seed, arm_clock, arm.centre, true);
   for (const ScanFault& f : scan_faults) {
     if (f.scene) {
       world.schedule(f.scene_fault);
@@ -456,6 +460,7 @@ int run_scan(const ScanOptions& o) {
 
   // Vision (the same pipeline `tissue-scan replay` runs on a recording).
   VisionPipeline vision(cam, w, h);
+  vision.set_depth_refinement(!o.no_depth_refine);
   const control::TissueTracker& tissue = vision.tissue();
   hal::mock::UltrasoundSimulator us(world.phantom(), o.seed);
   Image<std::uint8_t> us_frame, us_reference;
@@ -915,20 +920,23 @@ int run_scan(const ScanOptions& o) {
                        m_to_mm(base + plan.front().extra_press_m));
         }
         const Pose lift = make_pose(Mat3::Identity(), Vec3(0.0, 0.0, -command.lift_m));
-        auto desired_at = [&](std::int64_t when) {
+        auto desired_at = [&](std::int64_t when, std::int64_t lead_ns) {
           const Pose T_new = o.no_mc || !T_now_init ? Pose::Identity() : *T_now_init;
           Pose d = pbvs.desired_contact(wp, T_new, C_T_P_now);
           if (!o.no_mc && !o.no_predict && T_now_init && tissue_filter.ready()) {
-            d.translation() = tissue_filter.at(when) * wp.p_C0 + wp.extra_press_m * d.linear().col(2);
+            d.translation() = tissue_filter.at(when + lead_ns) * wp.p_C0 + wp.extra_press_m * d.linear().col(2);
           }
           return d * lift;
         };
         // The goal is for now (eq. 4 places the marker through B_T_C, which does not move): the
-        // desired contact where the tissue is now. The error of eq. 2 is at the image's time.
-        const Pose C_T_P_star = desired_at(t_ns);
+        // desired contact where the tissue is now, led by the arm's lag in following a moving goal
+        // (--goal-lead-ms; the tissue filter carries the motion on). The error of eq. 2, and every
+        // error reported, is against the desired pose at the image's time, without the lead.
+        const auto lead_ns = static_cast<std::int64_t>(std::llround(o.goal_lead_ms * 1e6));
+        const Pose C_T_P_star = desired_at(t_ns, lead_ns);
         const control::PbvsOutput out = pbvs.step(me.C_T_M, *B_T_E_capture, C_T_P_star, goal, 1e-9 * camera_ns);
         const control::PbvsOutput at_capture =
-            pbvs.step(me.C_T_M, *B_T_E_capture, desired_at(ex.t_ns), goal, 1e-9 * camera_ns);
+            pbvs.step(me.C_T_M, *B_T_E_capture, desired_at(ex.t_ns, 0), goal, 1e-9 * camera_ns);
         goal = out.B_T_E_goal;
         const control::ScanPhase before = sequence.phase();
         const Status s = sequence.update(t, at_capture.error_mm, at_capture.error_deg, contact.in_contact, command);
@@ -1227,6 +1235,8 @@ int run_scan(const ScanOptions& o) {
       {"task", task == control::ScanTask::hold ? "hold" : "sweep"},
       {"motion_compensation", !o.no_mc},
       {"tissue_prediction", !o.no_mc && !o.no_predict},
+      {"tissue_depth_refinement", !o.no_depth_refine},
+      {"goal_lead_ms", !o.no_mc && !o.no_predict ? o.goal_lead_ms : 0.0},
       {"coupling",
        coupling
            ? nlohmann::json{{"enabled", !o.no_coupling},
@@ -1497,6 +1507,14 @@ Subcommand scan_subcommand() {
         sub.add_flag("--no-predict", o->no_predict,
                      "Use the newest tissue transform as it is (the paper's zero-order hold) instead of the "
                      "constant-velocity filter that brings the plan point on to the current time");
+        sub.add_option("--goal-lead-ms", o->goal_lead_ms,
+                       "Command the probe this far ahead along the tissue's filtered motion, for the arm's lag in "
+                       "following it (0: none; with motion compensation and prediction only)")
+            ->check(CLI::Range(0.0, 100.0))
+            ->capture_default_str();
+        sub.add_flag("--no-depth-refine", o->no_depth_refine,
+                     "Take the tissue tracker's ROI depths from the ELAS cloud as they are, without aligning the "
+                     "stereo pair around each ROI centre");
         sub.add_option("--json", o->json, "Write the results as one JSON object to this file");
         sub.add_option("-o,--output", o->out,
                        "Also write, once a second, the left view with the plan and the ultrasound frame here "

@@ -36,11 +36,11 @@ void VisionPipeline::reconstruct(const cv::Mat& left, const cv::Mat& right, bool
 }
 
 control::TissueEstimate VisionPipeline::init_tissue(const cv::Mat& left) {
-  return tissue_.init(view_of(left), cloud_.cview());
+  return tissue_.init(view_of(left), cloud_.cview(), stereo());
 }
 
 control::TissueEstimate VisionPipeline::update_tissue(const cv::Mat& left) {
-  return tissue_.update(view_of(left), cloud_.cview());
+  return tissue_.update(view_of(left), cloud_.cview(), stereo());
 }
 
 control::MarkerEstimate VisionPipeline::update_marker(const cv::Mat& left, std::int64_t capture_ns) {

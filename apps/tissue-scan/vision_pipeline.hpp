@@ -36,6 +36,9 @@ class VisionPipeline {
   /// The tracker on the last reconstruction: init (the reference frame) or update.
   [[nodiscard]] control::TissueEstimate init_tissue(const cv::Mat& left);
   [[nodiscard]] control::TissueEstimate update_tissue(const cv::Mat& left);
+  /// The tracker's ROI depths refined on the grey pair of the last reconstruction (default), or
+  /// taken from the cloud as they are (TissueTrackerParams::refine_depth).
+  void set_depth_refinement(bool on) noexcept { refine_depth_ = on; }
   void predict_marker(const Pose& C_T_M) { marker_.predict(C_T_M); }
   [[nodiscard]] control::MarkerEstimate update_marker(const cv::Mat& left, std::int64_t capture_ns);
 
@@ -53,6 +56,10 @@ class VisionPipeline {
   control::TissueTracker tissue_;
   control::MarkerTracker marker_;
   double recon_ms_ = 0.0;
+  bool refine_depth_ = true;
+  [[nodiscard]] control::StereoGray stereo() const noexcept {
+    return refine_depth_ ? control::StereoGray{gl_.cview(), gr_.cview()} : control::StereoGray{};
+  }
 };
 
 }  // namespace ts::app

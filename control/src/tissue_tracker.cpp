@@ -110,6 +110,19 @@ TissueTracker::TissueTracker(const kernels::RectifiedCamera& camera, TissueTrack
   hist_tmp_.resize(static_cast<std::size_t>(p_.histogram_bins));
 }
 
+bool TissueTracker::check_stereo(const StereoGray& stereo, ImageView<const std::uint8_t> bgr, std::string& why) {
+  if (stereo.left.empty() && stereo.right.empty()) return true;
+  for (const auto& [im, name] : {std::pair{stereo.left, "left"}, std::pair{stereo.right, "right"}}) {
+    if (im.channels() != 1 || im.width() != bgr.width() || im.height() != bgr.height()) {
+      why = std::string("the ") + name + " grey image for the depth refinement (" + std::to_string(im.width()) + "x" +
+            std::to_string(im.height()) + "x" + std::to_string(im.channels()) + ") does not match the " +
+            std::to_string(bgr.width()) + "x" + std::to_string(bgr.height()) + " image";
+      return false;
+    }
+  }
+  return true;
+}
+
 bool TissueTracker::check_frame(ImageView<const std::uint8_t> bgr, ImageView<const float> cloud,
                                 std::string& why) const {
   if (bgr.empty() || bgr.channels() != 3) {
@@ -154,8 +167,18 @@ bool TissueTracker::box_inside(const kernels::Box& b) const {
          b.y >= 0.0f && b.x + b.w <= static_cast<float>(width_) && b.y + b.h <= static_cast<float>(height_);
 }
 
-std::optional<Vec3> TissueTracker::centre_point(ImageView<const float> cloud, float cx, float cy) const {
-  return kernels::surface_point(cloud, cam_, cx, cy, p_.cloud_window, p_.min_cloud_points);
+std::optional<Vec3> TissueTracker::centre_point(ImageView<const float> cloud, const StereoGray& stereo, float cx,
+                                                float cy) const {
+  const auto p = kernels::surface_point(cloud, cam_, cx, cy, p_.cloud_window, p_.min_cloud_points);
+  if (!p || !p_.refine_depth || stereo.left.empty() || stereo.right.empty()) return p;
+  const float fb = cam_.f_px * cam_.baseline_m;
+  const float d0 = fb / static_cast<float>(p->z()) - cam_.doffs;
+  const auto r = kernels::stereo::refine_disparity(stereo.left, stereo.right, cx, cy, d0, p_.refine);
+  if (!r || !(r->disparity + cam_.doffs > 0.0f)) return std::nullopt;
+  // Back-projected as kernels::reproject does it, through the centre's ray.
+  const float z = fb / (r->disparity + cam_.doffs);
+  return Vec3(static_cast<double>((cx - cam_.cx) * z / cam_.f_px), static_cast<double>((cy - cam_.cy) * z / cam_.f_px),
+              static_cast<double>(z));
 }
 
 bool TissueTracker::descriptor_at(float cx, float cy, cv::Mat& out) {
@@ -186,7 +209,7 @@ StopReason TissueTracker::appearance(std::size_t i, const kernels::Box& box, Roi
   return StopReason::none;
 }
 
-TissueEstimate TissueTracker::init(ImageView<const std::uint8_t> bgr, ImageView<const float> cloud) {
+TissueEstimate TissueTracker::init(ImageView<const std::uint8_t> bgr, ImageView<const float> cloud, StereoGray stereo) {
   const auto t0 = std::chrono::steady_clock::now();
   TissueEstimate est;
   est.state = TrackState::lost;
@@ -194,7 +217,7 @@ TissueEstimate TissueTracker::init(ImageView<const std::uint8_t> bgr, ImageView<
   rois_.clear();
   refs_.clear();
   outlier_frames_.clear();
-  if (!check_frame(bgr, cloud, est.reason)) return est;
+  if (!check_frame(bgr, cloud, est.reason) || !check_stereo(stereo, bgr, est.reason)) return est;
   width_ = bgr.width();
   height_ = bgr.height();
   prepare(bgr);
@@ -215,7 +238,7 @@ TissueEstimate TissueTracker::init(ImageView<const std::uint8_t> bgr, ImageView<
       far = far && dx * dx + dy * dy >= spacing2;
     }
     if (!far) continue;
-    const auto point = centre_point(cloud, k.pt.x, k.pt.y);
+    const auto point = centre_point(cloud, stereo, k.pt.x, k.pt.y);
     if (!point) continue;
     Reference ref;
     ref.histogram.resize(static_cast<std::size_t>(p_.histogram_bins));
@@ -258,7 +281,8 @@ TissueEstimate TissueTracker::init(ImageView<const std::uint8_t> bgr, ImageView<
   return est;
 }
 
-TissueEstimate TissueTracker::update(ImageView<const std::uint8_t> bgr, ImageView<const float> cloud) {
+TissueEstimate TissueTracker::update(ImageView<const std::uint8_t> bgr, ImageView<const float> cloud,
+                                     StereoGray stereo) {
   const auto t0 = std::chrono::steady_clock::now();
   TissueEstimate est;
   if (!initialised_) {
@@ -275,7 +299,7 @@ TissueEstimate TissueTracker::update(ImageView<const std::uint8_t> bgr, ImageVie
     est.step_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     return est;
   };
-  if (!check_frame(bgr, cloud, est.reason)) return finish();
+  if (!check_frame(bgr, cloud, est.reason) || !check_stereo(stereo, bgr, est.reason)) return finish();
   for (auto& r : rois_) {
     if (r.state == RoiState::reinitialised) r.state = RoiState::active;
     r.inlier = false;
@@ -311,7 +335,7 @@ TissueEstimate TissueTracker::update(ImageView<const std::uint8_t> bgr, ImageVie
       continue;
     }
     r.box = flow_[k].box;
-    r.point_C = centre_point(cloud, r.box.x + 0.5f * r.box.w, r.box.y + 0.5f * r.box.h);
+    r.point_C = centre_point(cloud, stereo, r.box.x + 0.5f * r.box.w, r.box.y + 0.5f * r.box.h);
   }
   // IV. RANSAC over (initial, current) ROI-centre points.
   src_.clear();

@@ -201,3 +201,59 @@ TEST_CASE("TissueTracker: bad frames and total occlusion give lost, never a thro
   CHECK(e.state == TrackState::tracking);
   CHECK_THROWS_AS(TissueTracker(b.camera(), TissueTrackerParams{.rois = 2}), std::invalid_argument);
 }
+
+TEST_CASE("TissueTracker: the stereo depth refinement removes a disparity bias towards whole pixels",
+          "[control][tracking]") {
+  // The cloud from the rendered disparity with an S-shaped bias of +-0.15 px towards whole pixels
+  // (ELAS's parabola has one), then tracked once from that cloud and once with the ROI depths
+  // refined on the rendered grey pair.
+  Bench b(hal::MotionKind::free_form, 0.0, 5);
+  TissueTracker plain(b.camera()), refined(b.camera());
+  cv::Mat gl, gr;
+  auto biased_frame = [&](int k) {
+    b.frame(k);
+    cv::Mat d = b.pair.disparity_left_px.clone();
+    for (int y = 0; y < d.rows; ++y) {
+      auto* row = d.ptr<float>(y);
+      for (int x = 0; x < d.cols; ++x) {
+        const float f = row[x] - std::floor(row[x]);
+        if (std::isfinite(row[x])) row[x] = std::floor(row[x]) + f - 0.15f * std::sin(6.2831853f * f);
+      }
+    }
+    kernels::reproject(ImageView<const float>(d.ptr<float>(), d.cols, d.rows, static_cast<std::ptrdiff_t>(d.step)),
+                       b.camera(), b.cloud.view());
+    cv::cvtColor(b.pair.left, gl, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(b.pair.right, gr, cv::COLOR_BGR2GRAY);
+  };
+  auto grey = [](const cv::Mat& m) {
+    return ImageView<const std::uint8_t>(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
+  };
+  biased_frame(0);
+  REQUIRE(plain.init(b.bgr(), b.cloud.cview()).state == TrackState::tracking);
+  const auto init = refined.init(b.bgr(), b.cloud.cview(), {grey(gl), grey(gr)});
+  INFO(init.reason);
+  REQUIRE(init.state == TrackState::tracking);
+  double sum_plain = 0, sum_refined = 0;
+  const int frames = 30;
+  for (int k = 1; k <= frames; ++k) {
+    biased_frame(k);
+    const auto ep = plain.update(b.bgr(), b.cloud.cview());
+    const auto er = refined.update(b.bgr(), b.cloud.cview(), {grey(gl), grey(gr)});
+    REQUIRE(ep.T_now_init);
+    REQUIRE(er.T_now_init);
+    CHECK(er.state == TrackState::tracking);
+    sum_plain += pose_error(b.truth(k), *ep.T_now_init).rotation_rad;
+    sum_refined += pose_error(b.truth(k), *er.T_now_init).rotation_rad;
+  }
+  const double mean_plain = rad_to_deg(sum_plain / frames), mean_refined = rad_to_deg(sum_refined / frames);
+  INFO("mean rotation error: " << mean_plain << " deg from the biased cloud, " << mean_refined << " deg refined");
+  // Measured: 0.27 deg from the biased cloud, 0.16 deg refined (the rendered views' shading differs
+  // between the eyes, which the zero-mean alignment does not remove).
+  CHECK(mean_refined < 0.7 * mean_plain);
+  CHECK(mean_refined < 0.2);
+  // A grey pair that does not match the frame is refused with a reason.
+  const cv::Mat small(100, 100, CV_8U, cv::Scalar(0));
+  const auto bad = refined.update(b.bgr(), b.cloud.cview(), {grey(small), grey(gr)});
+  CHECK(bad.state == TrackState::lost);
+  CHECK(bad.reason.find("grey image for the depth refinement") != std::string::npos);
+}

@@ -36,6 +36,7 @@
 #include "ts/core/pose.hpp"
 #include "ts/kernels/geometry/cloud.hpp"
 #include "ts/kernels/geometry/rigid.hpp"
+#include "ts/kernels/stereo/disparity_refine.hpp"
 #include "ts/kernels/tracking/appearance.hpp"
 #include "ts/kernels/tracking/median_flow.hpp"
 
@@ -72,6 +73,13 @@ struct TissueTrackerParams {
   int cloud_window = 11;
   /// At least this many valid cloud points in the window, else the ROI has no 3-D point this frame.
   int min_cloud_points = 5;
+  /// With the rectified grey pair given to init()/update(): each ROI-centre depth is refined by
+  /// aligning the left and right images around the centre (kernels::stereo::refine_disparity),
+  /// started from the cloud's; an ROI whose refinement is refused has no 3-D point that frame.
+  /// The cloud's depth carries ELAS's sub-pixel bias towards whole pixels, which a rigid fit over
+  /// 30 points turns into rotation error whenever the tissue moves in depth.
+  bool refine_depth = true;
+  kernels::stereo::DisparityRefineParams refine{};
   /// RANSAC over ROI correspondences. 1.5 mm inlier threshold: at 65 mm with f = 630 px and a
   /// 4.1 mm baseline, 0.1 px of disparity is 0.16 mm of depth, so several tenths of a pixel of
   /// stereo error stay inliers while a drifted ROI does not.
@@ -118,6 +126,11 @@ struct TissueEstimate {
   double step_ms = 0.0;  ///< wall time of this update (all five parts)
 };
 
+/// The rectified grey pair the cloud was computed from (optional; empty views: no refinement).
+struct StereoGray {
+  ImageView<const std::uint8_t> left, right;
+};
+
 class TissueTracker {
  public:
   /// camera: the rectified left camera (f, cx, cy; the cloud must be in its frame). Throws
@@ -127,9 +140,10 @@ class TissueTracker {
   /// Places the ROIs on the reference frame. bgr: 8-bit, 3 channels; cloud: float, 3 channels
   /// (x, y, z metres in C, NaN = no point), same size. Returns the estimate of the reference
   /// frame (identity pose) or state lost with a reason (too few distinctive tissue ROIs, bad frame).
-  TissueEstimate init(ImageView<const std::uint8_t> bgr, ImageView<const float> cloud);
+  /// stereo: the grey pair for refine_depth (both the size of bgr), or empty.
+  TissueEstimate init(ImageView<const std::uint8_t> bgr, ImageView<const float> cloud, StereoGray stereo = {});
   /// One frame. Before a successful init(): state uninitialised.
-  TissueEstimate update(ImageView<const std::uint8_t> bgr, ImageView<const float> cloud);
+  TissueEstimate update(ImageView<const std::uint8_t> bgr, ImageView<const float> cloud, StereoGray stereo = {});
 
   [[nodiscard]] const std::vector<RoiReport>& rois() const noexcept { return rois_; }
   [[nodiscard]] const TissueTrackerParams& params() const noexcept { return p_; }
@@ -141,9 +155,10 @@ class TissueTracker {
     std::vector<float> histogram;
     cv::Mat descriptor;  // 1 x 32 bytes
   };
+  static bool check_stereo(const StereoGray& stereo, ImageView<const std::uint8_t> bgr, std::string& why);
   bool check_frame(ImageView<const std::uint8_t> bgr, ImageView<const float> cloud, std::string& why) const;
   void prepare(ImageView<const std::uint8_t> bgr);
-  std::optional<Vec3> centre_point(ImageView<const float> cloud, float cx, float cy) const;
+  std::optional<Vec3> centre_point(ImageView<const float> cloud, const StereoGray& stereo, float cx, float cy) const;
   /// Tissue fraction, histogram and ORB checks of ROI i at `box`; fills r's figures and returns
   /// the first failing check (none when all pass).
   StopReason appearance(std::size_t i, const kernels::Box& box, RoiReport& r);
