@@ -86,9 +86,9 @@ void add_arm_link_options(CLI::App& sub, ArmLinkOptions& o, const std::string& q
       ->check(parses_as("PROTOCOL", fw::parse_protocol))
       ->capture_default_str();
   sub.add_option("--cycle-timeout-us", o.cycle_timeout_us,
-                 "With --hal qla: the whole read budget per servo cycle; a board whose reply misses it is stale")
-      ->check(CLI::Range(50.0, 100000.0))
-      ->capture_default_str();
+                 "With --hal qla: the whole read budget per servo cycle; a board whose reply misses it is stale "
+                 "(default: 400 in real time, 20000 in virtual time against a lockstep emulator)")
+      ->check(CLI::Range(50.0, 100000.0));
 }
 
 std::unique_ptr<hal::qla::QlaArmIO> make_qla_arm_io(const std::string& what, const ArmLinkOptions& options,
@@ -96,7 +96,10 @@ std::unique_ptr<hal::qla::QlaArmIO> make_qla_arm_io(const std::string& what, con
   hal::qla::QlaArmIOOptions qo;
   qo.port.target = fw::parse_port_spec(options.port);
   qo.protocol = fw::parse_protocol(options.protocol);
-  qo.cycle_timeout_ns = static_cast<std::int64_t>(std::llround(options.cycle_timeout_us * 1e3));
+  const double budget_us = options.cycle_timeout_us > 0.0 ? options.cycle_timeout_us
+                           : options.realtime             ? 1e-3 * static_cast<double>(rates::kBoardCycleTimeout_ns)
+                                                          : kVirtualCycleTimeout_us;
+  qo.cycle_timeout_ns = static_cast<std::int64_t>(std::llround(budget_us * 1e3));
   auto io = std::make_unique<hal::qla::QlaArmIO>(qo, clock);
   std::fprintf(stderr, "%s: --hal qla: looking for the PSM's boards %u and %u on %s\n", what.c_str(),
                static_cast<unsigned>(ids[0]), static_cast<unsigned>(ids[1]), options.port.c_str());

@@ -24,6 +24,8 @@
 
 namespace ts::app {
 
+inline constexpr double kVirtualCycleTimeout_us = 20000.0;
+
 struct ArmLinkOptions {
   std::string hal = "mock";
   std::string port = "udp:169.254.0.100";
@@ -31,7 +33,12 @@ struct ArmLinkOptions {
   std::string boards = "6,7";  ///< the PSM's two board ids (dVRK: PSM1 6,7, PSM2 8,9, PSM3 10,11)
   std::string io_config;       ///< a dVRK IO configuration file (sawRobotIO1394 JSON v6); empty: built-in
   std::string pid;             ///< a dVRK PID file (sawControllersPID JSON v1); empty: built-in gains
-  double cycle_timeout_us = 400.0;
+  /// The read budget per servo cycle; 0: rates::kBoardCycleTimeout_ns (400 us) when the command
+  /// runs in real time, kVirtualCycleTimeout_us in virtual time (against `board-emulator
+  /// --lockstep` the budget guards a hung emulator only, and a host that stalls the emulator for a
+  /// few milliseconds must not fault the arm).
+  double cycle_timeout_us = 0.0;
+  bool realtime = true;  ///< set by the command: whether its servo runs on the wall clock
   std::int64_t watchdog_ns = rates::kBoardWatchdog_ns;
   bool need_truth = true;  ///< the command needs the emulated plant (bench camera, errors)
 };

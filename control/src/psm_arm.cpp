@@ -466,7 +466,16 @@ Status PsmArm::cycle(std::int64_t now_ns) noexcept {
   } else if (fresh) {
     stale_ = 0;
     q_prev_ = fresh_ns_ >= 0 ? q_fresh_ : q_;
-    check_step_s_ = fresh_ns_ >= 0 ? std::max(period_s_, static_cast<double>(now_ns - fresh_ns_) * 1e-9) : step_s_;
+    // The time the encoders had to move: the host's time since the last fresh read, or the boards'
+    // own (their timestamp counts from the previous block read they served), whichever is longer: a
+    // board that stalled and caught up moved its encoders over its own time, not over one period.
+    double board_s = 0.0;
+    for (int b = 0; b < fb_.board_count; ++b) {
+      board_s = std::max(
+          board_s, static_cast<double>(fb_.boards[static_cast<std::size_t>(b)].timestamp_ticks) / hal::kBoardClock_Hz);
+    }
+    check_step_s_ =
+        fresh_ns_ >= 0 ? std::max({period_s_, static_cast<double>(now_ns - fresh_ns_) * 1e-9, board_s}) : step_s_;
     convert(fb_);
     q_fresh_ = q_;
     fresh_ns_ = now_ns;

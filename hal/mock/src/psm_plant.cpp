@@ -116,6 +116,19 @@ double PsmPlant::jaw() const noexcept {
 }
 
 void PsmPlant::advance(std::int64_t dt_ns) noexcept {
+  // The grip on the probe is a stiff spring evaluated once per step: a long step (an emulator
+  // catching up after its host stalled) would hold the first force for all of it and pump the
+  // wrist up to tens of rad/s. Steps longer than kMaxStep_ns are taken in pieces; a servo period
+  // (667 us) is one piece, so the simulation at the servo rate is unchanged.
+  constexpr std::int64_t kMaxStep_ns = 1'000'000;
+  while (dt_ns > kMaxStep_ns) {
+    advance_step(kMaxStep_ns);
+    dt_ns -= kMaxStep_ns;
+  }
+  advance_step(dt_ns);
+}
+
+void PsmPlant::advance_step(std::int64_t dt_ns) noexcept {
   if (grasp_) {
     // The squeeze on the probe as a jaw effort, onto the discs through the coupling's transpose
     // (power: tau_discs . qd_discs = tau_jaw . qd_jaw).
