@@ -116,14 +116,17 @@ double PsmPlant::jaw() const noexcept {
 }
 
 void PsmPlant::advance(std::int64_t dt_ns) noexcept {
-  // The grip on the probe is a stiff spring evaluated once per step: a long step (an emulator
-  // catching up after its host stalled) would hold the first force for all of it and pump the
-  // wrist up to tens of rad/s. Steps longer than kMaxStep_ns are taken in pieces; a servo period
-  // (667 us) is one piece, so the simulation at the servo rate is unchanged.
-  constexpr std::int64_t kMaxStep_ns = 1'000'000;
-  while (dt_ns > kMaxStep_ns) {
-    advance_step(kMaxStep_ns);
-    dt_ns -= kMaxStep_ns;
+  // The grip on the probe is a stiff spring evaluated once per step. A step of one servo period
+  // (667 us, how the servo drives the plant) is taken whole, so the simulation at the servo rate is
+  // unchanged; a longer one (an emulator catching up after its host stalled) would hold the first
+  // force for all of it and pump the wrist up to tens of rad/s, so it is taken in 50 us pieces.
+  constexpr std::int64_t kWhole_ns = 666'667, kPiece_ns = 50'000;
+  if (dt_ns <= kWhole_ns) {
+    advance_step(dt_ns);
+    return;
+  }
+  for (; dt_ns > kPiece_ns; dt_ns -= kPiece_ns) {
+    advance_step(kPiece_ns);
   }
   advance_step(dt_ns);
 }
