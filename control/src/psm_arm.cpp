@@ -472,7 +472,7 @@ Status PsmArm::cycle(std::int64_t now_ns) noexcept {
     double board_s = 0.0;
     for (int b = 0; b < fb_.board_count; ++b) {
       board_s = std::max(
-          board_s, static_cast<double>(fb_.boards[static_cast<std::size_t>(b)].timestamp_ticks) / hal::kBoardClock_Hz);
+          board_s, static_cast<double>(fb_.boards[static_cast<std::size_t>(b)].timestamp_ticks) / qla::kSysClock_Hz);
     }
     check_step_s_ =
         fresh_ns_ >= 0 ? std::max({period_s_, static_cast<double>(now_ns - fresh_ns_) * 1e-9, board_s}) : step_s_;

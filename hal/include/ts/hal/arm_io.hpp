@@ -49,9 +49,6 @@ struct AxisFeedback {
   std::uint32_t motor_status = 0;       ///< Rev 8+ motor status word (amp on, safety trip, last command)
 };
 
-/// The boards' system clock, which counts BoardFeedback::timestamp_ticks.
-inline constexpr double kBoardClock_Hz = 49.152e6;
-
 struct BoardFeedback {
   std::uint8_t board_id = 0;
   bool valid = false;                 ///< false: no fresh data this cycle (fields hold the last values)
