@@ -640,14 +640,31 @@ int run_scan(const ScanOptions& o) {
   // (their watchdog is 30 ms), so nothing may come between the start-up and the loops. With
   // --realtime, memory is locked before it (locking a process of this size takes longer than the
   // watchdog).
+  // Probe first: at a shared deadline the pair is delivered before the tissue loop takes it (ties go
+  // in the order added).
+  rates::RateGroup probe_group = rates::kProbe;
+  probe_group.rate_hz = cfg.camera_rate_hz;
+  probe_group.period_ns = camera_ns;
+  probe_group.deadline_ns = camera_ns;
+  // With --realtime the loops' threads are made (stacks, priorities, pinning) before the arm is
+  // powered, and the start-up runs at the servo's priority until they take over: creating them
+  // between the start-up and the loops left the boards without a command for 7 ms on a quiet
+  // 2-core machine and 15 ms under load (their watchdog is 30 ms); at SCHED_OTHER the start-up's
+  // own cycles wait behind any busy process.
+  control::Executive exec;
+  std::optional<control::ScopedFifo> startup_fifo;
   if (threaded) {
     (void)control::lock_process_memory(memory_note);
     std::fprintf(stderr, "scan: %s\n", memory_note.c_str());
+    exec.prepare_realtime({probe_group, rates::kTissue, rates::kServo});
+    startup_fifo.emplace(rates::kServo.priority);
+    std::fprintf(stderr, "scan: arm start-up: %s\n", startup_fifo->note().c_str());
   }
   // The emulator's clock over the start-up says whether it runs in lockstep (checked below).
   const std::int64_t emulator_before = link.is_qla() && !threaded ? link.emulator_elapsed_ns() : -1;
   if (Status s = psm.enable(); !s.is_ok()) throw io::InputError("scan: the arm: " + std::string(s.reason()));
   const auto startup_wall = std::chrono::steady_clock::now();
+  auto last_startup_cycle = startup_wall;
   while (arm_clock.now_ns() < startup_ns) {
     // In real time the start-up keeps the servo period too (the boards count in wall time).
     if (threaded) std::this_thread::sleep_until(startup_wall + std::chrono::nanoseconds(arm_clock.now_ns()));
@@ -660,6 +677,7 @@ int run_scan(const ScanOptions& o) {
     }
     link.advance(servo_ns);
     arm_clock.advance_ns(servo_ns);
+    last_startup_cycle = std::chrono::steady_clock::now();
   }
   if (psm.state() != control::ArmState::ready) {
     link.finalize();
@@ -702,7 +720,6 @@ int run_scan(const ScanOptions& o) {
   // (servo -> probe, a lock-free queue; --realtime with --record), and the bench probe's true pose
   // (servo -> camera, a mailbox, on request). The probe and tissue loops share the rest under `mu`;
   // the servo takes no lock and allocates nothing.
-  control::Executive exec;
   std::mutex mu;
   std::atomic<long long> overruns{0};
   std::exception_ptr loop_error;
@@ -749,8 +766,10 @@ int run_scan(const ScanOptions& o) {
   };
 
   Pose servo_goal = goal;
+  double handover_ms = 0.0;
   auto servo_step = [&](std::int64_t deadline) {
     const auto a = std::chrono::steady_clock::now();
+    if (servo_cycles == 0) handover_ms = 1e-6 * static_cast<double>((a - last_startup_cycle).count());
     // The cycle released at start + k period reads the boards at scan time (k - 1) period: in
     // virtual time that is where the arm's clock stands. In real time a skipped period (the
     // executive never bursts) leaves the plant coasting on the last command: it catches up here, so
@@ -1136,12 +1155,6 @@ int run_scan(const ScanOptions& o) {
     }
   };
 
-  // Probe first: at a shared deadline the pair is delivered before the tissue loop takes it (ties go
-  // in the order added).
-  rates::RateGroup probe_group = rates::kProbe;
-  probe_group.rate_hz = cfg.camera_rate_hz;
-  probe_group.period_ns = camera_ns;
-  probe_group.deadline_ns = camera_ns;
   exec.add(probe_group, guarded(probe_step));
   exec.add(rates::kTissue, guarded(tissue_step));
   exec.add(rates::kServo, guarded(servo_step));
@@ -1152,6 +1165,7 @@ int run_scan(const ScanOptions& o) {
     control::RealtimeOptions rt;
     rt.lock_memory = false;  // locked before the arm's start-up
     realtime_report = exec.run_realtime(end_ns, rt);
+    startup_fifo.reset();
     for (const std::string& n : realtime_report.notes) std::fprintf(stderr, "scan: %s\n", n.c_str());
     realtime_report.notes.insert(realtime_report.notes.begin(), memory_note);
     ArmSample s;
@@ -1224,7 +1238,8 @@ int run_scan(const ScanOptions& o) {
                            {"missed", ls.missed},
                            {"max_burst", ls.max_burst},
                            {"jitter_us", in_us(ls.jitter)},
-                           {"work_us", in_us(ls.exec)}});
+                           {"work_us", in_us(ls.exec)},
+                           {"period_us", in_us(ls.period)}});
   }
   const nlohmann::json result = {
       {"hal", o.link.hal},
@@ -1266,6 +1281,7 @@ int run_scan(const ScanOptions& o) {
         {"tissue_rejected", tissue_rejected},
         {"refused_goals", refused},
         {"mode", threaded ? "realtime" : "virtual"},
+        {"handover_ms", threaded ? nlohmann::json(handover_ms) : nlohmann::json(nullptr)},
         {"groups", loop_groups},
         {"realtime_notes", realtime_report.notes},
         {"arm_records_dropped", arm_queue.dropped()},

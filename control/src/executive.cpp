@@ -70,6 +70,32 @@ bool lock_process_memory(std::string& note) {
   return false;
 }
 
+ScopedFifo::ScopedFifo(int priority) {
+  sched_param old{};
+  if (const int r = pthread_getschedparam(pthread_self(), &old_policy_, &old); r != 0) {
+    note_ = std::string("SCHED_FIFO ") + std::to_string(priority) + " not tried: " + std::strerror(r);
+    return;
+  }
+  old_priority_ = old.sched_priority;
+  sched_param sp{};
+  sp.sched_priority = priority;
+  if (const int r = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp); r != 0) {
+    note_ = "SCHED_FIFO " + std::to_string(priority) + " refused (" + std::strerror(r) +
+            "), running as before: give the user rtprio (limits.conf) or CAP_SYS_NICE";
+    return;
+  }
+  granted_ = true;
+  note_ = "SCHED_FIFO " + std::to_string(priority);
+}
+
+ScopedFifo::~ScopedFifo() {
+  if (granted_) {
+    sched_param sp{};
+    sp.sched_priority = old_priority_;
+    (void)pthread_setschedparam(pthread_self(), old_policy_, &sp);
+  }
+}
+
 std::size_t Executive::add(const rates::RateGroup& group, Step step) {
   if (group.period_ns <= 0) {
     throw std::invalid_argument("executive: group '" + std::string(group.name) + "' has no period");
@@ -157,78 +183,184 @@ void Executive::run_group(Group& g, std::int64_t start_ns, std::int64_t end_ns, 
   }
 }
 
+Executive::ThreadSetup Executive::configure_thread(const rates::RateGroup& group, bool pin) {
+  ThreadSetup setup;
+  std::string& note = setup.note;
+  note = std::string(group.name) + ": ";
+  if (group.priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = group.priority;
+    const int r = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
+    if (r == 0) {
+      setup.fifo = true;
+      note += "SCHED_FIFO " + std::to_string(group.priority);
+    } else {
+      note += "SCHED_FIFO " + std::to_string(group.priority) + " refused (" + std::strerror(r) +
+              "), running SCHED_OTHER: give the user rtprio (limits.conf) or CAP_SYS_NICE";
+    }
+  } else {
+    note += "SCHED_OTHER";
+    if (group.nice != 0) {
+      // Linux: a thread's nice value is set through its thread id.
+      const auto tid = static_cast<id_t>(syscall(SYS_gettid));
+      if (setpriority(PRIO_PROCESS, tid, group.nice) == 0) {
+        note += ", nice " + std::to_string(group.nice);
+      } else {
+        note += ", nice " + std::to_string(group.nice) + " refused (" + std::strerror(errno) +
+                "): give the user a nice limit (limits.conf) or CAP_SYS_NICE";
+      }
+    }
+  }
+  if (pin) {
+    const unsigned cpus = std::max(1u, std::thread::hardware_concurrency());
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(cpus - 1, &set);
+    const int r = pthread_setaffinity_np(pthread_self(), sizeof set, &set);
+    if (r == 0) {
+      setup.pinned = true;
+      note += ", pinned to CPU " + std::to_string(cpus - 1);
+    } else {
+      note += std::string(", CPU pinning refused (") + std::strerror(r) + ")";
+    }
+  }
+  return setup;
+}
+
+namespace {
+
+std::size_t fastest_of(const std::vector<rates::RateGroup>& groups) {
+  std::size_t fastest = 0;
+  for (std::size_t i = 1; i < groups.size(); ++i) {
+    if (groups[i].period_ns < groups[fastest].period_ns) {
+      fastest = i;
+    }
+  }
+  return fastest;
+}
+
+bool same_group(const rates::RateGroup& a, const rates::RateGroup& b) {
+  return a.name == b.name && a.period_ns == b.period_ns && a.priority == b.priority && a.nice == b.nice;
+}
+
+}  // namespace
+
+void Executive::prepare_realtime(const std::vector<rates::RateGroup>& plan, const RealtimeOptions& options) {
+  if (!parked_.empty()) {
+    throw std::logic_error("Executive::prepare_realtime: threads are parked already");
+  }
+  const std::size_t fastest = fastest_of(plan);
+  parked_plan_ = plan;
+  parked_setup_.assign(plan.size(), ThreadSetup{});
+  {
+    const std::lock_guard<std::mutex> lock(park_mu_);
+    park_released_ = false;
+    park_run_ = false;
+    park_ready_ = 0;
+  }
+  try {
+    for (std::size_t k = 0; k < plan.size(); ++k) {
+      parked_.emplace_back([this, k, pin = options.pin_fastest && k == fastest] {
+        parked_setup_[k] = configure_thread(parked_plan_[k], pin);
+        std::unique_lock<std::mutex> lock(park_mu_);
+        ++park_ready_;
+        park_cv_.notify_all();
+        park_cv_.wait(lock, [this] { return park_released_; });
+        const bool run = park_run_;
+        const std::int64_t start = park_start_ns_, end = park_end_ns_, spin = park_spin_ns_;
+        lock.unlock();
+        if (run) {
+          run_group(groups_[k], start, end, spin);
+        }
+      });
+    }
+  } catch (...) {
+    release_parked(false);
+    throw;
+  }
+  // Back once every thread has its stack and its scheduling.
+  std::unique_lock<std::mutex> lock(park_mu_);
+  park_cv_.wait(lock, [this] { return park_ready_ == parked_.size(); });
+}
+
+void Executive::release_parked(bool run) {
+  {
+    const std::lock_guard<std::mutex> lock(park_mu_);
+    park_released_ = true;
+    park_run_ = run;
+  }
+  park_cv_.notify_all();
+  if (!run) {
+    for (auto& t : parked_) {
+      t.join();
+    }
+    parked_.clear();
+  }
+}
+
+Executive::~Executive() {
+  if (!parked_.empty()) {
+    release_parked(false);
+  }
+}
+
 RealtimeReport Executive::run_realtime(std::int64_t duration_ns, const RealtimeOptions& options) {
   RealtimeReport report;
+  const bool prepared = !parked_.empty();
+  if (prepared) {
+    bool same = parked_plan_.size() == groups_.size();
+    for (std::size_t i = 0; same && i < groups_.size(); ++i) {
+      same = same_group(parked_plan_[i], groups_[i].group);
+    }
+    if (!same) {
+      release_parked(false);
+      throw std::logic_error("Executive::run_realtime: the groups added are not the ones prepare_realtime() parked");
+    }
+  }
   stop_.store(false);
   if (options.lock_memory) {
     std::string note;
     report.memory_locked = lock_process_memory(note);
     report.notes.push_back(note);
   }
-  std::size_t fastest = 0;
-  for (std::size_t i = 1; i < groups_.size(); ++i) {
-    if (groups_[i].group.period_ns < groups_[fastest].group.period_ns) {
-      fastest = i;
-    }
+  std::vector<rates::RateGroup> plan;
+  for (const Group& g : groups_) {
+    plan.push_back(g.group);
   }
+  const std::size_t fastest = fastest_of(plan);
   const std::int64_t start = monotonic_ns();
   const std::int64_t end = start + duration_ns;
   start_ns_.store(start, std::memory_order_release);
   std::vector<std::thread> threads;
-  std::vector<std::string> notes(groups_.size());
-  std::vector<int> fifo(groups_.size(), 0), pinned(groups_.size(), 0);
-  for (std::size_t i = 0; i < groups_.size(); ++i) {
-    threads.emplace_back([this, i, start, end, fastest, &options, &notes, &fifo, &pinned] {
-      Group& g = groups_[i];
-      std::string note = std::string(g.group.name) + ": ";
-      if (g.group.priority > 0) {
-        sched_param sp{};
-        sp.sched_priority = g.group.priority;
-        const int r = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
-        if (r == 0) {
-          fifo[i] = 1;
-          note += "SCHED_FIFO " + std::to_string(g.group.priority);
-        } else {
-          note += "SCHED_FIFO " + std::to_string(g.group.priority) + " refused (" + std::strerror(r) +
-                  "), running SCHED_OTHER: give the user rtprio (limits.conf) or CAP_SYS_NICE";
-        }
-      } else {
-        note += "SCHED_OTHER";
-        if (g.group.nice != 0) {
-          // Linux: a thread's nice value is set through its thread id.
-          const auto tid = static_cast<id_t>(syscall(SYS_gettid));
-          if (setpriority(PRIO_PROCESS, tid, g.group.nice) == 0) {
-            note += ", nice " + std::to_string(g.group.nice);
-          } else {
-            note += ", nice " + std::to_string(g.group.nice) + " refused (" + std::strerror(errno) +
-                    "): give the user a nice limit (limits.conf) or CAP_SYS_NICE";
-          }
-        }
-      }
-      if (options.pin_fastest && i == fastest) {
-        const unsigned cpus = std::max(1u, std::thread::hardware_concurrency());
-        cpu_set_t set;
-        CPU_ZERO(&set);
-        CPU_SET(cpus - 1, &set);
-        const int r = pthread_setaffinity_np(pthread_self(), sizeof set, &set);
-        if (r == 0) {
-          pinned[i] = 1;
-          note += ", pinned to CPU " + std::to_string(cpus - 1);
-        } else {
-          note += std::string(", CPU pinning refused (") + std::strerror(r) + ")";
-        }
-      }
-      notes[i] = note;
-      run_group(g, start, end, options.spin_ns);
-    });
+  std::vector<ThreadSetup> setup(groups_.size());
+  if (prepared) {
+    {
+      const std::lock_guard<std::mutex> lock(park_mu_);
+      park_start_ns_ = start;
+      park_end_ns_ = end;
+      park_spin_ns_ = options.spin_ns;
+      park_released_ = true;
+      park_run_ = true;
+    }
+    park_cv_.notify_all();
+    threads = std::move(parked_);
+    parked_.clear();
+    setup = parked_setup_;
+  } else {
+    for (std::size_t i = 0; i < groups_.size(); ++i) {
+      threads.emplace_back([this, i, start, end, fastest, &options, &setup] {
+        setup[i] = configure_thread(groups_[i].group, options.pin_fastest && i == fastest);
+        run_group(groups_[i], start, end, options.spin_ns);
+      });
+    }
   }
   for (auto& t : threads) {
     t.join();
   }
-  for (std::size_t i = 0; i < groups_.size(); ++i) {
-    report.notes.push_back(notes[i]);
-    report.fifo = report.fifo || fifo[i] != 0;
-    report.pinned = report.pinned || pinned[i] != 0;
+  for (const ThreadSetup& s : setup) {
+    report.notes.push_back(s.note);
+    report.fifo = report.fifo || s.fifo;
+    report.pinned = report.pinned || s.pinned;
   }
   if (report.memory_locked) {
     munlockall();

@@ -403,11 +403,15 @@ void BoardEmulator::serve(const std::atomic<bool>& stop) {
   std::uniform_real_distribution<double> uni(0.0, 1.0);
   const std::int64_t wall0 = monotonic_ns() - now_ns_;
   const FaultConfig& f = config_.faults;
+  std::int64_t last_pass = monotonic_ns();
   while (!stop.load(std::memory_order_relaxed)) {
     const std::int64_t wall = monotonic_ns();
     if (!config_.lockstep) {
+      stats_.longest_pass_gap_ns = std::max(stats_.longest_pass_gap_ns, wall - last_pass);
+      stats_.pass_gaps_over_5ms += wall - last_pass > 5'000'000 ? 1 : 0;
       advance_to(wall - wall0);
     }
+    last_pass = wall;
     flush_due(wall);
     const std::int64_t wait_ns = pending_.empty() ? 1'000'000 : 100'000;
     for (io::UdpSocket* s : {&unicast_, &broadcast_}) {
@@ -479,6 +483,10 @@ std::string BoardEmulator::summary() const {
     trips += b.events().safety_trips;
   }
   s << "; watchdog expiries " << wd << ", safety trips " << trips;
+  if (!config_.lockstep) {
+    s << "; longest pass gap " << static_cast<double>(stats_.longest_pass_gap_ns) * 1e-6 << " ms ("
+      << stats_.pass_gaps_over_5ms << " over 5 ms)";
+  }
   return s.str();
 }
 

@@ -50,7 +50,19 @@ for _ in $(seq 100); do
 done
 [[ -n "$PORT" ]] || { echo "wire.sh: the emulator did not start:"; cat "$OUT/emulator.err"; exit 1; } >&2
 SPEC="udp:127.0.0.1:$PORT"
-fail() { echo "wire.sh $CASE: $*" >&2; exit 1; }
+fail() {
+  echo "wire.sh $CASE: $*" >&2
+  if [[ "$CASE" == realtime_scan ]]; then
+    # What the host did to the loops: the hand-over from the start-up, the servo's longest interval
+    # and skipped periods (scan JSON), the emulator's own longest pass gap (its summary, on exit).
+    kill "$EMU" 2>/dev/null || true; wait "$EMU" 2>/dev/null || true
+    grep -o '"handover_ms": [^,]*' "$OUT/scan.json" 2>/dev/null >&2 || true
+    python3 -c 'import json,sys; g=[x for x in json.load(open(sys.argv[1]))["loops"]["groups"] if x["name"]=="servo"][0]; print("servo: missed", g["missed"], "period_us", g["period_us"], "jitter_us", g["jitter_us"], "work_us", g["work_us"])' \
+      "$OUT/scan.json" >&2 2>/dev/null || true
+    cat "$OUT/emulator.out" >&2 2>/dev/null || true
+  fi
+  exit 1
+}
 case "$CASE" in
   boards)
     "$EXE" boards --port "$SPEC" >"$OUT/boards.txt" 2>"$OUT/boards.err" || fail "boards exited $?: $(cat "$OUT/boards.err")"

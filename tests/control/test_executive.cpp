@@ -2,6 +2,8 @@
 // caught up) overruns in real time, the histogram's percentiles and the lock-free mailbox.
 #include <catch2/catch.hpp>
 
+#include <pthread.h>
+
 #include <atomic>
 #include <cstring>
 #include <thread>
@@ -189,4 +191,67 @@ TEST_CASE("The SPSC queue hands every sample across threads in order, or counts 
   producer.join();
   CHECK(ordered);
   CHECK(accepted.load() == kN);
+}
+
+TEST_CASE("Threads prepared ahead run their groups once released; unused ones are joined", "[control][executive]") {
+  const rates::RateGroup fast{"fast", 1000.0, rates::period_from_hz(1000.0), 0, rates::period_from_hz(1000.0), 0};
+  const rates::RateGroup slow{"slow", 100.0, rates::period_from_hz(100.0), 0, rates::period_from_hz(100.0), 0};
+  SECTION("released by run_realtime") {
+    control::Executive ex;
+    ex.prepare_realtime({fast, slow});
+    CHECK(ex.prepared_threads() == 2);
+    CHECK_THROWS_AS(ex.prepare_realtime({fast}), std::logic_error);
+    std::atomic<int> nf{0}, ns{0};
+    std::atomic<bool> on_caller{false};
+    const auto caller = std::this_thread::get_id();
+    ex.add(fast, [&](std::int64_t) {
+      ++nf;
+      if (std::this_thread::get_id() == caller) on_caller = true;
+    });
+    ex.add(slow, [&](std::int64_t) { ++ns; });
+    const auto report = ex.run_realtime(100'000'000);
+    CHECK(ex.prepared_threads() == 0);
+    CHECK_FALSE(on_caller.load());
+    CHECK(nf.load() + static_cast<int>(ex.stats(0).missed) >= 90);
+    CHECK(ns.load() >= 5);
+    REQUIRE(report.notes.size() == 3);  // memory, then one per group in order
+    CHECK_THAT(report.notes[1], Catch::StartsWith("fast: SCHED_OTHER"));
+    CHECK_THAT(report.notes[2], Catch::StartsWith("slow: SCHED_OTHER"));
+    // Prepared again after a run, for another.
+    ex.prepare_realtime({fast, slow});
+    (void)ex.run_realtime(20'000'000);
+    CHECK(nf.load() > 90);
+  }
+  SECTION("groups other than the plan are refused, the threads joined") {
+    control::Executive ex;
+    ex.prepare_realtime({fast, slow});
+    ex.add(slow, [](std::int64_t) {});
+    ex.add(fast, [](std::int64_t) {});
+    CHECK_THROWS_AS(ex.run_realtime(10'000'000), std::logic_error);
+    CHECK(ex.prepared_threads() == 0);
+  }
+  SECTION("never released: the destructor joins them") {
+    control::Executive ex;
+    ex.prepare_realtime({fast, slow});
+  }
+}
+
+TEST_CASE("ScopedFifo restores the thread's policy, or says why it was refused", "[control][executive]") {
+  int policy = -1;
+  sched_param sp{};
+  REQUIRE(pthread_getschedparam(pthread_self(), &policy, &sp) == 0);
+  {
+    const control::ScopedFifo fifo(10);
+    CHECK_THAT(fifo.note(), Catch::StartsWith("SCHED_FIFO 10"));
+    int now = -1;
+    sched_param nsp{};
+    REQUIRE(pthread_getschedparam(pthread_self(), &now, &nsp) == 0);
+    CHECK((now == SCHED_FIFO) == fifo.granted());
+    if (!fifo.granted()) CHECK_THAT(fifo.note(), Catch::Contains("refused"));
+  }
+  int after = -1;
+  sched_param asp{};
+  REQUIRE(pthread_getschedparam(pthread_self(), &after, &asp) == 0);
+  CHECK(after == policy);
+  CHECK(asp.sched_priority == sp.sched_priority);
 }

@@ -10,17 +10,23 @@
 //                  group's priority, memory is locked and the fastest group is pinned to the last
 //                  CPU; what was refused is reported (the loops run anyway). Waiting is a hybrid:
 //                  clock_nanosleep to `spin_ns` before the deadline, then a spin.
+//                  prepare_realtime() creates and configures those threads ahead of the run
+//                  (parked), so that a deadline kept across its start (the boards' watchdog) is
+//                  not lost to thread creation.
 // A step is called with its release deadline (ns on the clock). Steps must not allocate, lock or
 // log on the servo path; the executive itself does none of these after start.
 #pragma once
 
 #include <array>
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <cstring>
 #include <functional>
+#include <mutex>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <type_traits>
 #include <vector>
 
@@ -163,6 +169,26 @@ struct RealtimeReport {
 /// not to; `note` says in words what was obtained or why not. Returns whether it was locked.
 bool lock_process_memory(std::string& note);
 
+/// The calling thread at SCHED_FIFO `priority` for the object's lifetime, then back to the policy
+/// it had: for work that keeps a real-time deadline before the loops' own threads take over (the
+/// arm's start-up feeds the boards' 30 ms watchdog from the main thread). A refusal leaves the
+/// thread as it was; note() says in words what was obtained or why not.
+class ScopedFifo {
+ public:
+  explicit ScopedFifo(int priority);
+  ~ScopedFifo();
+  ScopedFifo(const ScopedFifo&) = delete;
+  ScopedFifo& operator=(const ScopedFifo&) = delete;
+  [[nodiscard]] bool granted() const noexcept { return granted_; }
+  [[nodiscard]] const std::string& note() const noexcept { return note_; }
+
+ private:
+  bool granted_ = false;
+  int old_policy_ = 0;
+  int old_priority_ = 0;
+  std::string note_;
+};
+
 class Executive {
  public:
   using Step = std::function<void(std::int64_t deadline_ns)>;
@@ -176,8 +202,24 @@ class Executive {
   /// Steps every group on `clock` from now for `duration_ns` (or until a step calls stop()); first
   /// releases one period in.
   void run_virtual(hal::VirtualClock& clock, std::int64_t duration_ns);
-  /// Runs every group on its own thread for `duration_ns` (or until stop()).
+  /// Runs every group on its own thread for `duration_ns` (or until stop()). Threads made by
+  /// prepare_realtime() are released (the run starts when they are); the rest are created here.
   RealtimeReport run_realtime(std::int64_t duration_ns, const RealtimeOptions& options = {});
+  /// Creates one thread per group of `plan` now, each at its group's scheduling (SCHED_FIFO at its
+  /// priority or SCHED_OTHER at its nice value; the fastest pinned if options.pin_fastest), and
+  /// parks it; the next run_realtime() releases them. Creating a thread under mlockall populates
+  /// its whole stack: 5-7 ms a thread on a quiet 2-core machine, 15 ms under load, which a run
+  /// started from a live arm cannot spend (the boards' watchdog is 30 ms). The groups added by
+  /// then must be `plan`, in order (std::logic_error otherwise). Parked threads take no CPU; those
+  /// never released are released with nothing to run and joined by the destructor. Throws
+  /// std::logic_error if threads are parked already, std::system_error if one cannot be created.
+  void prepare_realtime(const std::vector<rates::RateGroup>& plan, const RealtimeOptions& options = {});
+  [[nodiscard]] std::size_t prepared_threads() const noexcept { return parked_.size(); }
+
+  Executive() = default;
+  ~Executive();
+  Executive(const Executive&) = delete;
+  Executive& operator=(const Executive&) = delete;
   /// Asks a running run (either driver) to return: from a step or a signal handler. In virtual
   /// time no release after the calling step happens; in real time each thread ends after its
   /// current cycle.
@@ -194,8 +236,26 @@ class Executive {
     LoopStats stats;
   };
   void run_group(Group& g, std::int64_t start_ns, std::int64_t end_ns, std::int64_t spin_ns);
+  /// One loop's thread: its scheduling (a note in words), then, once released, its group's run.
+  struct ThreadSetup {
+    std::string note;
+    bool fifo = false;
+    bool pinned = false;
+  };
+  static ThreadSetup configure_thread(const rates::RateGroup& group, bool pin);
+  void release_parked(bool run);
 
   std::vector<Group> groups_;
+  // Parked threads (prepare_realtime): their plan, setup and the release.
+  std::vector<rates::RateGroup> parked_plan_;
+  std::vector<ThreadSetup> parked_setup_;
+  std::vector<std::thread> parked_;
+  std::mutex park_mu_;
+  std::condition_variable park_cv_;
+  bool park_released_ = false;
+  bool park_run_ = false;
+  std::int64_t park_start_ns_ = 0, park_end_ns_ = 0, park_spin_ns_ = 0;
+  std::size_t park_ready_ = 0;
   std::atomic<bool> stop_{false};
   std::atomic<std::int64_t> start_ns_{0};
 };

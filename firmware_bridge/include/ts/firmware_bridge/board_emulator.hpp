@@ -83,6 +83,12 @@ struct EmulatorStats {
   std::uint64_t corrupted = 0;
   std::uint64_t silenced = 0;
   std::uint64_t sim_requests = 0;  ///< side-channel requests (simulation only, port.hpp)
+  /// Real time: the longest interval between two passes of the serving loop (ns), and how many
+  /// exceeded 5 ms. A pass waits at most 1 ms for a datagram, so a longer interval means the
+  /// emulator's process was kept off the CPU. The boards' time ran on meanwhile, but commands the
+  /// emulator had not read yet took effect late: to the arm this looks like a stalled host.
+  std::int64_t longest_pass_gap_ns = 0;
+  std::uint64_t pass_gaps_over_5ms = 0;
   DecodeStats decode;
 };
 
