@@ -215,24 +215,24 @@ TEST_CASE("Heartbeat loss is detected within its timeout", "[hal][canopen][stage
   hal::RealClock clock;
   const std::int64_t period = rates::period_from_hz(cfg.rate_hz);
   std::int64_t next = clock.now_ns();
-  std::int64_t silent_since = 0;
   Status s;
   for (int k = 0; k < 200 && s.is_ok(); ++k) {
     s = b.stage->command_position(Vec3::Zero());
-    if (silent_since == 0 && b.stage->axes()[0].late_tpdos > 0) {
-      silent_since = clock.now_ns();
-    }
     next += period;
     clock.sleep_until_ns(next);
   }
+  const std::int64_t detected_ns = clock.now_ns();
   REQUIRE(s.code() == StatusCode::deactivate);
   CHECK_THAT(b.stage->fault_text(), Contains("node 1 (x axis): heartbeat lost"));
   CHECK((b.stage->axes()[0].faults & hal::stage_fault::kCommunication) != 0);
-  REQUIRE(silent_since > 0);
-  // The last heartbeat came at most one producer period before the silence; the consumer fires
-  // after its timeout, checked once per cycle.
-  const double detected_after_ms = static_cast<double>(clock.now_ns() - silent_since) * 1e-6;
-  CHECK(detected_after_ms <= static_cast<double>(cfg.heartbeat_timeout_ns) * 1e-6 + 30.0);
+  // Measured from the last heartbeat the master received (not from when the drive fell silent as
+  // the master saw it: a drives' thread kept off the CPU, as in a loaded sanitizer run, delays its
+  // TPDOs and its heartbeats alike): the consumer fires once its timeout has passed, at the first
+  // check after, i.e. within a cycle and a sleep.
+  const double since_last_ms = static_cast<double>(detected_ns - b.stage->axes()[0].last_heartbeat_ns) * 1e-6;
+  const double timeout_ms = static_cast<double>(cfg.heartbeat_timeout_ns) * 1e-6;
+  CHECK(since_last_ms >= timeout_ms);
+  CHECK(since_last_ms <= timeout_ms + 1e-6 * static_cast<double>(period) + 30.0);
 }
 
 TEST_CASE("Without cyclic synchronous position the master falls back to profile position", "[hal][canopen][stage]") {
