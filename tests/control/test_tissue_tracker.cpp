@@ -247,8 +247,9 @@ TEST_CASE("TissueTracker: the stereo depth refinement removes a disparity bias t
   }
   const double mean_plain = rad_to_deg(sum_plain / frames), mean_refined = rad_to_deg(sum_refined / frames);
   INFO("mean rotation error: " << mean_plain << " deg from the biased cloud, " << mean_refined << " deg refined");
-  // Measured: 0.27 deg from the biased cloud, 0.16 deg refined (the rendered views' shading differs
-  // between the eyes, which the zero-mean alignment does not remove).
+  // Measured: 0.27 deg from the biased cloud, 0.11 deg refined (0.16 deg while a refinement could
+  // move 1.5 px from the cloud's disparity: the rendered views' shading differs between the eyes,
+  // which the zero-mean alignment does not remove, and one ROI's refinement settled 0.5-0.6 px off).
   CHECK(mean_refined < 0.7 * mean_plain);
   CHECK(mean_refined < 0.2);
   // A grey pair that does not match the frame is refused with a reason.
@@ -256,4 +257,46 @@ TEST_CASE("TissueTracker: the stereo depth refinement removes a disparity bias t
   const auto bad = refined.update(b.bgr(), b.cloud.cview(), {grey(small), grey(gr)});
   CHECK(bad.state == TrackState::lost);
   CHECK(bad.reason.find("grey image for the depth refinement") != std::string::npos);
+}
+
+TEST_CASE("TissueTracker: an ROI whose depth is 1.4 mm off is left out of the pose", "[control][tracking]") {
+  // An occluder's edge beside an ROI fattens the stereo depth of its window towards the camera (the
+  // bench's in-hand scan, seed 1: one ROI 1.4-1.5 mm closer than the surface for 0.8 s, which the
+  // 1.5 mm inlier threshold kept: 2-5.6 deg of rotation error). Here one ROI's cloud window is moved
+  // 1.4 mm towards the camera from frame 5 on.
+  auto run = [](double threshold_m, bool& excluded) {
+    Bench b(hal::MotionKind::free_form);
+    TissueTrackerParams p;
+    p.ransac.inlier_threshold_m = threshold_m;
+    TissueTracker tracker(b.camera(), p);
+    b.frame(0);
+    REQUIRE(tracker.init(b.bgr(), b.cloud.cview()).state == TrackState::tracking);
+    const std::size_t j = 7;
+    REQUIRE(tracker.rois()[j].state == RoiState::active);
+    double worst = 0.0;
+    excluded = true;
+    for (int k = 1; k <= 30; ++k) {
+      const kernels::Box box = tracker.rois()[j].box;  // where it was: it moves a pixel or two per frame
+      b.frame(k);
+      if (k >= 5) {
+        const int cx = static_cast<int>(box.x + 0.5f * box.w), cy = static_cast<int>(box.y + 0.5f * box.h);
+        for (int y = cy - 12; y <= cy + 12; ++y) {
+          for (int x = cx - 12; x <= cx + 12; ++x) b.cloud.at(x, y, 2) -= 1.4e-3f;
+        }
+      }
+      const auto e = tracker.update(b.bgr(), b.cloud.cview());
+      REQUIRE(e.T_now_init);
+      if (k >= 5 && tracker.rois()[j].state == RoiState::active && tracker.rois()[j].inlier) excluded = false;
+      worst = std::max(worst, pose_error(b.truth(k), *e.T_now_init).rotation_rad);
+    }
+    return rad_to_deg(worst);
+  };
+  bool excluded_default = false, excluded_loose = false;
+  const double worst_default = run(TissueTrackerParams{}.ransac.inlier_threshold_m, excluded_default);
+  const double worst_loose = run(1.5e-3, excluded_loose);
+  INFO("worst rotation error: " << worst_default << " deg (default threshold), " << worst_loose << " deg (1.5 mm)");
+  CHECK(excluded_default);
+  CHECK_FALSE(excluded_loose);  // the test means something: the old threshold kept it
+  CHECK(worst_default < 0.1);
+  CHECK(worst_loose > worst_default);
 }

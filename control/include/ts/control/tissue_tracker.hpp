@@ -79,11 +79,26 @@ struct TissueTrackerParams {
   /// The cloud's depth carries ELAS's sub-pixel bias towards whole pixels, which a rigid fit over
   /// 30 points turns into rotation error whenever the tissue moves in depth.
   bool refine_depth = true;
-  kernels::stereo::DisparityRefineParams refine{};
-  /// RANSAC over ROI correspondences. 1.5 mm inlier threshold: at 65 mm with f = 630 px and a
-  /// 4.1 mm baseline, 0.1 px of disparity is 0.16 mm of depth, so several tenths of a pixel of
-  /// stereo error stay inliers while a drifted ROI does not.
-  kernels::RansacRigidParams ransac{};
+  /// The refinement may move the cloud's disparity by 0.5 px at most (the kernel allows 1.5):
+  /// ELAS's sub-pixel error is a few tenths of a pixel, none of 6k refinements on the bench
+  /// (in-hand, seed 1) moved more than 0.4 px, and one that settled 0.5-0.6 px off on a pair whose
+  /// eyes are shaded differently cost the tracker 0.05 deg on average (test_tissue_tracker).
+  kernels::stereo::DisparityRefineParams refine = [] {
+    kernels::stereo::DisparityRefineParams r;
+    r.max_change_px = 0.5f;
+    return r;
+  }();
+  /// RANSAC over ROI correspondences, 0.75 mm inlier threshold. At 65 mm with f = 630 px and a
+  /// 4.1 mm baseline 0.1 px of disparity is 0.16 mm of depth, so ELAS's sub-pixel error (a few
+  /// tenths of a pixel) stays inside. The ROIs' residuals on the bench (30 s holds, free-form and
+  /// profile 3 along z, seed 2: 13.5k) have a median of 0.05 mm, 99.9 % below 0.35-0.48 mm; an ROI
+  /// beside an occluder's edge, its depth window fattened 1.4-1.5 mm towards the camera, stayed
+  /// inside the kernel's 1.5 mm default and tilted the pose by up to 5.6 deg (in-hand, seed 1).
+  kernels::RansacRigidParams ransac = [] {
+    kernels::RansacRigidParams r;
+    r.inlier_threshold_m = 0.75e-3;
+    return r;
+  }();
   /// An ROI that is a RANSAC outlier for this many consecutive frames is stopped (it drifted).
   int max_outlier_frames = 3;
   /// Fewer active ROIs with a 3-D point than this: no pose (state lost). 3 is RANSAC's minimum.
