@@ -33,6 +33,7 @@
 #include "ts/io/errors.hpp"
 #include "ts/io/process.hpp"
 #include "ts/io/report.hpp"
+#include "ts/hal/mock/scene.hpp"
 
 namespace ts::app {
 namespace {
@@ -46,6 +47,7 @@ struct EvalOptions {
   int jobs = 0;  ///< 0: the machine's cores
   std::string json;
   std::string report;
+  std::string texture;  ///< scan --texture for every trial ("": the scan's default)
 };
 
 struct MeanStd {
@@ -256,6 +258,14 @@ nlohmann::json num_or_null(double v) { return std::isfinite(v) ? nlohmann::json(
 
 int run_eval(const EvalOptions& o) {
   std::vector<Trial> trials = trial_matrix();
+  if (!o.texture.empty()) {
+    // Refused here, before 17 scans each refuse it (the message names the file).
+    try {
+      (void)hal::mock::load_texture(o.texture);
+    } catch (const io::InputError& e) {
+      throw io::InputError(std::string("eval: --texture: ") + e.what());
+    }
+  }
   const int jobs = o.jobs > 0 ? o.jobs : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   // Where the trials write: the report's trials/ directory, or a temporary one.
   std::filesystem::path base;
@@ -289,6 +299,10 @@ int run_eval(const EvalOptions& o) {
                                     "--task",      "hold",
                                     "--report",    dir.string()};
       if (t.no_mc) args.push_back("--no-mc");
+      if (!o.texture.empty()) {
+        args.push_back("--texture");
+        args.push_back(o.texture);
+      }
       const auto a = std::chrono::steady_clock::now();
       t.exit_code = io::run_process(io::self_executable(), args, (dir / "scan.log").string());
       t.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count();
@@ -366,6 +380,7 @@ int run_eval(const EvalOptions& o) {
 
   nlohmann::json result = {{"seed", o.seed},
                            {"seconds", o.seconds},
+                           {"texture", o.texture.empty() ? hal::mock::default_texture_path() : o.texture},
                            {"jobs", jobs},
                            {"wall_seconds", wall_s},
                            {"interrupted", interrupted},
@@ -441,6 +456,8 @@ Subcommand eval_subcommand() {
         sub.add_option("--json", o->json, "Write the tables and every trial's figures as one JSON object here");
         sub.add_option("--report", o->report,
                        "Write a report here: index.html with the tables and Fig. 5, each trial's own report");
+        sub.add_option("--texture", o->texture,
+                       "Phantom texture image of every trial (default: the scan's, the in-vivo frame)");
         return [o] { return run_eval(*o); };
       }};
 }
