@@ -29,11 +29,11 @@
 #include <vector>
 
 #include "cli.hpp"
+#include "ts/hal/mock/scene.hpp"
 #include "ts/io/csv.hpp"
 #include "ts/io/errors.hpp"
 #include "ts/io/process.hpp"
 #include "ts/io/report.hpp"
-#include "ts/hal/mock/scene.hpp"
 
 namespace ts::app {
 namespace {
