@@ -83,7 +83,6 @@ struct Elas::Impl {
   Delaunay tri_l, tri_r;
   std::vector<TriangleIdx> tris_l, tris_r;
   std::vector<Plane> planes_l, planes_r;
-  std::vector<float> packed_l, packed_r;  ///< planes as match_row reads them: a, b, c, valid
   int grid_w, grid_h, grid_stride;
   int mark_words = 0;                              ///< 64-bit words of one cell's disparity bitset
   std::vector<std::uint64_t> marks;                ///< per cell: the disparities marked by its support points
@@ -91,7 +90,7 @@ struct Elas::Impl {
   std::vector<std::int16_t> grid_l, grid_r;        ///< per cell: count, then sorted disparities
   std::vector<std::int16_t> pairs_l, pairs_r;      ///< per cell: merge_cell_pairs with the next cell
   std::vector<TriangleScan> scans;                 ///< the triangle scan's triangles (scan_triangles)
-  Image<std::int32_t> tri_map_l, tri_map_r;        ///< index of the triangle covering each pixel
+  Image<std::int32_t> plane_map_l, plane_map_r;    ///< plane_code of the triangle covering each pixel
   Image<float> d1, d2, tmp, sub, raw;              ///< sub: sub-pixel offsets of the left matches; raw: d1 as matched
   std::vector<std::int32_t> seg_parent, seg_size;  ///< union-find over the row runs (a run per pixel at most)
   std::vector<std::int32_t> run_row_a, run_row_b;  ///< run count before each 64-pixel word, two rows
@@ -159,8 +158,6 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
   tris_r.reserve(2 * max_support + 8);
   planes_l.reserve(2 * max_support + 8);
   planes_r.reserve(2 * max_support + 8);
-  packed_l.reserve(4 * (2 * max_support + 8));
-  packed_r.reserve(4 * (2 * max_support + 8));
   grid_w = (w + p.grid_size - 1) / p.grid_size;
   grid_h = (h + p.grid_size - 1) / p.grid_size;
   grid_stride = p.disp_max + 2;
@@ -173,8 +170,8 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
   pairs_l.resize(grid_l.size());  // a union holds at most disp_max + 1 disparities: the same stride
   pairs_r.resize(grid_r.size());
   d1.reset(w, h);
-  tri_map_l.reset(w, h);
-  tri_map_r.reset(w, h);
+  plane_map_l.reset(w, h);
+  plane_map_r.reset(w, h);
   sub.reset(w, h);
   raw.reset(w, h);
   d2.reset(w, h);
@@ -394,14 +391,6 @@ void Elas::Impl::triangulate() {
   };
   planes_of(tris_l, false, planes_l);
   planes_of(tris_r, true, planes_r);
-  auto pack = [](const std::vector<Plane>& planes, std::vector<float>& out) {
-    out.clear();
-    for (const Plane& pl : planes) {
-      out.insert(out.end(), {pl.a, pl.b, pl.c, pl.valid ? 1.0f : 0.0f});
-    }
-  };
-  pack(planes_l, packed_l);
-  pack(planes_r, packed_r);
 }
 
 void Elas::Impl::build_grid(bool right_image, std::vector<std::int16_t>& grid, std::vector<std::int16_t>& pairs) {
@@ -468,6 +457,7 @@ void Elas::Impl::build_grid(bool right_image, std::vector<std::int16_t>& grid, s
 // of columns at a time.
 void Elas::Impl::scan_triangles(bool right_image, Image<std::int32_t>& map) {
   const auto& tris = right_image ? tris_r : tris_l;
+  const auto& planes = right_image ? planes_r : planes_l;
   scans.clear();
   for (std::size_t t = 0; t < tris.size(); ++t) {
     std::array<std::array<float, 2>, 3> c{};
@@ -499,7 +489,10 @@ void Elas::Impl::scan_triangles(bool right_image, Image<std::int32_t>& map) {
     sc.bc = cu > sc.bu ? (cv - sc.bv) / (cu - sc.bu) : 0.0f;
     sc.u_begin = std::max(static_cast<int>(sc.au), 2);
     sc.u_end = std::min(static_cast<int>(cu), w - 2);
-    sc.t = static_cast<std::int32_t>(t);
+    sc.pa = planes[t].a;
+    sc.pb = planes[t].b;
+    sc.pc = planes[t].c;
+    sc.valid = planes[t].valid;
     // The corners' rows bound every edge row; a row of margin each side for the rounding of the
     // edge values (the scan clips to the bound).
     sc.v_begin = static_cast<int>(std::min({sc.av, sc.bv, cv})) - 1;
@@ -512,12 +505,12 @@ void Elas::Impl::scan_triangles(bool right_image, Image<std::int32_t>& map) {
 }
 
 void Elas::Impl::dense_match(bool right_image) {
-  // Which triangle covers each pixel (the last one, as libelas's overwriting scan leaves it), then
-  // each row matched by match_row.
-  Image<std::int32_t>& map = right_image ? tri_map_r : tri_map_l;
+  // The plane of the triangle covering each pixel (the last one, as libelas's overwriting scan
+  // leaves it), then each row matched by match_row.
+  Image<std::int32_t>& map = right_image ? plane_map_r : plane_map_l;
   Image<float>& out = right_image ? d2 : d1;
   for (int v = 0; v < h; ++v) {
-    std::fill(map.row(v), map.row(v) + w, -1);
+    std::fill(map.row(v), map.row(v) + w, kNoPlane);
     std::fill(out.row(v), out.row(v) + w, kInvalid);
   }
   scan_triangles(right_image, map);
@@ -528,7 +521,6 @@ void Elas::Impl::dense_match(bool right_image) {
   MatchRowArgs a;
   a.width = w;
   a.other_sign = right_image ? -1 : 1;
-  a.planes = (right_image ? packed_r : packed_l).data();
   a.disp_min = p.disp_min;
   a.disp_max = p.disp_max;
   a.band_radius = band_radius;
@@ -543,7 +535,7 @@ void Elas::Impl::dense_match(bool right_image) {
     a.v = v;
     a.own_row = own.row(vd);
     a.other_row = other.row(vd);
-    a.tri_row = map.row(v);
+    a.plane_row = map.row(v);
     a.out_row = out.row(v);
     a.sub_row = right_image || !p.subpixel ? nullptr : sub.row(v);
     const std::ptrdiff_t grid_row = static_cast<std::ptrdiff_t>(v / p.grid_size) * grid_w * grid_stride;

@@ -74,12 +74,19 @@ inline void scan_column(const TriangleScan& s, int u, int h, int& v0, int& v1) {
   v1 = std::min({static_cast<int>(std::max(v_ac, v_other)), s.v_end, h});
 }
 
+// The plane code the scan writes at (u, v).
+inline std::int32_t scan_code(const TriangleScan& s, int u, int v) {
+  const float x = s.pa * static_cast<float>(u) + s.pb * static_cast<float>(v) + s.pc;
+  const auto lim = static_cast<float>(kPlaneClamp);
+  return plane_code(static_cast<int>(std::min(std::max(x, -lim), lim)), s.valid);
+}
+
 inline void scan_columns_scalar(const TriangleScan& s, const ImageView<std::int32_t>& map) {
   for (int u = s.u_begin; u < s.u_end; ++u) {
     int v0 = 0, v1 = 0;
     scan_column(s, u, map.height(), v0, v1);
     for (int v = v0; v < v1; ++v) {
-      map.row(v)[u] = s.t;
+      map.row(v)[u] = scan_code(s, u, v);
     }
   }
 }
@@ -93,16 +100,15 @@ struct PixelSetup {
 
 inline PixelSetup pixel_setup(const MatchRowArgs& a, int u) {
   PixelSetup p;
-  const int t = a.tri_row[u];
-  if (t < 0) {
+  const std::int32_t code = a.plane_row[u];
+  if (code == kNoPlane) {
     return p;
   }
-  const float* pl = a.planes + static_cast<std::ptrdiff_t>(t) * 4;
   const std::uint8_t* l = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
   p.d_limit = std::min(a.disp_max, a.other_sign > 0 ? u : a.width - 1 - u);
   p.active = p.d_limit >= a.disp_min && !(a.match_texture > 0 && texture16(l) < a.match_texture);
-  p.plane_valid = pl[3] != 0.0f;
-  p.d_plane = static_cast<int>(pl[0] * static_cast<float>(u) + pl[1] * static_cast<float>(a.v) + pl[2]);
+  p.plane_valid = plane_valid(code);
+  p.d_plane = plane_disparity(code);
   p.band_lo = std::max(p.d_plane - a.band_radius, a.disp_min);
   p.band_hi = std::min(p.d_plane + a.band_radius, p.d_limit);
   return p;
@@ -636,12 +642,6 @@ static void MatchRow(const MatchRowArgs& a) {
   const hn::Repartition<std::uint32_t, decltype(d8)> du32;
   const hn::Repartition<float, decltype(d8)> df;
   using V32 = hn::Vec<decltype(d32)>;
-#if HWY_TARGET <= HWY_AVX2
-  const hn::Half<decltype(d32)> d32h;
-  const hn::Repartition<std::int64_t, decltype(d8)> d64;
-  // The planes' records (a, b, c, valid) as two 64-bit halves each, for the gathers.
-  const auto* planes64 = reinterpret_cast<const std::int64_t*>(a.planes);
-#endif
   const GroupPacker<decltype(d8)> pk;
   constexpr int kMaxG = 16;
   const int G = static_cast<int>(hn::Lanes(d32));  // pixels per group
@@ -688,9 +688,8 @@ static void MatchRow(const MatchRowArgs& a) {
   }
   const V32 v_tab_signed = hn::Load(d32, tab_signed);
   const V32 v_r1 = hn::Set(d32, r + 1);
-  const auto vf = hn::Set(df, static_cast<float>(a.v));
   HWY_ALIGN std::int32_t lane[kMaxG];
-  HWY_ALIGN std::int32_t tri_buf[kMaxG];
+  HWY_ALIGN std::int32_t code_buf[kMaxG];
   HWY_ALIGN std::uint8_t own_buf[kMaxG * kDescBytes];
 
   // A group spans at most two grid cells (non-dense): pixels before `cut` take the first cell's
@@ -708,25 +707,25 @@ static void MatchRow(const MatchRowArgs& a) {
       n = std::min({G, a.u_end - u, (c0 + 2) * a.grid_size - u});
     }
     const bool inside = u + G <= a.width;  // the group's vectors stay in the row
-    // The group's own descriptors and triangles (copied when the vectors would leave the row).
+    // The group's own descriptors and plane codes (copied when the vectors would leave the row).
     const std::uint8_t* own = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
-    const std::int32_t* tri = a.tri_row + u;
+    const std::int32_t* codes = a.plane_row + u;
     if (!inside) {
       std::memset(own_buf, 128, sizeof(own_buf));
       std::memcpy(own_buf, own, static_cast<std::size_t>(n) * kDescBytes);
       own = own_buf;
-      std::fill(tri_buf, tri_buf + kMaxG, -1);
-      std::copy(tri, tri + n, tri_buf);
-      tri = tri_buf;
+      std::fill(code_buf, code_buf + kMaxG, kNoPlane);
+      std::copy(codes, codes + n, code_buf);
+      codes = code_buf;
     }
-    const V32 t = hn::TableLookupLanes(hn::LoadU(d32, tri), to_perm);
+    const V32 code = hn::TableLookupLanes(hn::LoadU(d32, codes), to_perm);
     const auto l0 = hn::LoadU(d8, own), l1 = hn::LoadU(d8, own + N8);
     const auto l2 = hn::LoadU(d8, own + 2 * N8), l3 = hn::LoadU(d8, own + 3 * N8);
     // Per-lane set-up, as pixel_setup does it.
     const V32 upix = hn::Add(hn::Set(d32, u), v_perm);
     const V32 d_limit =
         hn::Min(hn::Set(d32, a.disp_max), a.other_sign > 0 ? upix : hn::Sub(hn::Set(d32, a.width - 1), upix));
-    auto active = hn::And(hn::And(hn::Lt(v_perm, hn::Set(d32, n)), hn::Not(hn::Lt(t, hn::Zero(d32)))),
+    auto active = hn::And(hn::And(hn::Lt(v_perm, hn::Set(d32, n)), hn::Ne(code, hn::Set(d32, kNoPlane))),
                           hn::Not(hn::Lt(d_limit, hn::Set(d32, a.disp_min))));
     if (a.match_texture > 0) {
       const V32 tex = pk.Pack(SadU8(l0, v128), SadU8(l1, v128), SadU8(l2, v128), SadU8(l3, v128));
@@ -736,29 +735,9 @@ static void MatchRow(const MatchRowArgs& a) {
       continue;
     }
     const V32 lim = hn::IfThenElse(active, d_limit, none);
-    const V32 t4 = hn::ShiftLeft<2>(hn::IfThenElseZero(active, t));
-#if HWY_TARGET <= HWY_AVX2
-    // The planes as (a, b) and (c, valid) pairs: half as many gathered elements as one gather per
-    // field, then split into fields. (The hardware gathers read through void pointers; the
-    // emulated ones of older targets would dereference the floats as int64, so those gather fields.)
-    const V32 q = hn::ShiftRight<1>(t4);  // index of the triangle's (a, b) pair
-    const auto q_lo = hn::PromoteTo(d64, hn::LowerHalf(d32h, q));
-    const auto q_hi = hn::PromoteTo(d64, hn::UpperHalf(d32h, q));
-    const auto ab_lo = hn::BitCast(df, hn::GatherIndex(d64, planes64, q_lo));
-    const auto ab_hi = hn::BitCast(df, hn::GatherIndex(d64, planes64, q_hi));
-    const auto cv_lo = hn::BitCast(df, hn::GatherIndex(d64, planes64 + 1, q_lo));
-    const auto cv_hi = hn::BitCast(df, hn::GatherIndex(d64, planes64 + 1, q_hi));
-    const auto pa = hn::ConcatEven(df, ab_hi, ab_lo);
-    const auto pb = hn::ConcatOdd(df, ab_hi, ab_lo);
-    const auto pc = hn::ConcatEven(df, cv_hi, cv_lo);
-    const auto pvalid = hn::RebindMask(d32, hn::Ne(hn::ConcatOdd(df, cv_hi, cv_lo), hn::Zero(df)));
-#else
-    const auto pa = hn::GatherIndex(df, a.planes, t4);
-    const auto pb = hn::GatherIndex(df, a.planes + 1, t4);
-    const auto pc = hn::GatherIndex(df, a.planes + 2, t4);
-    const auto pvalid = hn::RebindMask(d32, hn::Ne(hn::GatherIndex(df, a.planes + 3, t4), hn::Zero(df)));
-#endif
-    const V32 d_plane = hn::ConvertTo(d32, hn::Add(hn::Add(hn::Mul(pa, hn::ConvertTo(df, upix)), hn::Mul(pb, vf)), pc));
+    // The plane disparity and the prior's validity (inactive lanes: kNoPlane, far below every band).
+    const V32 d_plane = hn::ShiftRight<1>(code);
+    const auto pvalid = hn::Ne(hn::And(code, hn::Set(d32, 1)), hn::Zero(d32));
     const V32 v_off = hn::IfThenZeroElse(pvalid, hn::Set(d32, r + 2));
     const int d_max = hn::GetLane(hn::MaxOfLanes(d32, lim));
     const V32 band_lo = hn::Max(hn::Sub(d_plane, hn::Set(d32, r)), hn::Set(d32, a.disp_min));
@@ -987,7 +966,10 @@ static void ScanTriangle(const TriangleScan& s, const ImageView<std::int32_t>& m
   const auto iota = hn::Iota(d32, 0);
   const auto au = hn::Set(df, s.au), av = hn::Set(df, s.av), bu = hn::Set(df, s.bu), bv = hn::Set(df, s.bv);
   const auto ac = hn::Set(df, s.ac), ab = hn::Set(df, s.ab), bc = hn::Set(df, s.bc);
-  const auto vt = hn::Set(d32, s.t);
+  // The plane code per row: (pa fu + pb fv) + pc, clamped, truncated, shifted, or'ed with valid.
+  const auto pc = hn::Set(df, s.pc);
+  const auto lim_hi = hn::Set(df, static_cast<float>(kPlaneClamp)), lim_lo = hn::Neg(lim_hi);
+  const auto valid = hn::Set(d32, s.valid ? 1 : 0);
   const int lo = std::max(s.v_begin, 0), hi = std::min(s.v_end, map.height());
   const auto vlo = hn::Set(d32, lo), vh = hn::Set(d32, hi);
   for (int u = s.u_begin; u < s.u_end; u += L) {
@@ -1000,11 +982,14 @@ static void ScanTriangle(const TriangleScan& s, const ImageView<std::int32_t>& m
     const auto in = hn::Lt(ui, hn::Set(d32, s.u_end));
     const auto v0 = hn::IfThenElse(in, hn::Max(hn::ConvertTo(d32, hn::Min(v_ac, v_other)), vlo), vh);
     const auto v1 = hn::IfThenElseZero(in, hn::Min(hn::ConvertTo(d32, hn::Max(v_ac, v_other)), vh));
+    const auto pau = hn::Mul(hn::Set(df, s.pa), fu);
     // The rows of the bound, not the chunk's own span (its reductions cost more than the few
     // masked-out rows of the bound's margin).
     for (int v = lo; v < hi; ++v) {
       const auto vv = hn::Set(d32, v);
-      hn::BlendedStore(vt, hn::And(hn::Not(hn::Gt(v0, vv)), hn::Lt(vv, v1)), d32, map.row(v) + u);
+      const auto x = hn::Add(hn::Add(pau, hn::Set(df, s.pb * static_cast<float>(v))), pc);
+      const auto code = hn::Or(hn::ShiftLeft<1>(hn::ConvertTo(d32, hn::Min(hn::Max(x, lim_lo), lim_hi))), valid);
+      hn::BlendedStore(code, hn::And(hn::Not(hn::Gt(v0, vv)), hn::Lt(vv, v1)), d32, map.row(v) + u);
     }
   }
 #else

@@ -138,7 +138,7 @@ TEST_CASE("Triangle scan: every target writes the reference's pixels", "[kernels
   // columns, some with two corners in one column, one with all three in a row.
   std::mt19937 rng(21);
   const int w = 83, h = 47;
-  std::uniform_real_distribution<float> cu(-10.0f, 95.0f), cv(-12.0f, 60.0f);
+  std::uniform_real_distribution<float> cu(-10.0f, 95.0f), cv(-12.0f, 60.0f), slope(-1.5f, 1.5f), offset(-20.0f, 90.0f);
   std::vector<TriangleScan> scans;
   for (int k = 0; k < 300; ++k) {
     std::array<std::array<float, 2>, 3> c{};
@@ -172,7 +172,12 @@ TEST_CASE("Triangle scan: every target writes the reference's pixels", "[kernels
       sc.v_begin += 3;
       sc.v_end -= 4;
     }
-    sc.t = k;
+    // Each triangle its own plane; every seventh far outside the clamp (both signs), every third
+    // without a prior.
+    sc.pa = slope(rng);
+    sc.pb = slope(rng);
+    sc.pc = k % 7 == 3 ? (k % 2 == 0 ? 3e7f : -3e7f) : offset(rng);
+    sc.valid = k % 3 != 0;
     if (sc.u_end > sc.u_begin) {
       scans.push_back(sc);
     }
@@ -180,7 +185,7 @@ TEST_CASE("Triangle scan: every target writes the reference's pixels", "[kernels
   auto run = [&](const std::vector<TriangleScan>& list, auto&& fn) {
     Image<std::int32_t> map(w, h);
     for (int v = 0; v < h; ++v) {
-      std::fill(map.row(v), map.row(v) + w, -1);
+      std::fill(map.row(v), map.row(v) + w, kNoPlane);
     }
     fn(std::span<const TriangleScan>(list), map.view());
     return map;
@@ -192,11 +197,42 @@ TEST_CASE("Triangle scan: every target writes the reference's pixels", "[kernels
   int covered = 0;
   for (int v = 0; v < h; ++v) {
     for (int u = 0; u < w; ++u) {
-      covered += ref.row(v)[u] >= 0 ? 1 : 0;
+      covered += ref.row(v)[u] != kNoPlane ? 1 : 0;
     }
   }
   CHECK(covered > w * h / 2);
   CHECK_FALSE(same(reversed.cview(), ref.cview()));
+  {
+    // Each triangle scanned alone holds its plane, clamped and truncated, with its validity.
+    int pixels = 0, wrong = 0;
+    for (const TriangleScan& s : scans) {
+      const auto alone = run({s}, ref_fn);
+      for (int v = 0; v < h; ++v) {
+        for (int u = 0; u < w; ++u) {
+          const std::int32_t code = alone.row(v)[u];
+          if (code == kNoPlane) {
+            continue;
+          }
+          ++pixels;
+          // (In double here: this file may contract the float expression, which can move the
+          // truncation by one.)
+          const double x = static_cast<double>(s.pa) * u + static_cast<double>(s.pb) * v + static_cast<double>(s.pc);
+          const int d = std::clamp(static_cast<int>(std::clamp(x, -1e7, 1e7)), -kPlaneClamp, kPlaneClamp);
+          wrong += plane_valid(code) != s.valid || std::abs(plane_disparity(code) - d) > 1 ? 1 : 0;
+        }
+      }
+    }
+    CHECK(pixels > w * h);
+    CHECK(wrong == 0);
+  }
+  int clamped = 0;
+  for (int v = 0; v < h; ++v) {
+    for (int u = 0; u < w; ++u) {
+      const std::int32_t c = ref.row(v)[u];
+      clamped += c != kNoPlane && std::abs(plane_disparity(c)) == kPlaneClamp ? 1 : 0;
+    }
+  }
+  CHECK(clamped > 0);  // the clamp is exercised
   for (const auto& t : simd_targets()) {
     INFO("target " << t.name);
     const ScopedTarget only(t.id);
@@ -261,17 +297,23 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
   }
   std::vector<std::int16_t> pairs(static_cast<std::size_t>(n_cells * 2 * kStride));
   merge_cell_pairs(cells.data(), n_cells, kStride, pairs.data(), 2 * kStride);
-  // Planes (a, b, c, valid): gentle, falling, steep, and two without a prior.
-  const std::vector<float> planes{0.05f, 0.3f, 12.0f, 1.0f,  -0.2f, 0.1f, 30.0f, 1.0f, 0.0f,  0.0f,
-                                  40.0f, 0.0f, 0.6f,  -0.2f, 5.0f,  1.0f, 0.01f, 0.5f, 50.0f, 0.0f};
-  // Triangle map: runs of 1..8 pixels of a random triangle or none.
-  Image<std::int32_t> tri(w, h);
-  std::uniform_int_distribution<int> run_len(1, 8), which(-1, 4);
+  // Plane codes: runs of 1..8 pixels without a triangle or of one plane (a, b, c, valid: gentle,
+  // falling, steep, two without a prior, one far outside the disparities, clamped).
+  const float planes[6][4] = {{0.05f, 0.3f, 12.0f, 1.0f}, {-0.2f, 0.1f, 30.0f, 1.0f}, {0.0f, 0.0f, 40.0f, 0.0f},
+                              {0.6f, -0.2f, 5.0f, 1.0f},  {0.01f, 0.5f, 50.0f, 0.0f}, {0.0f, 0.0f, -3e7f, 1.0f}};
+  Image<std::int32_t> codes(w, h);
+  std::uniform_int_distribution<int> run_len(1, 8), which(-1, 5);
   for (int v = 0; v < h; ++v) {
     for (int u = 0; u < w;) {
       const int t = which(rng);
       for (int e = std::min(w, u + run_len(rng)); u < e; ++u) {
-        tri.row(v)[u] = t;
+        if (t < 0) {
+          codes.row(v)[u] = kNoPlane;
+          continue;
+        }
+        const float* pl = planes[t];
+        const float x = pl[0] * static_cast<float>(u) + pl[1] * static_cast<float>(v) + pl[2];
+        codes.row(v)[u] = plane_code(static_cast<int>(std::clamp(x, -2e6f, 2e6f)), pl[3] != 0.0f);
       }
     }
   }
@@ -285,7 +327,6 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
         MatchRowArgs args;
         args.width = w;
         args.other_sign = sign;
-        args.planes = planes.data();
         args.cells = cells.data();
         args.cell_stride = kStride;
         args.pairs = pairs.data();
@@ -303,7 +344,7 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
             args.v = v;
             args.own_row = (sign > 0 ? dl : dr).row(vd);
             args.other_row = (sign > 0 ? dr : dl).row(vd);
-            args.tri_row = tri.row(v);
+            args.plane_row = codes.row(v);
             args.out_row = out.row(v);
             args.sub_row = v % 5 == 4 ? nullptr : sub.row(v);
             // Segments of 1 .. 23 pixels at every alignment (one group, a partial one, several).

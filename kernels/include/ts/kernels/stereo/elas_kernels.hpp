@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <bit>
 #include <cstdint>
+#include <limits>
 #include <span>
 
 #include "ts/core/image.hpp"
@@ -62,31 +63,46 @@ struct SupportBest {
 void support_counts(ImageView<const std::int16_t> padded, int radius, int threshold, ImageView<std::int16_t> count);
 void support_counts_ref(ImageView<const std::int16_t> padded, int radius, int threshold, ImageView<std::int16_t> count);
 
+/// A pixel's plane prior as match_row reads it: d_plane << 1 | valid, with d_plane the plane's
+/// disparity at the pixel (truncated towards zero, clamped to [-kPlaneClamp, kPlaneClamp]) and
+/// valid 1 when the plane's prior applies; kNoPlane where no triangle covers the pixel. The clamp
+/// leaves every band and prior as the unclamped disparity gives them (disparities lie in [0, 16384)
+/// and band radii under 1024).
+inline constexpr int kPlaneClamp = 1 << 20;
+inline constexpr std::int32_t kNoPlane = std::numeric_limits<std::int32_t>::min();
+[[nodiscard]] constexpr std::int32_t plane_code(int d_plane, bool valid) noexcept {
+  return static_cast<std::int32_t>(static_cast<std::uint32_t>(std::clamp(d_plane, -kPlaneClamp, kPlaneClamp)) << 1) |
+         (valid ? 1 : 0);
+}
+[[nodiscard]] constexpr int plane_disparity(std::int32_t code) noexcept { return code >> 1; }
+[[nodiscard]] constexpr bool plane_valid(std::int32_t code) noexcept { return (code & 1) != 0; }
+
 /// ELAS dense matching of pixels [u_begin, u_end) of row v. For each pixel u: skip it if it has no
-/// triangle (tri_row[u] < 0) or its descriptor texture is below match_texture; its plane is
-/// planes[4 t .. 4 t + 3] = a, b, c, valid (1 or 0) of its triangle t; its candidate list is the
-/// grid cell u / grid_size of the row (`cells`); d_limit = the largest disparity whose match column
-/// stays in the image; d_plane = (int)(a u + b v + c); the band is [max(d_plane - r, disp_min),
-/// min(d_plane + r, d_limit)]; candidates are the cell's disparities (<= d_limit) first, then the
-/// band ascending (with `dense`: every disparity in [disp_min, d_limit], no cells); cost =
-/// descriptor SAD, plus prior[|d - d_plane|] for band candidates (dense: for candidates inside the
-/// band) when the plane is valid; the first strict minimum below 10000 is written to out_row[u].
-/// With sub_row set it receives the offset of the parabola through the pure
-/// SADs at d-1, d, d+1 (clamped to +-0.5; 0 when not convex or at the range ends). The SIMD paths
-/// evaluate up to 4 (SSE4), 8 (AVX2) or 16 (AVX-512) pixels of one or two cells per group for each
-/// candidate disparity of the union of their lists (`pairs`), in the same order per pixel:
-/// bit-exact. Without `pairs` (non-dense) they fall back to the reference.
+/// triangle (plane_row[u] == kNoPlane) or its descriptor texture is below match_texture; d_plane and
+/// the prior's validity come from plane_row[u] (plane_code); its candidate list is the grid cell
+/// u / grid_size of the row (`cells`); d_limit = the largest disparity whose match column stays in
+/// the image; the band is [max(d_plane - r, disp_min), min(d_plane + r, d_limit)]; candidates are
+/// the cell's disparities (<= d_limit) first, then the band ascending (with `dense`: every
+/// disparity in [disp_min, d_limit], no cells); cost = descriptor SAD, plus prior[|d - d_plane|]
+/// for band candidates (dense: for candidates inside the band) when the plane is valid; the first
+/// strict minimum below 10000 is written to out_row[u]. With sub_row set it receives the offset of
+/// the parabola through the pure SADs at d-1, d, d+1 (clamped to +-0.5; 0 when not convex or at
+/// the range ends). The SIMD paths evaluate up to 4 (SSE4), 8 (AVX2) or 16 (AVX-512) pixels of one
+/// or two cells per group for each candidate disparity of the union of their lists (`pairs`), in
+/// the same order per pixel: bit-exact. Without `pairs` (non-dense) they fall back to the reference.
 /// One triangle of libelas's scan (which triangle covers each pixel): corners sorted by u, A =
 /// (au, av), B = (bu, bv), slopes ac, ab, bc of the edges AC, AB, BC as libelas computes them,
-/// columns [u_begin, u_end), and the value t written for it.
+/// columns [u_begin, u_end), and its plane d = pa u + pb v + pc (finite) with the prior's validity.
 struct TriangleScan {
   float au = 0, av = 0, bu = 0, bv = 0, ac = 0, ab = 0, bc = 0;
   int u_begin = 0, u_end = 0;
   int v_begin = 0, v_end = 0;  ///< rows [v_begin, v_end) only (a bound the caller knows)
-  std::int32_t t = 0;
+  float pa = 0, pb = 0, pc = 0;
+  bool valid = false;
 };
-/// Scans the triangles in order (later ones overwrite earlier ones). For each: writes t to
-/// map(u, v) for u in [u_begin, u_end) and v in [v0, v1), with fu = (float)u,
+/// Scans the triangles in order (later ones overwrite earlier ones). For each: writes
+/// plane_code((int)clamp((pa fu + pb fv) + pc, -kPlaneClamp, kPlaneClamp), valid) to map(u, v) for
+/// u in [u_begin, u_end) and v in [v0, v1), with fu = (float)u, fv = (float)v,
 /// v_ac = av + (fu - au) ac, v_other = fu < bu ? av + (fu - au) ab : bv + (fu - bu) bc,
 /// v0 = max((int)min(v_ac, v_other), v_begin, 0), v1 = min((int)max(v_ac, v_other), v_end, map height)
 /// (float arithmetic, no contraction). Contract: 0 <= u_begin, u_end <= map width, 1 channel,
@@ -110,10 +126,9 @@ struct MatchRowArgs {
   int width = 0;
   int v = 0;
   int u_begin = 0, u_end = 0;
-  int other_sign = 1;                     ///< +1: the other image is at u - d (left map); -1: at u + d (right map)
-  const std::int32_t* tri_row = nullptr;  ///< triangle of each pixel of the row (width entries, < 0: none)
-  const float* planes = nullptr;          ///< per triangle: a, b, c, valid (1.0 or 0.0)
-  const std::int16_t* cells = nullptr;    ///< the grid row: cell c at cells + c cell_stride = [count, sorted d...]
+  int other_sign = 1;                       ///< +1: the other image is at u - d (left map); -1: at u + d (right map)
+  const std::int32_t* plane_row = nullptr;  ///< plane_code of each pixel of the row (width entries)
+  const std::int16_t* cells = nullptr;      ///< the grid row: cell c at cells + c cell_stride = [count, sorted d...]
   int cell_stride = 0;
   const std::int16_t* pairs = nullptr;  ///< merge_cell_pairs of the grid row (the SIMD paths; unused when dense)
   int pair_stride = 0;
