@@ -64,11 +64,22 @@ void ActuatorPlant::advance(std::int64_t dt_ns) noexcept {
   if (dt_ns <= 0) {
     return;
   }
+  advance_physics(dt_ns);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  for (State& st : state_) {
+    st.pot_noise_V = kPotNoise_V * gauss(rng_);
+    st.current_noise_A = kCurrentNoise_A * gauss(rng_);
+  }
+}
+
+void ActuatorPlant::advance_physics(std::int64_t dt_ns) noexcept {
+  if (dt_ns <= 0) {
+    return;
+  }
   const double dt = static_cast<double>(dt_ns) * 1e-9;
   const int steps = std::max(1, static_cast<int>(std::ceil(dt / kSubstep_s)));
   const double h = dt / steps;
   const double lag = 1.0 - std::exp(-h / kCurrentLoopTau_s);
-  std::normal_distribution<double> gauss(0.0, 1.0);
   for (std::size_t i = 0; i < state_.size(); ++i) {
     const ActuatorSpec& s = kClassicPsm[i];
     State& st = state_[i];
@@ -95,8 +106,6 @@ void ActuatorPlant::advance(std::int64_t dt_ns) noexcept {
         st.qd = 0.0;
       }
     }
-    st.pot_noise_V = kPotNoise_V * gauss(rng_);
-    st.current_noise_A = kCurrentNoise_A * gauss(rng_);
   }
 }
 

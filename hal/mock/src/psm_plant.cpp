@@ -118,20 +118,23 @@ double PsmPlant::jaw() const noexcept {
 void PsmPlant::advance(std::int64_t dt_ns) noexcept {
   // The grip on the probe is a stiff spring evaluated once per step. A step of one servo period
   // (667 us, how the servo drives the plant) is taken whole, so the simulation at the servo rate is
-  // unchanged; a longer one (an emulator catching up after its host stalled) would hold the first
-  // force for all of it and pump the wrist up to tens of rad/s, so it is taken in 50 us pieces.
+  // unchanged; a longer one (an emulator or a real-time scan catching up after its host stalled)
+  // would hold the first force for all of it and pump the wrist up to tens of rad/s, so it is taken
+  // in 50 us pieces. Only the last piece draws sensor noise (nothing reads the others'): the draws
+  // made a piece cost most of a servo cycle's work, so under a sanitizer a catch-up ran at about
+  // half the wall clock's speed and a stall could feed itself.
   constexpr std::int64_t kWhole_ns = 666'667, kPiece_ns = 50'000;
   if (dt_ns <= kWhole_ns) {
-    advance_step(dt_ns);
+    advance_step(dt_ns, true);
     return;
   }
   for (; dt_ns > kPiece_ns; dt_ns -= kPiece_ns) {
-    advance_step(kPiece_ns);
+    advance_step(kPiece_ns, false);
   }
-  advance_step(dt_ns);
+  advance_step(dt_ns, true);
 }
 
-void PsmPlant::advance_step(std::int64_t dt_ns) noexcept {
+void PsmPlant::advance_step(std::int64_t dt_ns, bool draw_noise) noexcept {
   if (grasp_) {
     // The squeeze on the probe as a jaw effort, onto the discs through the coupling's transpose
     // (power: tau_discs . qd_discs = tau_jaw . qd_jaw).
@@ -146,7 +149,11 @@ void PsmPlant::advance_step(std::int64_t dt_ns) noexcept {
       actuators_.set_external_effort(3 + i, row[i] * grip_);
     }
   }
-  actuators_.advance(dt_ns);
+  if (draw_noise) {
+    actuators_.advance(dt_ns);
+  } else {
+    actuators_.advance_physics(dt_ns);
+  }
   follow_backlash();
 }
 

@@ -47,6 +47,9 @@ class ActuatorPlant final : public fw::Plant {
 
   void drive(std::uint8_t board_id, int axis, const fw::MotorDrive& d) noexcept override;
   void advance(std::int64_t dt_ns) noexcept override;
+  /// The same physics without drawing new sensor noise (the last draw stands): for the pieces of a
+  /// long step but its last, which nothing reads (the draws were most of a piece's cost).
+  void advance_physics(std::int64_t dt_ns) noexcept;
   [[nodiscard]] fw::MotorSense sense(std::uint8_t board_id, int axis) const noexcept override;
 
   /// Ground truth of actuator i (0..6): joint position and velocity.

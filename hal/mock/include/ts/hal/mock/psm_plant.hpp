@@ -119,7 +119,7 @@ class PsmPlant final : public fw::Plant {
   [[nodiscard]] const ActuatorPlant& actuators() const noexcept { return actuators_; }
 
  private:
-  void advance_step(std::int64_t dt_ns) noexcept;
+  void advance_step(std::int64_t dt_ns, bool draw_noise) noexcept;
   void follow_backlash() noexcept;
 
   ActuatorPlant actuators_;
