@@ -275,7 +275,7 @@ void Executive::prepare_realtime(const std::vector<rates::RateGroup>& plan, cons
       });
     }
   } catch (...) {
-    release_parked(false);
+    cancel_parked();
     throw;
   }
   // Back once every thread has its stack and its scheduling.
@@ -283,24 +283,22 @@ void Executive::prepare_realtime(const std::vector<rates::RateGroup>& plan, cons
   park_cv_.wait(lock, [this] { return park_ready_ == parked_.size(); });
 }
 
-void Executive::release_parked(bool run) {
+void Executive::cancel_parked() {
   {
     const std::lock_guard<std::mutex> lock(park_mu_);
     park_released_ = true;
-    park_run_ = run;
+    park_run_ = false;
   }
   park_cv_.notify_all();
-  if (!run) {
-    for (auto& t : parked_) {
-      t.join();
-    }
-    parked_.clear();
+  for (auto& t : parked_) {
+    t.join();
   }
+  parked_.clear();
 }
 
 Executive::~Executive() {
   if (!parked_.empty()) {
-    release_parked(false);
+    cancel_parked();
   }
 }
 
@@ -313,7 +311,7 @@ RealtimeReport Executive::run_realtime(std::int64_t duration_ns, const RealtimeO
       same = same_group(parked_plan_[i], groups_[i].group);
     }
     if (!same) {
-      release_parked(false);
+      cancel_parked();
       throw std::logic_error("Executive::run_realtime: the groups added are not the ones prepare_realtime() parked");
     }
   }

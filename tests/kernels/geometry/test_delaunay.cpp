@@ -12,6 +12,16 @@ using namespace ts::kernels;
 
 namespace {
 
+// The triangle set without its order: each triangle rotated to start at its smallest index.
+std::set<TriangleIdx> canonical(std::span<const TriangleIdx> tris) {
+  std::set<TriangleIdx> s;
+  for (TriangleIdx t : tris) {
+    std::rotate(t.begin(), std::min_element(t.begin(), t.end()), t.end());
+    s.insert(t);
+  }
+  return s;
+}
+
 // Checks the empty-circumcircle property against every point, counter-clockwise orientation,
 // and that the triangles tile the convex hull (each interior edge shared by exactly two).
 void check_delaunay(const std::vector<IPoint>& pts, std::span<const TriangleIdx> tris) {
@@ -163,14 +173,6 @@ TEST_CASE("Cocircular ties are broken by the points' indices, whatever the inser
   for (int k = 0; k < 20; ++k) {
     pts.push_back(pts[static_cast<std::size_t>(7 * k)]);  // duplicates, later than their originals
   }
-  auto canonical = [](std::span<const TriangleIdx> tris) {
-    std::set<TriangleIdx> s;
-    for (TriangleIdx t : tris) {
-      std::rotate(t.begin(), std::min_element(t.begin(), t.end()), t.end());
-      s.insert(t);
-    }
-    return s;
-  };
   Delaunay dt;
   const auto in_order = canonical(dt.triangulate(pts, Delaunay::Order::input));
   CHECK(dt.skipped() == 20);
@@ -192,14 +194,6 @@ TEST_CASE("Points spanning the whole coordinate range keep the Hilbert order's i
   pts.push_back({-(1 << 20), -(1 << 20)});
   pts.push_back({1 << 20, 1 << 20});
   Delaunay dt;
-  auto canonical = [](std::span<const TriangleIdx> tris) {
-    std::set<TriangleIdx> s;
-    for (TriangleIdx t : tris) {
-      std::rotate(t.begin(), std::min_element(t.begin(), t.end()), t.end());
-      s.insert(t);
-    }
-    return s;
-  };
   const auto in_order = canonical(dt.triangulate(pts, Delaunay::Order::input));
   const auto hilbert_tris = dt.triangulate(pts, Delaunay::Order::hilbert);
   check_delaunay(pts, hilbert_tris);

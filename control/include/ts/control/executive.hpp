@@ -243,7 +243,8 @@ class Executive {
     bool pinned = false;
   };
   static ThreadSetup configure_thread(const rates::RateGroup& group, bool pin);
-  void release_parked(bool run);
+  /// Releases the parked threads without running them and joins them.
+  void cancel_parked();
 
   std::vector<Group> groups_;
   // Parked threads (prepare_realtime): their plan, setup and the release.
