@@ -90,7 +90,7 @@ struct Elas::Impl {
   std::vector<std::int16_t> grid_l, grid_r;        ///< per cell: count, then sorted disparities
   std::vector<std::int16_t> pairs_l, pairs_r;      ///< per cell: merge_cell_pairs with the next cell
   std::vector<TriangleScan> scans;                 ///< the triangle scan's triangles (scan_triangles)
-  Image<std::int32_t> plane_map_l, plane_map_r;    ///< plane_code of the triangle covering each pixel
+  Image<std::int16_t> plane_map_l, plane_map_r;    ///< plane_code of the triangle covering each pixel
   Image<float> d1, d2, tmp, sub, raw;              ///< sub: sub-pixel offsets of the left matches; raw: d1 as matched
   std::vector<std::int32_t> seg_parent, seg_size;  ///< union-find over the row runs (a run per pixel at most)
   std::vector<std::int32_t> run_row_a, run_row_b;  ///< run count before each 64-pixel word, two rows
@@ -104,7 +104,7 @@ struct Elas::Impl {
   void compute_supports();
   void triangulate();
   void build_grid(bool right_image, std::vector<std::int16_t>& grid, std::vector<std::int16_t>& pairs);
-  void scan_triangles(bool right_image, Image<std::int32_t>& map);
+  void scan_triangles(bool right_image, Image<std::int16_t>& map);
   void dense_match(bool right_image);
   void check_and_remove_small_segments();  // left/right check, then small segments
   void interpolate_gaps();
@@ -455,7 +455,7 @@ void Elas::Impl::build_grid(bool right_image, std::vector<std::int16_t>& grid, s
 // [B_u, C_u) between AC and BC; rows [min, max) of the two edge lines, truncated; u in [2, w-2).
 // Later triangles overwrite earlier ones, as in libelas; scan_triangles writes the rows of a chunk
 // of columns at a time.
-void Elas::Impl::scan_triangles(bool right_image, Image<std::int32_t>& map) {
+void Elas::Impl::scan_triangles(bool right_image, Image<std::int16_t>& map) {
   const auto& tris = right_image ? tris_r : tris_l;
   const auto& planes = right_image ? planes_r : planes_l;
   scans.clear();
@@ -507,7 +507,7 @@ void Elas::Impl::scan_triangles(bool right_image, Image<std::int32_t>& map) {
 void Elas::Impl::dense_match(bool right_image) {
   // The plane of the triangle covering each pixel (the last one, as libelas's overwriting scan
   // leaves it), then each row matched by match_row.
-  Image<std::int32_t>& map = right_image ? plane_map_r : plane_map_l;
+  Image<std::int16_t>& map = right_image ? plane_map_r : plane_map_l;
   Image<float>& out = right_image ? d2 : d1;
   for (int v = 0; v < h; ++v) {
     std::fill(map.row(v), map.row(v) + w, kNoPlane);

@@ -75,13 +75,13 @@ inline void scan_column(const TriangleScan& s, int u, int h, int& v0, int& v1) {
 }
 
 // The plane code the scan writes at (u, v).
-inline std::int32_t scan_code(const TriangleScan& s, int u, int v) {
+inline std::int16_t scan_code(const TriangleScan& s, int u, int v) {
   const float x = s.pa * static_cast<float>(u) + s.pb * static_cast<float>(v) + s.pc;
   const auto lim = static_cast<float>(kPlaneClamp);
   return plane_code(static_cast<int>(std::min(std::max(x, -lim), lim)), s.valid);
 }
 
-inline void scan_columns_scalar(const TriangleScan& s, const ImageView<std::int32_t>& map) {
+inline void scan_columns_scalar(const TriangleScan& s, const ImageView<std::int16_t>& map) {
   for (int u = s.u_begin; u < s.u_end; ++u) {
     int v0 = 0, v1 = 0;
     scan_column(s, u, map.height(), v0, v1);
@@ -100,7 +100,7 @@ struct PixelSetup {
 
 inline PixelSetup pixel_setup(const MatchRowArgs& a, int u) {
   PixelSetup p;
-  const std::int32_t code = a.plane_row[u];
+  const std::int16_t code = a.plane_row[u];
   if (code == kNoPlane) {
     return p;
   }
@@ -642,6 +642,7 @@ static void MatchRow(const MatchRowArgs& a) {
   const hn::Repartition<std::uint32_t, decltype(d8)> du32;
   const hn::Repartition<float, decltype(d8)> df;
   using V32 = hn::Vec<decltype(d32)>;
+  const hn::Rebind<std::int16_t, decltype(d32)> d16c;  // the plane codes of a group
   const GroupPacker<decltype(d8)> pk;
   constexpr int kMaxG = 16;
   const int G = static_cast<int>(hn::Lanes(d32));  // pixels per group
@@ -689,7 +690,7 @@ static void MatchRow(const MatchRowArgs& a) {
   const V32 v_tab_signed = hn::Load(d32, tab_signed);
   const V32 v_r1 = hn::Set(d32, r + 1);
   HWY_ALIGN std::int32_t lane[kMaxG];
-  HWY_ALIGN std::int32_t code_buf[kMaxG];
+  HWY_ALIGN std::int16_t code_buf[kMaxG];
   HWY_ALIGN std::uint8_t own_buf[kMaxG * kDescBytes];
 
   // A group spans at most two grid cells (non-dense): pixels before `cut` take the first cell's
@@ -709,7 +710,7 @@ static void MatchRow(const MatchRowArgs& a) {
     const bool inside = u + G <= a.width;  // the group's vectors stay in the row
     // The group's own descriptors and plane codes (copied when the vectors would leave the row).
     const std::uint8_t* own = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
-    const std::int32_t* codes = a.plane_row + u;
+    const std::int16_t* codes = a.plane_row + u;
     if (!inside) {
       std::memset(own_buf, 128, sizeof(own_buf));
       std::memcpy(own_buf, own, static_cast<std::size_t>(n) * kDescBytes);
@@ -718,7 +719,7 @@ static void MatchRow(const MatchRowArgs& a) {
       std::copy(codes, codes + n, code_buf);
       codes = code_buf;
     }
-    const V32 code = hn::TableLookupLanes(hn::LoadU(d32, codes), to_perm);
+    const V32 code = hn::TableLookupLanes(hn::PromoteTo(d32, hn::LoadU(d16c, codes)), to_perm);
     const auto l0 = hn::LoadU(d8, own), l1 = hn::LoadU(d8, own + N8);
     const auto l2 = hn::LoadU(d8, own + 2 * N8), l3 = hn::LoadU(d8, own + 3 * N8);
     // Per-lane set-up, as pixel_setup does it.
@@ -956,17 +957,19 @@ static void MatchRow(const MatchRowArgs& a) {
 }
 #endif
 
-static void ScanTriangle(const TriangleScan& s, const ImageView<std::int32_t>& map) {
+static void ScanTriangle(const TriangleScan& s, const ImageView<std::int16_t>& map) {
 #if HWY_TARGET != HWY_SCALAR
   // L columns at a time: their row ranges as vectors, then each row of the chunk's span as one
   // masked store (rows instead of libelas's column walks, the same pixels).
   const hn::ScalableTag<float> df;
   const hn::RebindToSigned<decltype(df)> d32;
+  const hn::Rebind<std::int16_t, decltype(d32)> d16;
   const int L = static_cast<int>(hn::Lanes(d32));
   const auto iota = hn::Iota(d32, 0);
   const auto au = hn::Set(df, s.au), av = hn::Set(df, s.av), bu = hn::Set(df, s.bu), bv = hn::Set(df, s.bv);
   const auto ac = hn::Set(df, s.ac), ab = hn::Set(df, s.ab), bc = hn::Set(df, s.bc);
-  // The plane code per row: (pa fu + pb fv) + pc, clamped, truncated, shifted, or'ed with valid.
+  // The plane code per row: (pa fu + pb fv) + pc, clamped, truncated, shifted, or'ed with valid,
+  // narrowed to 16 bits.
   const auto pc = hn::Set(df, s.pc);
   const auto lim_hi = hn::Set(df, static_cast<float>(kPlaneClamp)), lim_lo = hn::Neg(lim_hi);
   const auto valid = hn::Set(d32, s.valid ? 1 : 0);
@@ -983,13 +986,16 @@ static void ScanTriangle(const TriangleScan& s, const ImageView<std::int32_t>& m
     const auto v0 = hn::IfThenElse(in, hn::Max(hn::ConvertTo(d32, hn::Min(v_ac, v_other)), vlo), vh);
     const auto v1 = hn::IfThenElseZero(in, hn::Min(hn::ConvertTo(d32, hn::Max(v_ac, v_other)), vh));
     const auto pau = hn::Mul(hn::Set(df, s.pa), fu);
+    // The row range in 16 bits, as the codes are stored (rows below 32768: Image sizes are int).
+    const auto v0s = hn::DemoteTo(d16, v0), v1s = hn::DemoteTo(d16, v1);
     // The rows of the bound, not the chunk's own span (its reductions cost more than the few
     // masked-out rows of the bound's margin).
     for (int v = lo; v < hi; ++v) {
-      const auto vv = hn::Set(d32, v);
+      const auto vv = hn::Set(d16, static_cast<std::int16_t>(v));
       const auto x = hn::Add(hn::Add(pau, hn::Set(df, s.pb * static_cast<float>(v))), pc);
       const auto code = hn::Or(hn::ShiftLeft<1>(hn::ConvertTo(d32, hn::Min(hn::Max(x, lim_lo), lim_hi))), valid);
-      hn::BlendedStore(code, hn::And(hn::Not(hn::Gt(v0, vv)), hn::Lt(vv, v1)), d32, map.row(v) + u);
+      hn::BlendedStore(hn::DemoteTo(d16, code), hn::And(hn::Not(hn::Gt(v0s, vv)), hn::Lt(vv, v1s)), d16,
+                       map.row(v) + u);
     }
   }
 #else
@@ -997,7 +1003,7 @@ static void ScanTriangle(const TriangleScan& s, const ImageView<std::int32_t>& m
 #endif
 }
 
-static void ScanTriangles(std::span<const TriangleScan> tris, const ImageView<std::int32_t>& map) {
+static void ScanTriangles(std::span<const TriangleScan> tris, const ImageView<std::int16_t>& map) {
   for (const TriangleScan& s : tris) {
     ScanTriangle(s, map);
   }
@@ -1366,13 +1372,13 @@ SupportBest support_best_run(const std::uint8_t* const left[4], const std::uint8
 HWY_EXPORT(SupportCounts);
 HWY_EXPORT(ScanTriangles);
 
-void scan_triangles_ref(std::span<const TriangleScan> tris, ImageView<std::int32_t> map) noexcept {
+void scan_triangles_ref(std::span<const TriangleScan> tris, ImageView<std::int16_t> map) noexcept {
   for (const TriangleScan& s : tris) {
     detail::scan_columns_scalar(s, map);
   }
 }
 
-void scan_triangles(std::span<const TriangleScan> tris, ImageView<std::int32_t> map) noexcept {
+void scan_triangles(std::span<const TriangleScan> tris, ImageView<std::int16_t> map) noexcept {
   if (reference_forced()) {
     scan_triangles_ref(tris, map);
     return;

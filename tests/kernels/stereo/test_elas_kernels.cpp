@@ -183,14 +183,14 @@ TEST_CASE("Triangle scan: every target writes the reference's pixels", "[kernels
     }
   }
   auto run = [&](const std::vector<TriangleScan>& list, auto&& fn) {
-    Image<std::int32_t> map(w, h);
+    Image<std::int16_t> map(w, h);
     for (int v = 0; v < h; ++v) {
       std::fill(map.row(v), map.row(v) + w, kNoPlane);
     }
     fn(std::span<const TriangleScan>(list), map.view());
     return map;
   };
-  auto ref_fn = [](std::span<const TriangleScan> s, ImageView<std::int32_t> m) { scan_triangles_ref(s, m); };
+  auto ref_fn = [](std::span<const TriangleScan> s, ImageView<std::int16_t> m) { scan_triangles_ref(s, m); };
   const auto ref = run(scans, ref_fn);
   // The order matters (the triangles overlap): the same list reversed leaves other values.
   const auto reversed = run(std::vector<TriangleScan>(scans.rbegin(), scans.rend()), ref_fn);
@@ -209,7 +209,7 @@ TEST_CASE("Triangle scan: every target writes the reference's pixels", "[kernels
       const auto alone = run({s}, ref_fn);
       for (int v = 0; v < h; ++v) {
         for (int u = 0; u < w; ++u) {
-          const std::int32_t code = alone.row(v)[u];
+          const std::int16_t code = alone.row(v)[u];
           if (code == kNoPlane) {
             continue;
           }
@@ -228,7 +228,7 @@ TEST_CASE("Triangle scan: every target writes the reference's pixels", "[kernels
   int clamped = 0;
   for (int v = 0; v < h; ++v) {
     for (int u = 0; u < w; ++u) {
-      const std::int32_t c = ref.row(v)[u];
+      const std::int16_t c = ref.row(v)[u];
       clamped += c != kNoPlane && std::abs(plane_disparity(c)) == kPlaneClamp ? 1 : 0;
     }
   }
@@ -237,7 +237,7 @@ TEST_CASE("Triangle scan: every target writes the reference's pixels", "[kernels
     INFO("target " << t.name);
     const ScopedTarget only(t.id);
     const auto got =
-        run(scans, [](std::span<const TriangleScan> s, ImageView<std::int32_t> m) { scan_triangles(s, m); });
+        run(scans, [](std::span<const TriangleScan> s, ImageView<std::int16_t> m) { scan_triangles(s, m); });
     CHECK(same(got.cview(), ref.cview()));
   }
 }
@@ -301,7 +301,7 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
   // falling, steep, two without a prior, one far outside the disparities, clamped).
   const float planes[6][4] = {{0.05f, 0.3f, 12.0f, 1.0f}, {-0.2f, 0.1f, 30.0f, 1.0f}, {0.0f, 0.0f, 40.0f, 0.0f},
                               {0.6f, -0.2f, 5.0f, 1.0f},  {0.01f, 0.5f, 50.0f, 0.0f}, {0.0f, 0.0f, -3e7f, 1.0f}};
-  Image<std::int32_t> codes(w, h);
+  Image<std::int16_t> codes(w, h);
   std::uniform_int_distribution<int> run_len(1, 8), which(-1, 5);
   for (int v = 0; v < h; ++v) {
     for (int u = 0; u < w;) {

@@ -63,19 +63,18 @@ struct SupportBest {
 void support_counts(ImageView<const std::int16_t> padded, int radius, int threshold, ImageView<std::int16_t> count);
 void support_counts_ref(ImageView<const std::int16_t> padded, int radius, int threshold, ImageView<std::int16_t> count);
 
-/// A pixel's plane prior as match_row reads it: d_plane << 1 | valid, with d_plane the plane's
-/// disparity at the pixel (truncated towards zero, clamped to [-kPlaneClamp, kPlaneClamp]) and
-/// valid 1 when the plane's prior applies; kNoPlane where no triangle covers the pixel. The clamp
-/// leaves every band and prior as the unclamped disparity gives them (disparities lie in [0, 16384)
-/// and band radii under 1024).
-inline constexpr int kPlaneClamp = 1 << 20;
-inline constexpr std::int32_t kNoPlane = std::numeric_limits<std::int32_t>::min();
-[[nodiscard]] constexpr std::int32_t plane_code(int d_plane, bool valid) noexcept {
-  return static_cast<std::int32_t>(static_cast<std::uint32_t>(std::clamp(d_plane, -kPlaneClamp, kPlaneClamp)) << 1) |
-         (valid ? 1 : 0);
+/// A pixel's plane prior as match_row reads it, 16 bits: d_plane << 1 | valid, with d_plane the
+/// plane's disparity at the pixel (truncated towards zero, clamped to [-kPlaneClamp, kPlaneClamp])
+/// and valid 1 when the plane's prior applies; kNoPlane where no triangle covers the pixel. The
+/// clamp leaves every band and prior as the unclamped disparity gives them, since match_row's
+/// disparities and band radius stay below 4096.
+inline constexpr int kPlaneClamp = 16383;
+inline constexpr std::int16_t kNoPlane = std::numeric_limits<std::int16_t>::min();
+[[nodiscard]] constexpr std::int16_t plane_code(int d_plane, bool valid) noexcept {
+  return static_cast<std::int16_t>(std::clamp(d_plane, -kPlaneClamp, kPlaneClamp) * 2 + (valid ? 1 : 0));
 }
-[[nodiscard]] constexpr int plane_disparity(std::int32_t code) noexcept { return code >> 1; }
-[[nodiscard]] constexpr bool plane_valid(std::int32_t code) noexcept { return (code & 1) != 0; }
+[[nodiscard]] constexpr int plane_disparity(std::int16_t code) noexcept { return code >> 1; }
+[[nodiscard]] constexpr bool plane_valid(std::int16_t code) noexcept { return (code & 1) != 0; }
 
 /// ELAS dense matching of pixels [u_begin, u_end) of row v. For each pixel u: skip it if it has no
 /// triangle (plane_row[u] == kNoPlane) or its descriptor texture is below match_texture; d_plane and
@@ -105,11 +104,11 @@ struct TriangleScan {
 /// u in [u_begin, u_end) and v in [v0, v1), with fu = (float)u, fv = (float)v,
 /// v_ac = av + (fu - au) ac, v_other = fu < bu ? av + (fu - au) ab : bv + (fu - bu) bc,
 /// v0 = max((int)min(v_ac, v_other), v_begin, 0), v1 = min((int)max(v_ac, v_other), v_end, map height)
-/// (float arithmetic, no contraction). Contract: 0 <= u_begin, u_end <= map width, 1 channel,
-/// and the map an Image's view (the SIMD paths may load and store back one vector past the
+/// (float arithmetic, no contraction). Contract: 0 <= u_begin, u_end <= map width, map height
+/// at most 32767, 1 channel, and the map an Image's view (the SIMD paths may load and store back one vector past the
 /// row's last pixel, into the padding).
-void scan_triangles(std::span<const TriangleScan> tris, ImageView<std::int32_t> map) noexcept;
-void scan_triangles_ref(std::span<const TriangleScan> tris, ImageView<std::int32_t> map) noexcept;
+void scan_triangles(std::span<const TriangleScan> tris, ImageView<std::int16_t> map) noexcept;
+void scan_triangles_ref(std::span<const TriangleScan> tris, ImageView<std::int16_t> map) noexcept;
 
 /// The candidate lists of two neighbouring grid cells merged, for groups of pixels that straddle
 /// them: pairs + c pair_stride = [count, e...] with e = flags << kPairFlagShift | d, ascending in
@@ -127,14 +126,14 @@ struct MatchRowArgs {
   int v = 0;
   int u_begin = 0, u_end = 0;
   int other_sign = 1;                       ///< +1: the other image is at u - d (left map); -1: at u + d (right map)
-  const std::int32_t* plane_row = nullptr;  ///< plane_code of each pixel of the row (width entries)
+  const std::int16_t* plane_row = nullptr;  ///< plane_code of each pixel of the row (width entries)
   const std::int16_t* cells = nullptr;      ///< the grid row: cell c at cells + c cell_stride = [count, sorted d...]
   int cell_stride = 0;
   const std::int16_t* pairs = nullptr;  ///< merge_cell_pairs of the grid row (the SIMD paths; unused when dense)
   int pair_stride = 0;
-  int grid_size = 1;  ///< pixels per cell (> 0)
-  int disp_min = 0, disp_max = 0, band_radius = 2;
-  const int* prior = nullptr;  ///< prior[0..band_radius]
+  int grid_size = 1;                                ///< pixels per cell (> 0)
+  int disp_min = 0, disp_max = 0, band_radius = 2;  ///< 0 <= disp_min <= disp_max < 4096, 0 <= band_radius < 4096
+  const int* prior = nullptr;                       ///< prior[0..band_radius]
   int match_texture = 0;
   bool dense = false;
   float* out_row = nullptr;
