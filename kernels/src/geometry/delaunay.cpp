@@ -79,11 +79,8 @@ namespace {
 int sos_tie(const std::array<IPoint, 4>& p, const std::array<std::int32_t, 4>& ids) noexcept {
   // The determinant with rows (x, y, x^2 + y^2, 1) of a, b, c, d is the in-circle value; its
   // derivative by the lift of row i is (-1)^i times the orientation of the other three rows. The
-  // perturbed sign is that of the first non-zero derivative in priority order.
-  std::array<int, 4> order{0, 1, 2, 3};
-  std::sort(order.begin(), order.end(),
-            [&](int x, int y) { return ids[static_cast<std::size_t>(x)] < ids[static_cast<std::size_t>(y)]; });
-  for (const int i : order) {
+  // perturbed sign is that of the first non-zero derivative in priority order (ascending index).
+  auto derivative = [&](int i) {
     std::array<IPoint, 3> rest{};
     for (int k = 0, m = 0; k < 4; ++k) {
       if (k != i) {
@@ -91,8 +88,22 @@ int sos_tie(const std::array<IPoint, 4>& p, const std::array<std::int32_t, 4>& i
       }
     }
     const std::int64_t o = orient2d(rest[0], rest[1], rest[2]);
-    if (o != 0) {
-      return (o > 0) == (i % 2 == 0) ? 1 : -1;
+    return o == 0 ? 0 : (o > 0) == (i % 2 == 0) ? 1 : -1;
+  };
+  // The lowest index decides unless the other three are collinear (then the full order).
+  int first = 0;
+  for (int k = 1; k < 4; ++k) {
+    first = ids[static_cast<std::size_t>(k)] < ids[static_cast<std::size_t>(first)] ? k : first;
+  }
+  if (const int s = derivative(first); s != 0) {
+    return s;
+  }
+  std::array<int, 4> order{0, 1, 2, 3};
+  std::sort(order.begin(), order.end(),
+            [&](int x, int y) { return ids[static_cast<std::size_t>(x)] < ids[static_cast<std::size_t>(y)]; });
+  for (const int i : order) {
+    if (const int s = i == first ? 0 : derivative(i); s != 0) {
+      return s;
     }
   }
   return 0;
