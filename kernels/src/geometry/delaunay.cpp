@@ -116,16 +116,12 @@ int incircle_sos(const std::array<IPoint, 4>& p, const std::array<std::int32_t, 
 }
 
 void Delaunay::reserve(std::size_t max_points) {
+  verts_.reserve(max_points + 3);
   keys_.reserve(max_points);
   keys_tmp_.reserve(max_points);
   tris_.reserve(2 * max_points + 8);
   stack_.reserve(2 * max_points + 8);
   out_.reserve(2 * max_points + 8);
-}
-
-IPoint Delaunay::vertex(std::int32_t id) const noexcept {
-  const auto n = static_cast<std::int32_t>(points_.size());
-  return id >= n ? super_[static_cast<std::size_t>(id - n)] : points_[static_cast<std::size_t>(id)];
 }
 
 void Delaunay::replace_neighbour(std::int32_t t, std::int32_t old_n, std::int32_t new_n) noexcept {
@@ -319,13 +315,13 @@ std::uint32_t hilbert_index(std::uint32_t x, std::uint32_t y, int bits) noexcept
 }  // namespace
 
 std::span<const TriangleIdx> Delaunay::triangulate(std::span<const IPoint> points, Order order) {
-  points_ = points;
   skipped_ = 0;
   tris_.clear();
   out_.clear();
   keys_.clear();
   const auto n = static_cast<std::int32_t>(points.size());
-  super_ = {IPoint{-kSuper, -kSuper}, IPoint{kSuper, -kSuper}, IPoint{0, kSuper}};
+  verts_.assign(points.begin(), points.end());
+  verts_.insert(verts_.end(), {IPoint{-kSuper, -kSuper}, IPoint{kSuper, -kSuper}, IPoint{0, kSuper}});
   tris_.push_back({{n, n + 1, n + 2}, {-1, -1, -1}});
   last_ = 0;
   std::int32_t x0 = kMaxCoord, y0 = kMaxCoord, x1 = -kMaxCoord, y1 = -kMaxCoord;

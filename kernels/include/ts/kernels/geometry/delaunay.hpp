@@ -48,14 +48,13 @@ class Delaunay {
     std::array<std::int32_t, 3> v;  ///< vertex ids (point index, or super vertices n..n+2)
     std::array<std::int32_t, 3> n;  ///< neighbour across the edge opposite v[i], -1 = none
   };
-  [[nodiscard]] IPoint vertex(std::int32_t id) const noexcept;
+  [[nodiscard]] IPoint vertex(std::int32_t id) const noexcept { return verts_[static_cast<std::size_t>(id)]; }
   [[nodiscard]] std::int32_t locate(const IPoint& p, int* on_edge) noexcept;
   void insert(std::int32_t id);
   void legalize(std::int32_t t);
   void replace_neighbour(std::int32_t t, std::int32_t old_n, std::int32_t new_n) noexcept;
 
-  std::span<const IPoint> points_;
-  std::array<IPoint, 3> super_{};
+  std::vector<IPoint> verts_;  ///< the input points, then the super-triangle's three
   std::vector<Tri> tris_;
   std::vector<std::int32_t> stack_;
   std::vector<TriangleIdx> out_;
