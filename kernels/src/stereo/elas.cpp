@@ -410,8 +410,8 @@ void Elas::Impl::build_grid(bool right_image, std::vector<std::int16_t>& grid, s
     }
   }
   for (int cy = 0; cy < grid_h; ++cy) {
-    // The row's 3x3 unions as bitsets, then each cell's list and each pair's merged list
-    // (merge_cell_pairs's format) read off them.
+    // The row's 3x3 unions as bitsets, then each cell's list and each pair's merged list read off
+    // them (cell_lists_from_bits).
     for (int cx = 0; cx < grid_w; ++cx) {
       std::uint64_t* un = dilated.data() + static_cast<std::size_t>(cx) * words;
       std::fill(un, un + words, 0);
@@ -426,28 +426,8 @@ void Elas::Impl::build_grid(bool right_image, std::vector<std::int16_t>& grid, s
     }
     const std::size_t row_start =
         static_cast<std::size_t>(cy) * static_cast<std::size_t>(grid_w) * static_cast<std::size_t>(grid_stride);
-    for (int cx = 0; cx < grid_w; ++cx) {
-      const std::uint64_t* a = dilated.data() + static_cast<std::size_t>(cx) * words;
-      const std::uint64_t* b = cx + 1 < grid_w ? a + words : nullptr;
-      const std::size_t at = row_start + static_cast<std::size_t>(cx) * static_cast<std::size_t>(grid_stride);
-      std::int16_t* cell = grid.data() + at;
-      std::int16_t* pair = pairs.data() + at;
-      int count = 0, pair_count = 0;
-      for (std::size_t k = 0; k < words; ++k) {
-        const std::uint64_t bk = b != nullptr ? b[k] : 0;
-        for (std::uint64_t m = a[k] | bk; m != 0; m &= m - 1) {
-          const int bit = std::countr_zero(m);
-          const int d = 64 * static_cast<int>(k) + bit;
-          const int in_a = static_cast<int>((a[k] >> bit) & 1), in_b = static_cast<int>((bk >> bit) & 1);
-          if (in_a != 0) {
-            cell[1 + count++] = static_cast<std::int16_t>(d);
-          }
-          pair[1 + pair_count++] = static_cast<std::int16_t>((in_a | in_b << 1) << kPairFlagShift | d);
-        }
-      }
-      cell[0] = static_cast<std::int16_t>(count);
-      pair[0] = static_cast<std::int16_t>(pair_count);
-    }
+    cell_lists_from_bits(dilated.data(), grid_w, mark_words, grid.data() + row_start, pairs.data() + row_start,
+                         grid_stride);
   }
 }
 

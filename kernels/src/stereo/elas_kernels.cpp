@@ -1552,6 +1552,32 @@ void merge_cell_pairs(const std::int16_t* cells, int n_cells, int cell_stride, s
   }
 }
 
+void cell_lists_from_bits(const std::uint64_t* sets, int n_cells, int words, std::int16_t* cells, std::int16_t* pairs,
+                          int stride) noexcept {
+  const auto nw = static_cast<std::size_t>(words);
+  for (int c = 0; c < n_cells; ++c) {
+    const std::uint64_t* a = sets + static_cast<std::size_t>(c) * nw;
+    const std::uint64_t* b = c + 1 < n_cells ? a + nw : nullptr;
+    std::int16_t* cell = cells + static_cast<std::ptrdiff_t>(c) * stride;
+    std::int16_t* pair = pairs + static_cast<std::ptrdiff_t>(c) * stride;
+    int count = 0, pair_count = 0;
+    for (std::size_t k = 0; k < nw; ++k) {
+      const std::uint64_t bk = b != nullptr ? b[k] : 0;
+      for (std::uint64_t m = a[k] | bk; m != 0; m &= m - 1) {
+        const int bit = std::countr_zero(m);
+        const int d = 64 * static_cast<int>(k) + bit;
+        const int in_a = static_cast<int>((a[k] >> bit) & 1), in_b = static_cast<int>((bk >> bit) & 1);
+        if (in_a != 0) {
+          cell[1 + count++] = static_cast<std::int16_t>(d);
+        }
+        pair[1 + pair_count++] = static_cast<std::int16_t>((in_a | in_b << 1) << kPairFlagShift | d);
+      }
+    }
+    cell[0] = static_cast<std::int16_t>(count);
+    pair[0] = static_cast<std::int16_t>(pair_count);
+  }
+}
+
 void match_row_ref(const MatchRowArgs& a) noexcept {
   for (int u = a.u_begin; u < a.u_end; ++u) {
     detail::match_pixel(a, u);

@@ -265,6 +265,45 @@ TEST_CASE("Neighbouring cells' candidate lists are merged with their membership"
   CHECK_THROWS_AS(merge_cell_pairs(bad.data(), 1, kStride, pairs.data(), 8), std::invalid_argument);
 }
 
+TEST_CASE("Cell lists read off bitsets are the cells' lists and their merged pairs", "[kernels][stereo][elas]") {
+  // Random disparity sets over three 64-bit words (some empty, some sharing most of a neighbour's).
+  std::mt19937 rng(17);
+  constexpr int kWords = 3, kCells = 9, kStride = 64 * kWords + 1;
+  std::vector<std::uint64_t> sets(static_cast<std::size_t>(kCells * kWords));
+  std::uniform_int_distribution<int> pick(0, 64 * kWords - 1);
+  for (int c = 0; c < kCells; ++c) {
+    std::uint64_t* set = sets.data() + c * kWords;
+    if (c % 4 == 2) {
+      continue;  // empty
+    }
+    if (c % 3 == 1) {
+      std::copy(set - kWords, set, set);  // the left neighbour's, then a few more
+    }
+    for (int k = 0; k < 6 + c; ++k) {
+      const int d = pick(rng);
+      set[d / 64] |= std::uint64_t{1} << (d % 64);
+    }
+  }
+  std::vector<std::int16_t> cells(static_cast<std::size_t>(kCells * kStride), -1), pairs(cells.size(), -1);
+  cell_lists_from_bits(sets.data(), kCells, kWords, cells.data(), pairs.data(), kStride);
+  std::vector<std::int16_t> merged(cells.size(), -1);
+  merge_cell_pairs(cells.data(), kCells, kStride, merged.data(), kStride);
+  for (int c = 0; c < kCells; ++c) {
+    INFO("cell " << c);
+    const std::int16_t* cell = cells.data() + c * kStride;
+    std::vector<std::int16_t> want;
+    for (int d = 0; d < 64 * kWords; ++d) {
+      if ((sets[static_cast<std::size_t>(c * kWords + d / 64)] >> (d % 64)) & 1) {
+        want.push_back(static_cast<std::int16_t>(d));
+      }
+    }
+    CHECK(std::vector<std::int16_t>(cell + 1, cell + 1 + cell[0]) == want);
+    const std::int16_t* pair = pairs.data() + c * kStride;
+    const std::int16_t* ref = merged.data() + c * kStride;
+    CHECK(std::vector<std::int16_t>(pair, pair + 1 + pair[0]) == std::vector<std::int16_t>(ref, ref + 1 + ref[0]));
+  }
+}
+
 TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][stereo][elas]") {
   std::mt19937 rng(3);
   // Wide enough that whole 16-pixel groups lie past disp_max from both edges (the paths without

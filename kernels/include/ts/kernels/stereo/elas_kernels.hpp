@@ -115,9 +115,17 @@ void scan_triangles_ref(std::span<const TriangleScan> tris, ImageView<std::int16
 /// d, flags bit 0 set when d is in cell c's list and bit 1 when it is in cell c + 1's (the last
 /// cell is merged with an empty one). Contract: cells as in MatchRowArgs, disparities in [0,
 /// 4096), pair_stride >= 1 + the longest union; throws std::invalid_argument otherwise.
-/// (Elas writes the same lists straight from its cells' disparity bitsets.)
+/// (cell_lists_from_bits writes the same lists from the cells' disparity bitsets.)
 inline constexpr int kPairFlagShift = 12;
 void merge_cell_pairs(const std::int16_t* cells, int n_cells, int cell_stride, std::int16_t* pairs, int pair_stride);
+
+/// A grid row's candidate lists read off per-cell disparity bitsets in one pass (how Elas builds
+/// them): cell c's set is sets + c words, bit d % 64 of word d / 64 set when d is a candidate;
+/// writes cells + c stride = [count, d ascending] and pairs + c stride = merge_cell_pairs of cells c
+/// and c + 1 (the same lists). Contract: 1 <= words <= 64 (disparities below 4096) and stride
+/// >= 1 + the most disparities two neighbouring sets hold together.
+void cell_lists_from_bits(const std::uint64_t* sets, int n_cells, int words, std::int16_t* cells, std::int16_t* pairs,
+                          int stride) noexcept;
 
 struct MatchRowArgs {
   const std::uint8_t* own_row = nullptr;    ///< descriptors of the matched image's row (kDescBytes each)
