@@ -246,24 +246,25 @@ void Elas::Impl::compute_supports() {
     }
   }
   auto at = [&](int lu, int lv) -> std::int16_t& { return lattice[static_cast<std::size_t>(lv * lat_w + lu)]; };
-  // Lattice consistency, in place as libelas does it: in row-major order a point is removed when
-  // fewer than incon_min_support points of its window (itself included, points removed before it
-  // left out) agree with it. The counts on the lattice as matched come from one SIMD pass; each
-  // removal then takes itself out of the counts of the later points of its window it agreed with.
+  // Lattice consistency, in place as libelas does it: column by column (libelas's loops run over
+  // u outside, v inside), a point is removed when fewer than incon_min_support points of its
+  // window (itself included, points removed before it left out) agree with it. The counts on the
+  // lattice as matched come from one SIMD pass; each removal then takes itself out of the counts
+  // of the later points of its window it agreed with.
   const int r = p.incon_window_size, th = p.incon_threshold;
   for (int lv = 0; lv < lat_h; ++lv) {
     std::copy(&at(0, lv), &at(0, lv) + lat_w, lat_pad.row(lv + r) + r);
   }
   support_counts(lat_pad.cview(), r, th, lat_count);
-  for (int lv = 0; lv < lat_h; ++lv) {
-    for (int lu = 0; lu < lat_w; ++lu) {
+  for (int lu = 0; lu < lat_w; ++lu) {
+    for (int lv = 0; lv < lat_h; ++lv) {
       const int d = at(lu, lv);
       if (d < 0 || lat_count.row(lv)[lu] >= p.incon_min_support) {
         continue;
       }
       at(lu, lv) = -1;
-      for (int y = lv; y <= std::min(lat_h - 1, lv + r); ++y) {
-        for (int x = y == lv ? lu + 1 : std::max(0, lu - r); x <= std::min(lat_w - 1, lu + r); ++x) {
+      for (int y = std::max(0, lv - r); y <= std::min(lat_h - 1, lv + r); ++y) {
+        for (int x = y <= lv ? lu + 1 : lu; x <= std::min(lat_w - 1, lu + r); ++x) {
           const int dn = at(x, y);
           lat_count.row(y)[x] =
               static_cast<std::int16_t>(lat_count.row(y)[x] - (dn >= 0 && std::abs(d - dn) <= th ? 1 : 0));
