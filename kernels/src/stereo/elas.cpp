@@ -121,8 +121,18 @@ Elas::Impl::Impl(const ElasParams& params, int width, int height) : p(params), w
     bad("disparity range [" + std::to_string(p.disp_min) + ", " + std::to_string(p.disp_max) +
         "] must satisfy 0 <= min, min + 10 <= max <= 1023");
   }
-  if (p.candidate_stepsize < 2 || p.grid_size < 1 || p.sigma <= 0 || p.beta <= 0 || p.gamma <= 0) {
-    bad("candidate_stepsize >= 2, grid_size >= 1 and positive sigma, beta, gamma are required");
+  if (p.candidate_stepsize < 2 || p.grid_size < 1 || !(p.sigma > 0) || !(p.beta > 0) || !(p.gamma > 0) ||
+      !std::isfinite(p.sigma) || !std::isfinite(p.beta) || !std::isfinite(p.gamma)) {
+    bad("candidate_stepsize >= 2, grid_size >= 1 and finite positive sigma, beta, gamma are required");
+  }
+  // The plane band sigma * sradius wide: at most the disparity range (the matching's contract
+  // bounds it; a wider band would only repeat every disparity).
+  if (!(p.sradius >= 0) || !(p.sigma * p.sradius <= 1023.0f)) {
+    bad("the plane band sigma * sradius = " + std::to_string(p.sigma * p.sradius) + " must lie in [0, 1023]");
+  }
+  if (!(p.support_threshold > 0 && p.support_threshold <= 1) || !(p.speckle_sim_threshold >= 0) ||
+      !std::isfinite(p.speckle_sim_threshold)) {
+    bad("support_threshold must lie in (0, 1] and speckle_sim_threshold be finite and >= 0");
   }
   band_radius = std::max(static_cast<int>(std::ceil(p.sigma * p.sradius)), 2);
   const double gamma = static_cast<double>(p.gamma), sigma = static_cast<double>(p.sigma),

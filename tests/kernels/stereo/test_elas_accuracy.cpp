@@ -94,3 +94,25 @@ TEST_CASE("ELAS robotics preset is semi-dense and accurate where it answers", "[
   CHECK(s.density > 0.7);
   CHECK(s.bad2 <= 12.95);  // libelas ROBOTICS, missing pixels counted as bad
 }
+
+TEST_CASE("ELAS refuses parameters it cannot honour and names them", "[kernels][stereo]") {
+  auto refuses = [](auto&& edit, const std::string& what) {
+    ElasParams p = elas_params(ElasPreset::middlebury);
+    edit(p);
+    try {
+      Elas elas(p, 64, 48);
+      FAIL("accepted: " << what);
+    } catch (const std::invalid_argument& e) {
+      CHECK_THAT(e.what(), Catch::Matchers::Contains(what));
+    }
+  };
+  refuses([](ElasParams& p) { p.disp_max = 2000; }, "disparity range");
+  refuses([](ElasParams& p) { p.sigma = std::nanf(""); }, "sigma, beta, gamma");
+  refuses([](ElasParams& p) { p.beta = 0; }, "sigma, beta, gamma");
+  refuses([](ElasParams& p) { p.sradius = 5000; }, "sigma * sradius");
+  refuses([](ElasParams& p) { p.sradius = std::nanf(""); }, "sigma * sradius");
+  refuses([](ElasParams& p) { p.support_threshold = 1.5f; }, "support_threshold");
+  refuses([](ElasParams& p) { p.speckle_sim_threshold = -1; }, "speckle_sim_threshold");
+  ElasParams ok = elas_params(ElasPreset::robotics);
+  CHECK_NOTHROW(Elas(ok, 64, 48));
+}
