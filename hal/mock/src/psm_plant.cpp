@@ -121,8 +121,7 @@ void PsmPlant::advance(std::int64_t dt_ns) noexcept {
   // unchanged; a longer one (an emulator or a real-time scan catching up after its host stalled)
   // would hold the first force for all of it and pump the wrist up to tens of rad/s, so it is taken
   // in 50 us pieces. Only the last piece draws sensor noise (nothing reads the others'): the draws
-  // made a piece cost most of a servo cycle's work, so under a sanitizer a catch-up ran at about
-  // half the wall clock's speed and a stall could feed itself.
+  // were about two thirds of a piece's cost (ASan build: a 10 ms step 0.14 -> 0.05 ms).
   constexpr std::int64_t kWhole_ns = 666'667, kPiece_ns = 50'000;
   if (dt_ns <= kWhole_ns) {
     advance_step(dt_ns, true);

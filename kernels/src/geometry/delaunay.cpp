@@ -100,9 +100,12 @@ int sos_tie(const std::array<IPoint, 4>& p, const std::array<std::int32_t, 4>& i
   }
   std::array<int, 4> order{0, 1, 2, 3};
   std::sort(order.begin(), order.end(),
-            [&](int x, int y) { return ids[static_cast<std::size_t>(x)] < ids[static_cast<std::size_t>(y)]; });
-  for (const int i : order) {
-    if (const int s = i == first ? 0 : derivative(i); s != 0) {
+            [&](int x, int y) {  // equal ids (not Delaunay's) by position, so order[0] is `first`
+              const auto ix = ids[static_cast<std::size_t>(x)], iy = ids[static_cast<std::size_t>(y)];
+              return ix < iy || (ix == iy && x < y);
+            });
+  for (std::size_t k = 1; k < order.size(); ++k) {
+    if (const int s = derivative(order[k]); s != 0) {
       return s;
     }
   }
