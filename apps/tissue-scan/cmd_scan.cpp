@@ -1310,6 +1310,12 @@ int run_scan(const ScanOptions& o) {
     f.flush();
     if (!f) throw io::InputError("scan: cannot write '" + o.json + "' (directory missing or disk full?)");
   }
+  // The NCC target is the paper's Fig. 5 experiment: a point held under profile 3 (a sweep holds
+  // its end point, under whatever motion was asked for).
+  const bool fig5_run = o.motion == "profile3" && task == control::ScanTask::hold;
+  const std::string ncc_target = fig5_run ? (o.no_mc ? "(Fig. 5, compensation off)" : ">= 0.85, >= no-mc + 0.3")
+                                 : task == control::ScanTask::hold ? "(target: profile 3 holds)"
+                                                                   : "(sweep's end point; target: profile 3 holds)";
   if (!o.report.empty()) {
     // The report: the JSON, the time series as CSV, the plots, the snapshots and an index page.
     const std::filesystem::path dir(o.report);
@@ -1411,7 +1417,7 @@ int run_scan(const ScanOptions& o) {
     table.rows.push_back({"visual servoing translation mm", f3(vs_mm.mean()), f3(vs_mm.stdev()), "< 0.4 (0.754)"});
     table.rows.push_back({"visual servoing rotation deg", f3(vs_deg.mean()), f3(vs_deg.stdev()), "< 0.35 (0.620)"});
     table.rows.push_back({"probe placement translation mm", f3(place_mm.mean()), f3(place_mm.stdev()), ""});
-    table.rows.push_back({"ultrasound NCC while holding", f3(ncc.mean()), "", ">= 0.85"});
+    table.rows.push_back({"ultrasound NCC while holding", f3(ncc.mean()), "", ncc_target});
     table.rows.push_back({"ultrasound contact fraction", f3(contact_fraction), "", ""});
     char title[256];
     std::snprintf(title, sizeof title, "tissue-scan scan: %s, seed %llu, task %s, motion compensation %s%s%s",
@@ -1443,7 +1449,13 @@ int run_scan(const ScanOptions& o) {
   row("visual servoing rotation deg", vs_deg, "< 0.35 (0.620)");
   row("probe placement translation mm", place_mm, "(servoing + tracking)");
   row("probe placement rotation deg", place_deg, "");
-  std::printf("  %-34s %8.3f %8s   %s\n", "ultrasound NCC while holding", ncc.mean(), "", ">= 0.85, >= no-mc + 0.3");
+  if (ncc.v.empty()) {
+    std::printf("  %-34s %8s %8s   %s\n", "ultrasound NCC while holding", "-", "",
+                task == control::ScanTask::hold ? "(no frame in contact during the hold)"
+                                                : "(the sweep did not reach its end point)");
+  } else {
+    std::printf("  %-34s %8.3f %8s   %s\n", "ultrasound NCC while holding", ncc.mean(), "", ncc_target.c_str());
+  }
   std::printf("  %-34s %8.3f\n", "ultrasound contact fraction", contact_fraction);
   std::printf(
       "  loops: servo %.0f Hz, probe %.1f Hz, tissue %.1f Hz; overruns %lld, marker misses %lld, "
