@@ -1407,6 +1407,7 @@ int run_scan(const ScanOptions& o) {
       figs.push_back({name, cap});
     }
     auto f3 = [](double v) {
+      if (!std::isfinite(v)) return std::string("-");
       char b[32];
       std::snprintf(b, sizeof b, "%.3f", v);
       return std::string(b);
