@@ -1,10 +1,10 @@
 # Command-line contract tests: run the real binary and check exit codes and output.
 function(ts_cli_test name expected_exit)
-  cmake_parse_arguments(ARG "" "STDOUT;STDERR;FILE;FILE_REGEX" "ARGS" ${ARGN})
+  cmake_parse_arguments(ARG "" "STDOUT;STDERR;FILE;FILE_REGEX;RETRY" "ARGS" ${ARGN})
   add_test(NAME cli:${name}
            COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:tissue-scan> "-DARGS=${ARG_ARGS}"
                    -DEXPECTED_EXIT=${expected_exit} "-DSTDOUT_REGEX=${ARG_STDOUT}" "-DSTDERR_REGEX=${ARG_STDERR}"
-                   "-DFILE=${ARG_FILE}" "-DFILE_REGEX=${ARG_FILE_REGEX}"
+                   "-DFILE=${ARG_FILE}" "-DFILE_REGEX=${ARG_FILE_REGEX}" "-DRETRY_REGEX=${ARG_RETRY}"
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/run_cli.cmake)
 endfunction()
 
@@ -196,8 +196,12 @@ else()
   set(TS_REALTIME_SECONDS 12)
 endif()
 set(TS_REALTIME_JSON ${CMAKE_CURRENT_BINARY_DIR}/scan_realtime.json)
+# The boards' 30 ms watchdog is real, so a host stall of 30 ms or more (the VM preempting the
+# SCHED_FIFO servo thread: worst cycles of 86.6 ms were seen under ASan, docs/executive.md) trips it
+# as it would trip real boards. That failure is the host's: it is run once more, and fails the test
+# if it happens again.
 ts_cli_test(scan_realtime 0 ARGS scan --realtime --task hold --seconds ${TS_REALTIME_SECONDS} --seed 2
-            --json ${TS_REALTIME_JSON}
+            --json ${TS_REALTIME_JSON} RETRY "watchdog expired"
             STDOUT "real time \\(one thread per loop\\): probe missed [0-9]+.*servo missed [0-9]+"
             STDERR "servo: SCHED_FIFO 80"
             FILE ${TS_REALTIME_JSON}

@@ -1,5 +1,12 @@
 # Runs EXE with ARGS (a ;-list), checks the exit code and optional stdout/stderr regexes.
+# RETRY_REGEX: a failure whose output matches it is the host's, not the program's (a real-time run
+# starved by the VM): the run is repeated once, the first run's output kept in the log.
 execute_process(COMMAND ${EXE} ${ARGS} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err TIMEOUT 120)
+if(RETRY_REGEX AND NOT rc STREQUAL "${EXPECTED_EXIT}" AND "${out}${err}" MATCHES "${RETRY_REGEX}")
+  message(WARNING "exit code ${rc} and the output matches '${RETRY_REGEX}': running once more\n"
+                  "stdout:\n${out}\nstderr:\n${err}")
+  execute_process(COMMAND ${EXE} ${ARGS} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err TIMEOUT 120)
+endif()
 if(NOT rc STREQUAL "${EXPECTED_EXIT}")
   message(FATAL_ERROR "exit code ${rc}, expected ${EXPECTED_EXIT}\nstdout:\n${out}\nstderr:\n${err}")
 endif()
