@@ -124,6 +124,7 @@ StereoCalibration read_stereo_calibration(const std::string& path, LengthUnit t_
   if (const auto comma = path.find(','); comma != std::string::npos) {
     return read_camera_info_pair(path.substr(0, comma), path.substr(comma + 1));
   }
+  check_storage_path(path, false, "calibration");
   if (std::ifstream f(path); f) {
     std::string head(4096, '\0');
     f.read(head.data(), static_cast<std::streamsize>(head.size()));

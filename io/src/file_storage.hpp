@@ -2,8 +2,14 @@
 // (internal to io).
 #pragma once
 
+#include <unistd.h>
+
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <ctime>
+#include <filesystem>
+#include <fstream>
 #include <opencv2/core.hpp>
 #include <string>
 
@@ -12,9 +18,26 @@
 
 namespace ts::io {
 
+/// Throws InputError "cannot open <what> '<path>': <the system's reason>" unless `path` can be
+/// opened for reading, or "cannot write <what> '<path>': ..." unless its folder exists and can be
+/// written, so that the user gets the reason, and not OpenCV's own log line before it.
+inline void check_storage_path(const std::string& path, bool write, const std::string& what) {
+  if (!write) {
+    std::ifstream f(path);
+    if (!f) throw InputError("cannot open " + what + " '" + path + "': " + std::strerror(errno));
+    return;
+  }
+  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+  const std::string folder = parent.empty() ? std::string(".") : parent.string();
+  if (::access(folder.c_str(), W_OK) != 0) {
+    throw InputError("cannot write " + what + " '" + path + "': folder '" + folder + "': " + std::strerror(errno));
+  }
+}
+
 /// Opens `path` for reading or for writing YAML; throws InputError "<cannot_what> '<path>' (<hint>)"
 /// when that fails (OpenCV may throw or just fail).
 inline cv::FileStorage open_storage(const std::string& path, bool write, const std::string& what) {
+  check_storage_path(path, write, what);
   cv::FileStorage fs;
   try {
     fs.open(path, write ? cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML : cv::FileStorage::READ);

@@ -60,7 +60,7 @@ TEST_CASE("T stored 1x3 or 3x1 reads the same; bad files name the field", "[io][
           "ts_calib_d.yaml", body + "T: !!opencv-matrix\n   rows: 1\n   cols: 2\n   dt: d\n   data: [ -5., 0. ]\n")),
       Catch::Contains("expected 3"));
   CHECK_THROWS_WITH(ts::io::read_stereo_calibration("/nonexistent/calib.yaml"),
-                    Catch::Contains("/nonexistent/calib.yaml"));
+                    Catch::Contains("cannot open calibration '/nonexistent/calib.yaml': No such file or directory"));
   for (const char* f : {"ts_calib_a.yaml", "ts_calib_b.yaml", "ts_calib_c.yaml", "ts_calib_d.yaml"}) {
     std::remove(f);
   }

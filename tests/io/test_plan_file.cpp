@@ -28,4 +28,12 @@ TEST_CASE("plan file: written and read back; bad points and tasks are named", "[
   p.points.pop_back();
   p.task = "zigzag";
   CHECK_THROWS_WITH(io::write_plan_file(path, p), Catch::Contains("'zigzag'"));
+  // A missing file or folder: the system's reason, named with the path.
+  p.task = "hold";
+  CHECK_THROWS_WITH(io::read_plan_file("/nonexistent/plan.yaml"),
+                    Catch::Contains("cannot open plan '/nonexistent/plan.yaml': No such file or directory"));
+  CHECK_THROWS_WITH(
+      io::write_plan_file("/nonexistent/dir/plan.yaml", p),
+      Catch::Contains("cannot write plan '/nonexistent/dir/plan.yaml': folder '/nonexistent/dir': No such "
+                      "file or directory"));
 }
