@@ -24,13 +24,15 @@ namespace ts::io {
 inline void check_storage_path(const std::string& path, bool write, const std::string& what) {
   if (!write) {
     std::ifstream f(path);
-    if (!f) throw InputError("cannot open " + what + " '" + path + "': " + std::strerror(errno));
+    const int err = errno;  // before any allocation of the message
+    if (!f) throw InputError("cannot open " + what + " '" + path + "': " + std::strerror(err));
     return;
   }
   const std::filesystem::path parent = std::filesystem::path(path).parent_path();
   const std::string folder = parent.empty() ? std::string(".") : parent.string();
   if (::access(folder.c_str(), W_OK) != 0) {
-    throw InputError("cannot write " + what + " '" + path + "': folder '" + folder + "': " + std::strerror(errno));
+    const int err = errno;
+    throw InputError("cannot write " + what + " '" + path + "': folder '" + folder + "': " + std::strerror(err));
   }
 }
 
