@@ -1312,10 +1312,13 @@ int run_scan(const ScanOptions& o) {
   }
   // The NCC target is the paper's Fig. 5 experiment: a point held under profile 3 (a sweep holds
   // its end point, under whatever motion was asked for).
-  const bool fig5_run = o.motion == "profile3" && task == control::ScanTask::hold;
-  const std::string ncc_target = fig5_run ? (o.no_mc ? "(Fig. 5, compensation off)" : ">= 0.85, >= no-mc + 0.3")
-                                 : task == control::ScanTask::hold ? "(target: profile 3 holds)"
-                                                                   : "(sweep's end point; target: profile 3 holds)";
+  const bool holding_task = task == control::ScanTask::hold;
+  const bool fig5_run = o.motion == "profile3" && holding_task;
+  const std::string ncc_target = ncc.v.empty()  ? (holding_task ? "(no frame in contact during the hold)"
+                                                                : "(the sweep did not reach its end point)")
+                                 : fig5_run     ? (o.no_mc ? "(Fig. 5, compensation off)" : ">= 0.85, >= no-mc + 0.3")
+                                 : holding_task ? "(target: profile 3 holds)"
+                                                : "(sweep's end point; target: profile 3 holds)";
   if (!o.report.empty()) {
     // The report: the JSON, the time series as CSV, the plots, the snapshots and an index page.
     const std::filesystem::path dir(o.report);
@@ -1450,13 +1453,9 @@ int run_scan(const ScanOptions& o) {
   row("visual servoing rotation deg", vs_deg, "< 0.35 (0.620)");
   row("probe placement translation mm", place_mm, "(servoing + tracking)");
   row("probe placement rotation deg", place_deg, "");
-  if (ncc.v.empty()) {
-    std::printf("  %-34s %8s %8s   %s\n", "ultrasound NCC while holding", "-", "",
-                task == control::ScanTask::hold ? "(no frame in contact during the hold)"
-                                                : "(the sweep did not reach its end point)");
-  } else {
-    std::printf("  %-34s %8.3f %8s   %s\n", "ultrasound NCC while holding", ncc.mean(), "", ncc_target.c_str());
-  }
+  char ncc_text[32] = "-";
+  if (!ncc.v.empty()) std::snprintf(ncc_text, sizeof ncc_text, "%.3f", ncc.mean());
+  std::printf("  %-34s %8s %8s   %s\n", "ultrasound NCC while holding", ncc_text, "", ncc_target.c_str());
   std::printf("  %-34s %8.3f\n", "ultrasound contact fraction", contact_fraction);
   std::printf(
       "  loops: servo %.0f Hz, probe %.1f Hz, tissue %.1f Hz; overruns %lld, marker misses %lld, "
