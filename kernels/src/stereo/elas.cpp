@@ -500,9 +500,12 @@ void Elas::Impl::dense_match(bool right_image) {
   // leaves it), then each row matched by match_row.
   Image<std::int16_t>& map = right_image ? plane_map_r : plane_map_l;
   Image<float>& out = right_image ? d2 : d1;
+  // match_row writes every pixel of [2, w - 2); the two columns each side have no estimate.
+  constexpr int kBorder = 2;
   for (int v = 0; v < h; ++v) {
     std::fill(map.row(v), map.row(v) + w, kNoPlane);
-    std::fill(out.row(v), out.row(v) + w, kInvalid);
+    std::fill(out.row(v), out.row(v) + std::min(kBorder, w), kInvalid);
+    std::fill(out.row(v) + std::max(w - kBorder, 0), out.row(v) + w, kInvalid);
   }
   scan_triangles(right_image, map);
   const Image<std::uint8_t>& own = right_image ? desc_r : desc_l;
@@ -518,6 +521,7 @@ void Elas::Impl::dense_match(bool right_image) {
   a.prior = prior.data();
   a.match_texture = p.match_texture;
   a.dense = p.dense;
+  a.no_match = kInvalid;
   a.cell_stride = grid_stride;
   a.pair_stride = grid_stride;
   a.grid_size = p.grid_size;
@@ -532,8 +536,8 @@ void Elas::Impl::dense_match(bool right_image) {
     const std::ptrdiff_t grid_row = static_cast<std::ptrdiff_t>(v / p.grid_size) * grid_w * grid_stride;
     a.cells = p.dense ? nullptr : grid.data() + grid_row;
     a.pairs = p.dense ? nullptr : pairs.data() + grid_row;
-    a.u_begin = 2;
-    a.u_end = w - 2;
+    a.u_begin = kBorder;
+    a.u_end = std::max(w - kBorder, kBorder);
     match_row(a);
   }
 }

@@ -117,6 +117,7 @@ inline PixelSetup pixel_setup(const MatchRowArgs& a, int u) {
 // Writes the winner of pixel u and its sub-pixel offset.
 inline void finish_pixel(const MatchRowArgs& a, int u, const PixelSetup& p, int best_d) {
   if (best_d < 0) {
+    a.out_row[u] = a.no_match;
     return;
   }
   a.out_row[u] = static_cast<float>(best_d);
@@ -143,6 +144,7 @@ inline void finish_pixel(const MatchRowArgs& a, int u, const PixelSetup& p, int 
 inline void match_pixel(const MatchRowArgs& a, int u) {
   const PixelSetup p = pixel_setup(a, u);
   if (!p.active) {
+    a.out_row[u] = a.no_match;
     return;
   }
   const std::uint8_t* l = a.own_row + static_cast<std::ptrdiff_t>(u) * kDescBytes;
@@ -733,6 +735,11 @@ static void MatchRow(const MatchRowArgs& a) {
       active = hn::And(active, hn::Not(hn::Lt(tex, hn::Set(d32, a.match_texture))));
     }
     if (hn::AllFalse(d32, active)) {
+      if (inside) {
+        hn::BlendedStore(hn::Set(df, a.no_match), hn::FirstN(df, static_cast<std::size_t>(n)), df, a.out_row + u);
+      } else {
+        std::fill(a.out_row + u, a.out_row + u + n, a.no_match);
+      }
       continue;
     }
     const V32 lim = hn::IfThenElse(active, d_limit, none);
@@ -928,7 +935,8 @@ static void MatchRow(const MatchRowArgs& a) {
     const auto d_nat = hn::ConvertTo(df, hn::TableLookupLanes(best_d, to_natural));
     const auto s_nat = hn::BitCast(df, hn::TableLookupLanes(hn::BitCast(d32, sub), to_natural));
     if (inside) {
-      hn::BlendedStore(d_nat, w_nat, df, a.out_row + u);
+      hn::BlendedStore(hn::IfThenElse(w_nat, d_nat, hn::Set(df, a.no_match)),
+                       hn::FirstN(df, static_cast<std::size_t>(n)), df, a.out_row + u);
       if (a.sub_row != nullptr) {
         hn::BlendedStore(s_nat, w_nat, df, a.sub_row + u);
       }
@@ -939,11 +947,9 @@ static void MatchRow(const MatchRowArgs& a) {
       hn::Store(s_nat, df, sv);
       hn::Store(hn::VecFromMask(d32, hn::RebindMask(d32, w_nat)), d32, wv);
       for (int i = 0; i < n; ++i) {
-        if (wv[i] != 0) {
-          a.out_row[u + i] = dv[i];
-          if (a.sub_row != nullptr) {
-            a.sub_row[u + i] = sv[i];
-          }
+        a.out_row[u + i] = wv[i] != 0 ? dv[i] : a.no_match;
+        if (wv[i] != 0 && a.sub_row != nullptr) {
+          a.sub_row[u + i] = sv[i];
         }
       }
     }

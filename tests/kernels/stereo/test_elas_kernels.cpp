@@ -396,19 +396,37 @@ TEST_CASE("Dense matching rows: every target matches the reference", "[kernels][
             }
           }
         };
-        Image<float> out_ref(w, h), sub_ref(w, h);
+        // Every pixel of the matched ranges is written (a disparity or no_match); the two border
+        // columns each side are not.
+        constexpr float kUnwritten = 12345.0f;
+        auto unwritten = [&](int w_, int h_) {
+          Image<float> img(w_, h_);
+          for (int v = 0; v < h_; ++v) {
+            std::fill(img.row(v), img.row(v) + w_, kUnwritten);
+          }
+          return img;
+        };
+        args.no_match = -7.0f;
+        Image<float> out_ref = unwritten(w, h), sub_ref(w, h);
         run_all(out_ref, sub_ref, [](const MatchRowArgs& x) { match_row_ref(x); });
-        int matched = 0;
+        int matched = 0, none = 0, untouched = 0;
         for (int v = 0; v < h; ++v) {
           for (int u = 0; u < w; ++u) {
-            matched += out_ref.row(v)[u] > 0 ? 1 : 0;
+            const float o = out_ref.row(v)[u];
+            const bool border = u < 2 || u >= w - 2;
+            matched += o >= 0 && o != kUnwritten ? 1 : 0;
+            none += o == -7.0f ? 1 : 0;
+            untouched += (o == kUnwritten) != border ? 1 : 0;
           }
         }
         CHECK(matched > w * h / 3);  // the case exercises matching, not only skipped pixels
+        CHECK(none > 0);
+        CHECK(matched + none == (w - 4) * h);
+        CHECK(untouched == 0);
         for (const auto& t : simd_targets()) {
           INFO("target " << t.name << " dense " << dense << " sign " << sign << " radius " << radius);
           const ScopedTarget only(t.id);
-          Image<float> out(w, h), sub(w, h);
+          Image<float> out = unwritten(w, h), sub(w, h);
           run_all(out, sub, [](const MatchRowArgs& x) { match_row(x); });
           CHECK(same(out.cview(), out_ref.cview()));
           CHECK(same(sub.cview(), sub_ref.cview()));

@@ -144,8 +144,9 @@ struct MatchRowArgs {
   const int* prior = nullptr;                       ///< prior[0..band_radius]
   int match_texture = 0;
   bool dense = false;
-  float* out_row = nullptr;
-  float* sub_row = nullptr;
+  float* out_row = nullptr;  ///< every pixel of [u_begin, u_end) written: its disparity or no_match
+  float* sub_row = nullptr;  ///< the sub-pixel offset of each pixel that gets a disparity (others untouched)
+  float no_match = -1.0f;    ///< written where a pixel gets no disparity
 };
 void match_row(const MatchRowArgs& a) noexcept;
 void match_row_ref(const MatchRowArgs& a) noexcept;
