@@ -21,16 +21,21 @@
 #include <string>
 #include <vector>
 
+#include <unistd.h>
 #include "cli.hpp"
+#include "endoscope.hpp"
 #include "sim_arm.hpp"
 #include "ts/control/hand_eye.hpp"
 #include "ts/control/marker_tracker.hpp"
 #include "ts/control/psm_kinematics.hpp"
 #include "ts/hal/mock/bench_world.hpp"
+#include "ts/hal/sources/stereo_sources.hpp"
 #include "ts/io/errors.hpp"
 #include "ts/io/hand_eye_file.hpp"
 #include "ts/io/json_output.hpp"
 #include "ts/io/probe_file.hpp"
+#include "ts/io/scan_record.hpp"
+#include "ts/kernels/dispatch.hpp"
 #include "wire_hand_eye.hpp"
 
 namespace ts::app {
@@ -50,6 +55,13 @@ struct CalibrateOptions {
   std::string kinematics;
   std::string method = "kinematic";
 };
+
+// A number for a message: 3 significant digits (0.42, 12.3, 120).
+std::string num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", v);
+  return buf;
+}
 
 double median(std::vector<double> v) {
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
@@ -235,119 +247,319 @@ struct PivotOptions {
   std::string probe;
   std::string out;
   bool json = false;
+  // The live pivot: the probe held by hand, watched by the endoscope.
+  std::string stereo, calib, calib_units = "mm";
+  bool rectified = false;
+  double seconds = 120.0;
+  double max_rms_mm = 1.0;
+  std::string record;
+  bool mock_only_given = false;  ///< --seed or --tilt on the command line
 };
 
+nlohmann::json pivot_recording_meta(const PivotOptions& o, const kernels::RectifiedCamera& cam, int w, int h,
+                                    double rate_hz) {
+  nlohmann::json camera = io::camera_meta({w, h, rate_hz, cam});
+  camera["rectified"] = true;
+  camera["source"] = o.stereo.empty() ? "bench world, seed " + std::to_string(o.seed) : o.stereo;
+  return {{"kind", "tissue-scan calibrate pivot"},
+          {"build", version_line()},
+          {"cpu_target", kernels::active_target()},
+          {"seed", o.seed},
+          {"stereo", o.stereo.empty() ? std::string("bench renderer") : o.stereo},
+          {"camera", camera}};
+}
+
+/// The live pivot's outcome (no truth: the probe is in a hand, not in the simulator).
+struct LivePivot {
+  control::PivotResult result;
+  std::vector<std::size_t> kept;
+  int pairs = 0, seen = 0, taken = 0;
+  double spread_deg = 0.0;
+};
+
+// The endoscope watches the probe's marker while a hand rocks the probe with its face's centre on a
+// fixed point (a divot): each pair rectified, the marker tracked on the left image, a pose taken
+// when it turned by 2 deg or more from every pose taken before (control::PivotPoseSelector), until
+// --poses are taken, --seconds of pairs (their capture clock) have gone by or the source ends.
+LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder>& recorder) {
+  hal::sources::StereoSourceOptions so;
+  so.rectified = o.rectified;
+  std::unique_ptr<hal::sources::StereoSource> source = hal::sources::open_stereo_source(o.stereo, so);
+  if (const Status st = source->configure(); !st.is_ok()) {
+    throw io::InputError("calibrate pivot: --stereo: " + std::string(st.reason()));
+  }
+  const hal::CameraInfo ci = source->info();
+  const EndoscopeGeometry geometry = endoscope_geometry("calibrate pivot", o.stereo, *source, o.calib, o.calib_units);
+  if (!o.record.empty()) {  // the rectified pairs, with the camera that rectified them
+    recorder = std::make_unique<io::ScanRecorder>(
+        o.record, pivot_recording_meta(o, geometry.camera, ci.width_px, ci.height_px, ci.rate_hz));
+  }
+  if (const Status st = source->activate(); !st.is_ok()) {
+    throw io::InputError("calibrate pivot: --stereo: " + std::string(st.reason()));
+  }
+  hal::StereoFrame frame;
+  frame.left.reset(ci.width_px, ci.height_px, 3);
+  frame.right.reset(ci.width_px, ci.height_px, 3);
+  control::MarkerTracker tracker(geometry.camera);
+  control::PivotPoseSelector selector(2.0);
+  LivePivot r;
+  cv::Mat left, right, grey;
+  const bool tty = isatty(STDERR_FILENO) != 0;
+  std::int64_t first_ns = -1, last_report_ns = 0;
+  constexpr std::int64_t kStallNs = 5'000'000'000;
+  std::int64_t waited_ns = 0;
+  std::string ended;
+  while (static_cast<int>(selector.poses().size()) < o.poses) {
+    constexpr std::int64_t kGrabNs = 200'000'000;
+    const Status st = source->grab(frame, kGrabNs);
+    if (st.code() == StatusCode::deactivate) {
+      ended = st.reason();
+      break;
+    }
+    if (!st.is_ok()) {
+      waited_ns += kGrabNs;
+      if (waited_ns >= kStallNs) {
+        throw io::InputError("calibrate pivot: --stereo " + o.stereo + ": no pair for 5 s (" +
+                             std::string(st.reason()) + ")");
+      }
+      continue;
+    }
+    waited_ns = 0;
+    if (first_ns < 0) first_ns = frame.capture_ns;
+    if (static_cast<double>(frame.capture_ns - first_ns) * 1e-9 > o.seconds) {
+      ended = "--seconds " + num(o.seconds) + " of pairs went by";
+      break;
+    }
+    ++r.pairs;
+    rectified_pair(geometry, frame, left, right);
+    if (recorder && !recorder->stereo(frame.capture_ns, {frame.sequence, frame.capture_ns, true, left, right})) {
+      throw io::InputError("calibrate pivot: --record " + recorder->path() + ": " + recorder->error());
+    }
+    cv::cvtColor(left, grey, cv::COLOR_BGR2GRAY);
+    const auto e = tracker.update(
+        ImageView<const std::uint8_t>(grey.data, grey.cols, grey.rows, static_cast<std::ptrdiff_t>(grey.step), 1),
+        frame.capture_ns);
+    if (e.found) {
+      ++r.seen;
+      r.taken += selector.offer(e.C_T_M) ? 1 : 0;
+    }
+    if (tty) {
+      std::fprintf(stderr, "\rcalibrate pivot: %d pairs, marker in %d, %d/%d poses taken, turned %.1f deg  ", r.pairs,
+                   r.seen, r.taken, o.poses, selector.spread_deg());
+    } else if (frame.capture_ns - last_report_ns >= 2'000'000'000) {
+      last_report_ns = frame.capture_ns;
+      std::fprintf(stderr, "calibrate pivot: %d pairs, marker in %d, %d/%d poses taken, turned %.1f deg\n", r.pairs,
+                   r.seen, r.taken, o.poses, selector.spread_deg());
+    }
+  }
+  if (tty) std::fputc('\n', stderr);
+  r.spread_deg = selector.spread_deg();
+  if (r.taken < o.poses) {
+    throw io::InputError("calibrate pivot: --stereo " + o.stereo + ": " + (ended.empty() ? "stopped" : ended) +
+                         " after " + std::to_string(r.pairs) + " pairs (the marker in " + std::to_string(r.seen) +
+                         ") with " + std::to_string(r.taken) + " of " + std::to_string(o.poses) +
+                         " poses taken (each turned 2 deg or more from the others; turned " + num(r.spread_deg) +
+                         " deg in all): rock the probe further about its contact point, or lower --poses");
+  }
+  try {
+    r.result = control::pivot_calibration_robust(selector.poses(), &r.kept);
+  } catch (const std::invalid_argument& e) {
+    throw io::InputError(std::string("calibrate pivot: ") + e.what());
+  }
+  return r;
+}
+
 int run_pivot(const PivotOptions& o) {
+  const bool live = !o.stereo.empty();
   if (o.hal != "mock") {
     throw io::InputError("calibrate pivot: --hal " + o.hal +
-                         ": the pivot calibration watches the marker while the probe is rocked about its contact "
-                         "point; on the real set-up that needs the live camera in this command (not built yet); use "
-                         "--hal mock");
+                         ": the pivot needs no arm: hold the probe with its face's centre on a fixed point, rock it "
+                         "in view of the endoscope and give the endoscope, --stereo SOURCE (--hal mock without "
+                         "--stereo: the bench world)");
+  }
+  if (live && o.mock_only_given) {
+    throw io::InputError(
+        "calibrate pivot: --seed and --tilt set the bench world's rocking; with --stereo the hand "
+        "rocks the probe (leave them out)");
+  }
+  if (!live && (!o.calib.empty() || o.rectified)) {
+    throw io::InputError("calibrate pivot: --calib and --rectified describe the endoscope: give --stereo SOURCE");
   }
   // The probe described by --probe (read once: its geometry and its array length), or the bench's.
   io::ProbeFile described;
   if (!o.probe.empty()) described = io::read_probe_file(o.probe);
   const control::ProbeGeometry nominal =
       o.probe.empty() ? load_probe("") : control::ProbeGeometry{described.name, described.M_T_P};
-  std::fprintf(stderr, "calibrate pivot: %s, %d poses rocked up to %.0f deg about the contact point (seed %llu)\n",
-               nominal.name.c_str(), o.poses, o.tilt_deg, static_cast<unsigned long long>(o.seed));
-  const MockPivot r = run_mock_pivot(o.seed, o.poses, nominal, o.tilt_deg);
-  const Vec3 p = r.result.p_M;
+  std::unique_ptr<io::ScanRecorder> rec;
+  MockPivot mock;
+  LivePivot lp;
+  if (live) {
+    std::fprintf(stderr,
+                 "calibrate pivot: %s; rest the face's centre on a fixed point and rock the probe about it in view "
+                 "of %s (%d poses, up to %s s)\n",
+                 nominal.name.c_str(), o.stereo.c_str(), o.poses, num(o.seconds).c_str());
+    lp = run_live_pivot(o, rec);
+  } else {
+    std::fprintf(stderr, "calibrate pivot: %s, %d poses rocked up to %.0f deg about the contact point (seed %llu)\n",
+                 nominal.name.c_str(), o.poses, o.tilt_deg, static_cast<unsigned long long>(o.seed));
+    if (!o.record.empty()) {
+      const hal::mock::BenchConfig cfg;
+      rec = std::make_unique<io::ScanRecorder>(
+          o.record, pivot_recording_meta(o, cfg.rig.camera, cfg.rig.width_px, cfg.rig.height_px, cfg.camera_rate_hz));
+    }
+    mock = run_mock_pivot(o.seed, o.poses, nominal, o.tilt_deg, rec.get());
+  }
+  if (rec && !rec->close()) {
+    throw io::InputError("calibrate pivot: --record " + o.record + ": " + rec->error());
+  }
+  const control::PivotResult& res = live ? lp.result : mock.result;
+  const std::vector<std::size_t>& kept = live ? lp.kept : mock.kept;
+  const control::ProbeGeometry calibrated = live ? control::with_contact_point(nominal, res.p_M) : mock.calibrated;
+  if (res.rms_mm > o.max_rms_mm) {
+    throw io::InputError("calibrate pivot: the contact point moved while the probe was rocked (residual " +
+                         num(res.rms_mm) + " mm RMS over " + std::to_string(kept.size()) +
+                         " poses, above --max-rms-mm " + num(o.max_rms_mm) +
+                         "): rest the face's centre in a divot and keep it there; nothing written");
+  }
+  const Vec3 p = res.p_M;
   if (!o.out.empty()) {
     io::ProbeFile f;
-    f.name = r.calibrated.name;
-    f.M_T_P = r.calibrated.M_T_P;
+    f.name = calibrated.name;
+    f.M_T_P = calibrated.M_T_P;
     f.contact_source = "pivot";
-    f.pivot_poses = o.poses;
-    f.pivot_rms_mm = r.result.rms_mm;
+    f.pivot_poses = static_cast<int>(kept.size());
+    f.pivot_rms_mm = res.rms_mm;
     f.array_length_mm = described.array_length_mm;
     io::write_probe_file(o.out, f);
   }
+  const int visited = live ? lp.pairs : mock.visited;
+  const int unseen = live ? lp.pairs - lp.seen : mock.unseen;
+  const nlohmann::json none;
   if (o.json) {
-    io::emit_json_object({{"hal", o.hal},
-                          {"seed", o.seed},
+    io::emit_json_object({{"hal", live ? none : nlohmann::json(o.hal)},
+                          {"stereo", live ? nlohmann::json(o.stereo) : none},
+                          {"seed", live ? none : nlohmann::json(o.seed)},
                           {"poses", o.poses},
-                          {"visited", r.visited},
-                          {"unseen", r.unseen},
+                          {"kept", kept.size()},
+                          {"visited", visited},
+                          {"unseen", unseen},
+                          {"turned_deg", live ? nlohmann::json(lp.spread_deg) : none},
                           {"contact_point_mm", {m_to_mm(p.x()), m_to_mm(p.y()), m_to_mm(p.z())}},
-                          {"contact_error_mm", r.contact_error_mm},
-                          {"pivot_error_mm", r.pivot_error_mm},
-                          {"rms_mm", r.result.rms_mm},
-                          {"probe", r.calibrated.name},
+                          {"pivot_point_mm", {m_to_mm(res.p_C.x()), m_to_mm(res.p_C.y()), m_to_mm(res.p_C.z())}},
+                          {"contact_error_mm", live ? none : nlohmann::json(mock.contact_error_mm)},
+                          {"pivot_error_mm", live ? none : nlohmann::json(mock.pivot_error_mm)},
+                          {"rms_mm", res.rms_mm},
+                          {"probe", calibrated.name},
+                          {"recording", o.record.empty() ? none : nlohmann::json(o.record)},
                           {"output", o.out}});
   } else {
-    std::printf("pivot calibration, --hal %s, %d poses (%d visited, %d without the marker), seed %llu\n", o.hal.c_str(),
-                o.poses, r.visited, r.unseen, static_cast<unsigned long long>(o.seed));
+    if (live) {
+      std::printf(
+          "pivot calibration, --stereo %s: %d poses taken from %d pairs (%d without the marker), turned %.1f "
+          "deg\n",
+          o.stereo.c_str(), o.poses, visited, unseen, lp.spread_deg);
+    } else {
+      std::printf("pivot calibration, --hal %s, %d poses (%d visited, %d without the marker), seed %llu\n",
+                  o.hal.c_str(), o.poses, visited, unseen, static_cast<unsigned long long>(o.seed));
+    }
     std::printf("  %-22s (%.3f, %.3f, %.3f) mm in the marker frame\n", "contact point", m_to_mm(p.x()), m_to_mm(p.y()),
                 m_to_mm(p.z()));
-    std::printf("  %-22s %.3f mm (pivot %.3f mm) against the simulator's truth\n", "contact point error",
-                r.contact_error_mm, r.pivot_error_mm);
-    std::printf("  %-22s %.3f mm RMS over the poses\n", "residual", r.result.rms_mm);
+    std::printf("  %-22s (%.3f, %.3f, %.3f) mm in the camera frame\n", "pivot point", m_to_mm(res.p_C.x()),
+                m_to_mm(res.p_C.y()), m_to_mm(res.p_C.z()));
+    if (live) {
+      std::printf("  %-22s - (no truth: the probe is in a hand)\n", "contact point error");
+    } else {
+      std::printf("  %-22s %.3f mm (pivot %.3f mm) against the simulator's truth\n", "contact point error",
+                  mock.contact_error_mm, mock.pivot_error_mm);
+    }
+    std::printf("  %-22s %.3f mm RMS over %zu poses (%zu left out as slipped)\n", "residual", res.rms_mm, kept.size(),
+                static_cast<std::size_t>(o.poses) - kept.size());
+    if (!o.record.empty()) std::printf("  recorded: %s\n", o.record.c_str());
     if (!o.out.empty()) std::printf("  written: %s\n", o.out.c_str());
   }
   return kExitOk;
 }
 
+// --stereo, --calib, --calib-units and --rectified: the endoscope of a calibration.
+void add_endoscope_options(CLI::App& app, const std::string& what, std::string& stereo, std::string& calib,
+                           std::string& units, bool& rectified) {
+  app.add_option("--stereo", stereo,
+                 what + " (v4l2:DEV[,DEV2]; video:, images:, record: too), rectified with --calib unless --rectified");
+  app.add_option("--calib", calib, "The endoscope's stereo calibration (OpenCV FileStorage or ROS pair)");
+  app.add_option("--calib-units", units, "The unit of T in --calib")
+      ->check(CLI::IsMember({"mm", "m"}))
+      ->capture_default_str();
+  app.add_flag("--rectified", rectified, "The endoscope's pairs are rectified already");
+}
+
 }  // namespace
 
 Subcommand calibrate_subcommand() {
-  return {"calibrate",
-          "Calibrations: hand-eye (the PSM base in the camera, the marker on the tool, the arm's joint offsets), "
-          "pivot (the probe's contact point)",
-          [](CLI::App& sub) -> Action {
-            sub.require_subcommand(1);
-            CLI::App* he = sub.add_subcommand("hand-eye", "Collect poses and solve the hand-eye calibration (Shah)");
-            auto o = std::make_shared<CalibrateOptions>();
-            add_arm_link_options(*he, o->link,
-                                 "against `tissue-scan board-emulator --lockstep --seed S` the bench camera watches "
-                                 "the emulator's arm; on real boards give the endoscope, --stereo");
-            he->add_option("--stereo", o->stereo,
-                           "With --hal qla on real boards: the endoscope (v4l2:DEV[,DEV2]; video:, images:, record: "
-                           "too), rectified with --calib unless --rectified");
-            he->add_option("--calib", o->calib, "The endoscope's stereo calibration (OpenCV FileStorage or ROS pair)");
-            he->add_option("--calib-units", o->calib_units, "The unit of T in --calib")
-                ->check(CLI::IsMember({"mm", "m"}))
-                ->capture_default_str();
-            he->add_flag("--rectified", o->rectified, "The endoscope's pairs are rectified already");
-            he->add_option("--poses", o->poses, "Poses to collect")->check(CLI::Range(3, 200))->capture_default_str();
-            he->add_option("--seed", o->seed, "Seed of the pose spread and of the mock's model errors")
-                ->capture_default_str();
-            he->add_option("--trials", o->trials, "Repeat with seeds S, S+1, ... and report the median error (mock)")
-                ->check(CLI::Range(1, 100))
-                ->capture_default_str();
-            he->add_option("--model-errors", o->model_errors,
-                           "The mock arm's unmodelled joint offsets (+-0.5 deg, insertion +-1 mm) and link length "
-                           "errors: true or false")
-                ->capture_default_str();
-            he->add_option("--tool", o->tool,
-                           "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
-            he->add_option("--kinematics", o->kinematics, "The arm's dVRK kinematics file (default: the Classic PSM's)")
-                ->check(CLI::ExistingFile);
-            he->add_option("--method", o->method,
-                           "shah: Shah's hand-eye solution alone; kinematic: then C_T_B, E_T_M and the arm's joint "
-                           "offsets refined together")
-                ->check(CLI::IsMember({"shah", "kinematic"}))
-                ->capture_default_str();
-            he->add_option("-o,--output", o->out, "Write the result to this YAML file (read by the scan)");
-            he->add_flag("--json", o->json, "Print one JSON object on stdout");
-            CLI::App* pv = sub.add_subcommand(
-                "pivot", "Rock the probe about its contact point and find that point in the marker frame");
-            auto po = std::make_shared<PivotOptions>();
-            pv->add_option("--hal", po->hal, "Camera backend (mock: the bench world)")->capture_default_str();
-            pv->add_option("--poses", po->poses, "Marker poses to collect")
-                ->check(CLI::Range(4, 200))
-                ->capture_default_str();
-            pv->add_option("--seed", po->seed, "Seed of the tilts")->capture_default_str();
-            pv->add_option("--tilt", po->tilt_deg, "Largest tilt about the contact point (deg)")
-                ->check(CLI::Range(5.0, 45.0))
-                ->capture_default_str();
-            pv->add_option("--probe", po->probe,
-                           "The probe description file whose contact point is refined (default: the bench world's "
-                           "KeyDot plate probe)");
-            pv->add_option("-o,--output", po->out, "Write the probe file with the calibrated contact point");
-            pv->add_flag("--json", po->json, "Print one JSON object on stdout");
-            return [o, po, pv]() -> int { return pv->parsed() ? run_pivot(*po) : run_calibrate(*o); };
-          }};
+  return {
+      "calibrate",
+      "Calibrations: hand-eye (the PSM base in the camera, the marker on the tool, the arm's joint offsets), "
+      "pivot (the probe's contact point)",
+      [](CLI::App& sub) -> Action {
+        sub.require_subcommand(1);
+        CLI::App* he = sub.add_subcommand("hand-eye", "Collect poses and solve the hand-eye calibration (Shah)");
+        auto o = std::make_shared<CalibrateOptions>();
+        add_arm_link_options(*he, o->link,
+                             "against `tissue-scan board-emulator --lockstep --seed S` the bench camera watches "
+                             "the emulator's arm; on real boards give the endoscope, --stereo");
+        add_endoscope_options(*he, "With --hal qla on real boards: the endoscope", o->stereo, o->calib, o->calib_units,
+                              o->rectified);
+        he->add_option("--poses", o->poses, "Poses to collect")->check(CLI::Range(3, 200))->capture_default_str();
+        he->add_option("--seed", o->seed, "Seed of the pose spread and of the mock's model errors")
+            ->capture_default_str();
+        he->add_option("--trials", o->trials, "Repeat with seeds S, S+1, ... and report the median error (mock)")
+            ->check(CLI::Range(1, 100))
+            ->capture_default_str();
+        he->add_option("--model-errors", o->model_errors,
+                       "The mock arm's unmodelled joint offsets (+-0.5 deg, insertion +-1 mm) and link length "
+                       "errors: true or false")
+            ->capture_default_str();
+        he->add_option("--tool", o->tool,
+                       "The PSM's tool, a dVRK tool JSON file (default: the built-in Cadiere forceps 400049)");
+        he->add_option("--kinematics", o->kinematics, "The arm's dVRK kinematics file (default: the Classic PSM's)")
+            ->check(CLI::ExistingFile);
+        he->add_option("--method", o->method,
+                       "shah: Shah's hand-eye solution alone; kinematic: then C_T_B, E_T_M and the arm's joint "
+                       "offsets refined together")
+            ->check(CLI::IsMember({"shah", "kinematic"}))
+            ->capture_default_str();
+        he->add_option("-o,--output", o->out, "Write the result to this YAML file (read by the scan)");
+        he->add_flag("--json", o->json, "Print one JSON object on stdout");
+        CLI::App* pv = sub.add_subcommand(
+            "pivot", "Rock the probe about its contact point and find that point in the marker frame");
+        auto po = std::make_shared<PivotOptions>();
+        pv->add_option("--hal", po->hal, "mock: the bench world rocks the probe (without --stereo)")
+            ->capture_default_str();
+        add_endoscope_options(*pv, "The endoscope watching a hand rock the probe about a fixed point", po->stereo,
+                              po->calib, po->calib_units, po->rectified);
+        pv->add_option("--seconds", po->seconds, "With --stereo: give up after this much of the camera's time")
+            ->check(CLI::Range(1.0, 3600.0))
+            ->capture_default_str();
+        pv->add_option("--max-rms-mm", po->max_rms_mm,
+                       "Refuse the result (write nothing) when the fit's residual is above this")
+            ->check(CLI::Range(0.0, 100.0))
+            ->capture_default_str();
+        pv->add_option("--record", po->record,
+                       "Record the pairs watched (rectified) to this file; replay with --stereo record:FILE");
+        pv->add_option("--poses", po->poses, "Marker poses to collect")
+            ->check(CLI::Range(4, 200))
+            ->capture_default_str();
+        auto* seed_opt = pv->add_option("--seed", po->seed, "Seed of the tilts (the mock)")->capture_default_str();
+        auto* tilt_opt = pv->add_option("--tilt", po->tilt_deg, "Largest tilt about the contact point (deg; the mock)")
+                             ->check(CLI::Range(5.0, 45.0))
+                             ->capture_default_str();
+        pv->callback([po, seed_opt, tilt_opt]() { po->mock_only_given = seed_opt->count() + tilt_opt->count() > 0; });
+        pv->add_option("--probe", po->probe,
+                       "The probe description file whose contact point is refined (default: the bench world's "
+                       "KeyDot plate probe)");
+        pv->add_option("-o,--output", po->out, "Write the probe file with the calibrated contact point");
+        pv->add_flag("--json", po->json, "Print one JSON object on stdout");
+        return [o, po, pv]() -> int { return pv->parsed() ? run_pivot(*po) : run_calibrate(*o); };
+      }};
 }
 
 }  // namespace ts::app

@@ -159,7 +159,8 @@ MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, 
   return r;
 }
 
-MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeometry& nominal, double max_tilt_deg) {
+MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeometry& nominal, double max_tilt_deg,
+                         io::ScanRecorder* recorder) {
   hal::mock::BenchConfig cfg;
   cfg.motion = {hal::MotionKind::still, hal::Axis::x, seed};
   cfg.seed = seed;
@@ -188,6 +189,10 @@ MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeom
     ++r.visited;
     const auto t_ns = static_cast<std::int64_t>(k) * 40'000'000;
     const auto e = watch.look(world, tracker, 1e-9 * static_cast<double>(t_ns), static_cast<std::uint64_t>(k), t_ns);
+    if (recorder != nullptr &&
+        !recorder->stereo(t_ns, {static_cast<std::uint64_t>(k), t_ns, true, watch.pair.left, watch.pair.right})) {
+      throw io::InputError("calibrate pivot: --record " + recorder->path() + ": " + recorder->error());
+    }
     if (!e.found) {
       ++r.unseen;
       continue;
@@ -200,7 +205,7 @@ MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeom
                          "): reduce --poses or the tilt");
   }
   try {
-    r.result = control::pivot_calibration(seen);
+    r.result = control::pivot_calibration_robust(seen, &r.kept);
   } catch (const std::invalid_argument& e) {
     throw io::InputError(std::string("calibrate pivot: ") + e.what());
   }

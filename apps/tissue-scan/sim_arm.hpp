@@ -17,6 +17,7 @@
 #include "ts/control/servoing.hpp"
 #include "ts/hal/mock/bench_world.hpp"
 #include "ts/hal/mock/psm_plant.hpp"
+#include "ts/io/scan_record.hpp"
 
 namespace ts::app {
 
@@ -101,14 +102,16 @@ struct MockPivot {
   int visited = 0, unseen = 0;
   double contact_error_mm = 0.0;  ///< |p_M - truth|
   double pivot_error_mm = 0.0;    ///< |p_C - truth|
+  std::vector<std::size_t> kept;  ///< the poses the solution uses (control::pivot_calibration_robust)
 };
 /// Pivot calibration on a still bench world of `seed`: the probe rests its contact point on a fixed
 /// point and is rocked about it through `poses` seeded tilts (up to max_tilt_deg from the start,
 /// about axes across the face, with a twist about the face normal); the marker tracker watches the
-/// rendered probe and control::pivot_calibration solves. `nominal` is the probe description whose
-/// contact point is refined. Throws io::InputError when too few poses show the marker or the
-/// solution is refused.
+/// rendered probe and control::pivot_calibration_robust solves. `nominal` is the probe description
+/// whose contact point is refined. With `recorder`, every rendered pair goes to it (stereo records,
+/// 25 Hz capture times from 0), so the run can be replayed as a live one (`--stereo record:FILE`).
+/// Throws io::InputError when too few poses show the marker or the solution is refused.
 [[nodiscard]] MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeometry& nominal,
-                                       double max_tilt_deg = 25.0);
+                                       double max_tilt_deg = 25.0, io::ScanRecorder* recorder = nullptr);
 
 }  // namespace ts::app

@@ -50,6 +50,45 @@ PivotResult pivot_calibration(std::span<const Pose> C_T_M) {
   return r;
 }
 
+PivotResult pivot_calibration_robust(std::span<const Pose> C_T_M, std::vector<std::size_t>* kept, double floor_mm) {
+  PivotResult r = pivot_calibration(C_T_M);
+  std::vector<double> res(C_T_M.size());
+  for (std::size_t i = 0; i < C_T_M.size(); ++i) res[i] = m_to_mm((C_T_M[i] * r.p_M - r.p_C).norm());
+  std::vector<double> sorted = res;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
+  const double limit = std::max(3.0 * sorted[sorted.size() / 2], floor_mm);
+  std::vector<std::size_t> in;
+  std::vector<Pose> inliers;
+  for (std::size_t i = 0; i < C_T_M.size(); ++i) {
+    if (res[i] <= limit) {
+      in.push_back(i);
+      inliers.push_back(C_T_M[i]);
+    }
+  }
+  if (in.size() < C_T_M.size() && in.size() >= 4) {
+    r = pivot_calibration(inliers);
+  } else {
+    in.resize(C_T_M.size());
+    for (std::size_t i = 0; i < in.size(); ++i) in[i] = i;
+  }
+  if (kept != nullptr) *kept = std::move(in);
+  return r;
+}
+
+PivotPoseSelector::PivotPoseSelector(double min_separation_deg) : min_sep_rad_(deg_to_rad(min_separation_deg)) {}
+
+bool PivotPoseSelector::offer(const Pose& C_T_M) {
+  for (const Pose& T : poses_) {
+    if (rotation_angle(T.linear().transpose() * C_T_M.linear()) < min_sep_rad_) return false;
+  }
+  if (!poses_.empty()) {
+    spread_deg_ =
+        std::max(spread_deg_, rad_to_deg(rotation_angle(poses_.front().linear().transpose() * C_T_M.linear())));
+  }
+  poses_.push_back(C_T_M);
+  return true;
+}
+
 ProbeGeometry with_contact_point(ProbeGeometry probe, const Vec3& p_M) {
   probe.M_T_P.translation() = p_M;
   probe.name += " (pivot-calibrated contact point)";

@@ -144,7 +144,16 @@ ts_cli_test(calibrate_pivot_json 0 ARGS calibrate pivot --poses 12 --seed 2 -o $
             STDOUT "^{.*\"contact_error_mm\":0\\.[0-4][0-9]*,.*\"poses\":12,.*\"rms_mm\":0\\.[0-9]+.*}\n$"
             FILE ${CMAKE_CURRENT_BINARY_DIR}/probe.yaml
             FILE_REGEX "name: \"?KeyDot plate probe.*pivot-calibrated.*M_T_P: !!opencv-matrix.*contact_source: pivot")
-ts_cli_test(calibrate_pivot_qla 1 ARGS calibrate pivot --hal qla STDERR "live camera.*use --hal mock")
+ts_cli_test(calibrate_pivot_qla 1 ARGS calibrate pivot --hal qla STDERR "the pivot needs no arm.*--stereo SOURCE")
+ts_cli_test(calibrate_pivot_stereo_tilt 1 ARGS calibrate pivot --stereo v4l2:/dev/video_ts_none --tilt 10
+            STDERR "--seed and --tilt set the bench world's rocking")
+ts_cli_test(calibrate_pivot_calib_alone 1 ARGS calibrate pivot --calib x.yaml STDERR "give --stereo SOURCE")
+ts_cli_test(calibrate_pivot_no_device 1 ARGS calibrate pivot --stereo v4l2:/dev/video_ts_none
+            STDERR "no device '/dev/video_ts_none'")
+ts_cli_test(calibrate_pivot_no_marker 1 ARGS calibrate pivot
+            --stereo "images:${TS_INVIVO}/left_%04d.png,${TS_INVIVO}/right_%04d.png"
+            --calib ${TS_INVIVO}/calibration_720x576.yaml --poses 4
+            STDERR "end of the sequence.* after [0-9]+ pairs \\(the marker in 0\\) with 0 of 4 poses taken")
 ts_cli_test(calibrate_pivot_bad_probe 1 ARGS calibrate pivot --probe ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt
             STDERR "probe file '.*CMakeLists.txt'")
 # Over the wire with no board answering: named (the collection itself is cli:wire_hand_eye).
@@ -306,6 +315,15 @@ set_tests_properties(cli:record_replay cli:record_cut cli:record_reference cli:r
 # The live dry run keeps a real-time emulator beside the loops: alone on the machine.
 set_tests_properties(cli:record_live PROPERTIES RUN_SERIAL TRUE)
 set_tests_properties(cli:record_killed cli:record_reference PROPERTIES RUN_SERIAL TRUE)
+# The pivot watched through a stereo source: the mock's recording stands in for the endoscope.
+foreach(case record live short residual)
+  add_test(NAME cli:pivot_${case}
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/pivot.sh $<TARGET_FILE:tissue-scan> ${case}
+                   ${CMAKE_CURRENT_BINARY_DIR}/pivot_${case})
+  set_tests_properties(cli:pivot_${case} PROPERTIES TIMEOUT 300)
+endforeach()
+set_tests_properties(cli:pivot_record PROPERTIES FIXTURES_SETUP pivot_recording)
+set_tests_properties(cli:pivot_live cli:pivot_short cli:pivot_residual PROPERTIES FIXTURES_REQUIRED pivot_recording)
 ts_cli_test(scan_bad_record 1 ARGS scan --record /nonexistent/dir/run.tsrec
             STDERR "recording '/nonexistent/dir/run.tsrec': cannot create it: No such file or directory")
 ts_cli_test(replay_not_recording 1 ARGS replay ${TS_CLI_DATA}/plan_outside.yaml

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <limits>
@@ -166,6 +167,43 @@ TEST_CASE("pivot calibration: the contact point from rocking the probe about it"
   CHECK_THROWS_WITH(pivot_calibration(std::span(poses).first(3)), Catch::Contains("at least 4"));
   std::vector<Pose> still(6, poses[0]);
   CHECK_THROWS_WITH(pivot_calibration(still), Catch::Contains("rock it"));
+}
+
+TEST_CASE("pivot calibration: a hand that slipped is left out; a still probe adds one pose", "[control][servoing]") {
+  const Vec3 p_M(0.016, 0.0025, -0.010), p_C(0.004, 0.012, 0.068);
+  std::vector<Pose> poses;
+  for (int i = 0; i < 20; ++i) {
+    const Mat3 R =
+        make_pose(Vec3(std::cos(i), std::sin(i), 0.3), deg_to_rad(5.0 + i), Vec3::Zero()).linear() * facing_rotation();
+    // Poses 4, 11 and 17: the face slid 3 mm off the fixed point.
+    const Vec3 slip = i == 4 || i == 11 || i == 17 ? Vec3(0.003, -0.001, 0.0) : Vec3::Zero();
+    poses.push_back(make_pose(R, p_C + slip - R * p_M));
+  }
+  const auto plain = pivot_calibration(poses);
+  std::vector<std::size_t> kept;
+  const auto robust = pivot_calibration_robust(poses, &kept);
+  CHECK(m_to_mm((plain.p_M - p_M).norm()) > 0.1);  // the slips pull the plain solution off
+  CHECK((robust.p_M - p_M).norm() < 1e-9);
+  CHECK((robust.p_C - p_C).norm() < 1e-9);
+  CHECK(kept.size() == 17);
+  CHECK(std::find(kept.begin(), kept.end(), 11) == kept.end());
+  // Without slips every pose is kept and the result is the plain one.
+  poses[4] = poses[5];
+  poses[11] = poses[12];
+  poses[17] = poses[18];
+  const auto clean = pivot_calibration_robust(poses, &kept);
+  CHECK(kept.size() == 20);
+  CHECK((clean.p_M - pivot_calibration(poses).p_M).norm() < 1e-15);
+
+  PivotPoseSelector sel(2.0);
+  CHECK(sel.offer(poses[0]));
+  CHECK_FALSE(sel.offer(poses[0]));  // held still
+  const Mat3 R1 = make_pose(Vec3::UnitX(), deg_to_rad(1.5), Vec3::Zero()).linear() * poses[0].linear();
+  const Mat3 R3 = make_pose(Vec3::UnitX(), deg_to_rad(3.0), Vec3::Zero()).linear() * poses[0].linear();
+  CHECK_FALSE(sel.offer(make_pose(R1, poses[0].translation())));  // 1.5 deg from the first
+  CHECK(sel.offer(make_pose(R3, poses[0].translation())));
+  CHECK(sel.poses().size() == 2);
+  CHECK(sel.spread_deg() == Approx(3.0).margin(1e-9));
 }
 
 TEST_CASE("coupling press: as deep as the surface drops below the face along the array", "[control][servoing]") {

@@ -43,6 +43,31 @@ struct PivotResult {
 /// Throws std::invalid_argument for fewer than 4 poses or rotations spanning less than 10 degrees
 /// about two axes (the point would be undetermined), naming what to do.
 [[nodiscard]] PivotResult pivot_calibration(std::span<const Pose> C_T_M);
+/// pivot_calibration, then once more without the poses whose residual |C_T_M_i p_M - p_C| exceeds
+/// max(3 x the median residual, floor_mm): a hand-rocked probe whose face slipped on the fixed
+/// point for a moment. `kept` (when given) receives the indices of the poses the result uses. The
+/// refit is skipped when it would leave fewer than 4 poses. Throws as pivot_calibration does.
+[[nodiscard]] PivotResult pivot_calibration_robust(std::span<const Pose> C_T_M,
+                                                   std::vector<std::size_t>* kept = nullptr, double floor_mm = 0.3);
+
+/// Chooses the poses of a hand-rocked pivot from a stream of marker poses: a pose is taken when its
+/// orientation differs by at least `min_separation_deg` from every pose taken before, so a probe
+/// held still (or the same tilt visited again) adds no weight to one orientation.
+class PivotPoseSelector {
+ public:
+  explicit PivotPoseSelector(double min_separation_deg = 2.0);
+  /// True when C_T_M was taken.
+  bool offer(const Pose& C_T_M);
+  [[nodiscard]] const std::vector<Pose>& poses() const noexcept { return poses_; }
+  /// The largest angle between the first pose taken and any other (deg); 0 with fewer than two.
+  [[nodiscard]] double spread_deg() const noexcept { return spread_deg_; }
+
+ private:
+  double min_sep_rad_;
+  std::vector<Pose> poses_;
+  double spread_deg_ = 0.0;
+};
+
 /// The probe geometry with its contact point replaced by a pivot-calibrated one (orientation kept).
 [[nodiscard]] ProbeGeometry with_contact_point(ProbeGeometry probe, const Vec3& p_M);
 
