@@ -13,6 +13,7 @@
 // (wire_hand_eye.cpp): against `board-emulator --lockstep` with the bench camera on the emulator's
 // arm (errors against its truth), or on real boards with the endoscope (--stereo, --calib).
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -306,8 +307,9 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
   cv::Mat left, right, grey;
   const bool tty = isatty(STDERR_FILENO) != 0;
   std::int64_t first_ns = -1, last_report_ns = 0;
-  constexpr std::int64_t kStallNs = 5'000'000'000;
-  std::int64_t waited_ns = 0;
+  // No pair for 5 s of wall time (whatever grab's failures were) stops the collection.
+  constexpr auto kStall = std::chrono::seconds(5);
+  auto last_pair = std::chrono::steady_clock::now();
   std::string ended;
   while (static_cast<int>(selector.poses().size()) < o.poses) {
     constexpr std::int64_t kGrabNs = 200'000'000;
@@ -317,14 +319,13 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
       break;
     }
     if (!st.is_ok()) {
-      waited_ns += kGrabNs;
-      if (waited_ns >= kStallNs) {
+      if (std::chrono::steady_clock::now() - last_pair >= kStall) {
         throw io::InputError("calibrate pivot: --stereo " + o.stereo + ": no pair for 5 s (" +
                              std::string(st.reason()) + ")");
       }
       continue;
     }
-    waited_ns = 0;
+    last_pair = std::chrono::steady_clock::now();
     if (first_ns < 0) first_ns = frame.capture_ns;
     if (static_cast<double>(frame.capture_ns - first_ns) * 1e-9 > o.seconds) {
       ended = "--seconds " + num(o.seconds) + " of pairs went by";
