@@ -10,6 +10,10 @@ constexpr std::int32_t kSuper = 1 << 24;
 constexpr std::int32_t kMaxCoord = 1 << 20;
 inline int next(int i) { return i == 2 ? 0 : i + 1; }
 inline int prev(int i) { return i == 0 ? 2 : i - 1; }
+// An edge reference: triangle t's edge e (the edge opposite its vertex e) as t * 4 + e; -1 = none.
+inline std::int32_t edge_ref(std::int32_t t, int e) { return t * 4 + e; }
+inline std::int32_t tri_of(std::int32_t ref) { return ref >> 2; }
+inline int edge_of(std::int32_t ref) { return ref & 3; }
 
 }  // namespace
 
@@ -127,15 +131,9 @@ void Delaunay::reserve(std::size_t max_points) {
   out_.reserve(2 * max_points + 8);
 }
 
-void Delaunay::replace_neighbour(std::int32_t t, std::int32_t old_n, std::int32_t new_n) noexcept {
-  if (t < 0) {
-    return;
-  }
-  for (auto& n : tris_[static_cast<std::size_t>(t)].n) {
-    if (n == old_n) {
-      n = new_n;
-      return;
-    }
+void Delaunay::link(std::int32_t ref, std::int32_t to) noexcept {
+  if (ref >= 0) {
+    tris_[static_cast<std::size_t>(tri_of(ref))].n[static_cast<std::size_t>(edge_of(ref))] = to;
   }
 }
 
@@ -153,7 +151,7 @@ std::int32_t Delaunay::locate(const IPoint& p, int* on_edge) noexcept {
       const std::int64_t o = orient2d(vertex(tri.v[static_cast<std::size_t>(next(i))]),
                                       vertex(tri.v[static_cast<std::size_t>(prev(i))]), p);
       if (o < 0 && tri.n[static_cast<std::size_t>(i)] >= 0) {
-        t = tri.n[static_cast<std::size_t>(i)];
+        t = tri_of(tri.n[static_cast<std::size_t>(i)]);
         moved = true;
         break;
       }
@@ -198,18 +196,13 @@ void Delaunay::legalize(std::int32_t start) {
     const std::int32_t t = stack_.back();
     stack_.pop_back();
     Tri& tt = tris_[static_cast<std::size_t>(t)];
-    const std::int32_t o = tt.n[0];  // the new point is always v[0]; check the edge opposite it
-    if (o < 0) {
+    const std::int32_t across = tt.n[0];  // the new point is always v[0]; check the edge opposite it
+    if (across < 0) {
       continue;
     }
+    const std::int32_t o = tri_of(across);
+    const int j = edge_of(across);  // the shared edge is o's edge j
     Tri& to = tris_[static_cast<std::size_t>(o)];
-    int j = 0;
-    while (j < 3 && to.n[static_cast<std::size_t>(j)] != t) {
-      ++j;
-    }
-    if (j == 3) {
-      continue;
-    }
     const std::int32_t p = tt.v[0], b = tt.v[1], c = tt.v[2];
     const std::int32_t q = to.v[static_cast<std::size_t>(j)];
     const IPoint vp = vertex(p), vb = vertex(b), vc = vertex(c), vq = vertex(q);
@@ -221,12 +214,14 @@ void Delaunay::legalize(std::int32_t start) {
     const std::int32_t y = tt.n[2];                                   // across (p, b)
     const std::int32_t ob = to.n[static_cast<std::size_t>(next(j))];  // opposite c: edge (b, q)
     const std::int32_t oc = to.n[static_cast<std::size_t>(prev(j))];  // opposite b: edge (q, c)
+    // The new edge (p, q) is tt's edge 1 and to's edge 2; y stays tt's edge 2.
     tt.v = {p, b, q};
-    tt.n = {ob, o, y};
+    tt.n = {ob, edge_ref(o, 2), y};
     to.v = {p, q, c};
-    to.n = {oc, x, t};
-    replace_neighbour(ob, o, t);
-    replace_neighbour(x, t, o);
+    to.n = {oc, x, edge_ref(t, 1)};
+    link(ob, edge_ref(t, 0));
+    link(x, edge_ref(o, 1));
+    link(oc, edge_ref(o, 0));
     stack_.push_back(t);
     stack_.push_back(o);
   }
@@ -245,11 +240,11 @@ void Delaunay::insert(std::int32_t id) {
     const std::int32_t a = old.v[0], b = old.v[1], c = old.v[2];
     const auto t1 = static_cast<std::int32_t>(tris_.size());
     const std::int32_t t2 = t1 + 1;
-    tris_[static_cast<std::size_t>(t)] = {{id, b, c}, {old.n[0], t1, t2}};
-    tris_.push_back({{id, c, a}, {old.n[1], t2, t}});
-    tris_.push_back({{id, a, b}, {old.n[2], t, t1}});
-    replace_neighbour(old.n[1], t, t1);
-    replace_neighbour(old.n[2], t, t2);
+    tris_[static_cast<std::size_t>(t)] = {{id, b, c}, {old.n[0], edge_ref(t1, 2), edge_ref(t2, 1)}};
+    tris_.push_back({{id, c, a}, {old.n[1], edge_ref(t2, 2), edge_ref(t, 1)}});
+    tris_.push_back({{id, a, b}, {old.n[2], edge_ref(t, 2), edge_ref(t1, 1)}});
+    link(old.n[1], edge_ref(t1, 0));
+    link(old.n[2], edge_ref(t2, 0));
     last_ = t;
     legalize(t);
     legalize(t1);
@@ -261,34 +256,30 @@ void Delaunay::insert(std::int32_t id) {
   const std::int32_t a = old.v[static_cast<std::size_t>(edge)];
   const std::int32_t b = old.v[static_cast<std::size_t>(next(edge))];
   const std::int32_t c = old.v[static_cast<std::size_t>(prev(edge))];
-  const std::int32_t u = old.n[static_cast<std::size_t>(edge)];
+  const std::int32_t u_ref = old.n[static_cast<std::size_t>(edge)];     // the neighbour across (b, c)
   const std::int32_t nb = old.n[static_cast<std::size_t>(next(edge))];  // across (c, a)
   const std::int32_t nc = old.n[static_cast<std::size_t>(prev(edge))];  // across (a, b)
-  if (u < 0) {
+  if (u_ref < 0) {
     ++skipped_;  // on the super-triangle boundary: impossible for in-range points
     return;
   }
+  const std::int32_t u = tri_of(u_ref);
+  const int j = edge_of(u_ref);  // (b, c) is u's edge j
   const Tri uo = tris_[static_cast<std::size_t>(u)];
-  int j = 0;
-  while (j < 3 && uo.n[static_cast<std::size_t>(j)] != t) {
-    ++j;
-  }
-  if (j == 3) {
-    ++skipped_;  // inconsistent adjacency: cannot happen; never index past the triangle
-    return;
-  }
   const std::int32_t d = uo.v[static_cast<std::size_t>(j)];
   const std::int32_t ub = uo.n[static_cast<std::size_t>(next(j))];  // opposite c: edge (b, d)
   const std::int32_t uc = uo.n[static_cast<std::size_t>(prev(j))];  // opposite b: edge (d, c)
   const std::int32_t T1 = t, U1 = u;
   const auto T2 = static_cast<std::int32_t>(tris_.size());
   const std::int32_t U2 = T2 + 1;
-  tris_[static_cast<std::size_t>(T1)] = {{id, a, b}, {nc, U2, T2}};
-  tris_[static_cast<std::size_t>(U1)] = {{id, d, c}, {uc, T2, U2}};
-  tris_.push_back({{id, c, a}, {nb, T1, U1}});
-  tris_.push_back({{id, b, d}, {ub, U1, T1}});
-  replace_neighbour(nb, T1, T2);
-  replace_neighbour(ub, U1, U2);
+  tris_[static_cast<std::size_t>(T1)] = {{id, a, b}, {nc, edge_ref(U2, 2), edge_ref(T2, 1)}};
+  tris_[static_cast<std::size_t>(U1)] = {{id, d, c}, {uc, edge_ref(T2, 2), edge_ref(U2, 1)}};
+  tris_.push_back({{id, c, a}, {nb, edge_ref(T1, 2), edge_ref(U1, 1)}});
+  tris_.push_back({{id, b, d}, {ub, edge_ref(U1, 2), edge_ref(T1, 1)}});
+  link(nc, edge_ref(T1, 0));
+  link(uc, edge_ref(U1, 0));
+  link(nb, edge_ref(T2, 0));
+  link(ub, edge_ref(U2, 0));
   last_ = T1;
   legalize(T1);
   legalize(T2);

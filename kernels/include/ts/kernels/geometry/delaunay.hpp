@@ -46,13 +46,16 @@ class Delaunay {
  private:
   struct Tri {
     std::array<std::int32_t, 3> v;  ///< vertex ids (point index, or super vertices n..n+2)
-    std::array<std::int32_t, 3> n;  ///< neighbour across the edge opposite v[i], -1 = none
+    /// Across the edge opposite v[i]: the neighbour's edge there, as triangle * 4 + its edge
+    /// index (the two triangles' references point at each other); -1 = none.
+    std::array<std::int32_t, 3> n;
   };
   [[nodiscard]] IPoint vertex(std::int32_t id) const noexcept { return verts_[static_cast<std::size_t>(id)]; }
   [[nodiscard]] std::int32_t locate(const IPoint& p, int* on_edge) noexcept;
   void insert(std::int32_t id);
   void legalize(std::int32_t t);
-  void replace_neighbour(std::int32_t t, std::int32_t old_n, std::int32_t new_n) noexcept;
+  /// Points the edge reference `ref` (if any) at `to`.
+  void link(std::int32_t ref, std::int32_t to) noexcept;
 
   std::vector<IPoint> verts_;  ///< the input points, then the super-triangle's three
   std::vector<Tri> tris_;
