@@ -13,8 +13,10 @@
 // (wire_hand_eye.cpp): against `board-emulator --lockstep` with the bench camera on the emulator's
 // arm (errors against its truth), or on real boards with the endoscope (--stereo, --calib).
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -270,18 +272,40 @@ nlohmann::json pivot_recording_meta(const PivotOptions& o, const kernels::Rectif
           {"camera", camera}};
 }
 
+std::atomic<bool> g_pivot_stop{false};
+extern "C" void on_pivot_signal(int /*sig*/) { g_pivot_stop.store(true); }
+
+/// SIGINT and SIGTERM end the live collection (its poses are still solved) while this lives.
+struct PivotSignals {
+  PivotSignals() {
+    g_pivot_stop.store(false);
+    std::signal(SIGINT, on_pivot_signal);
+    std::signal(SIGTERM, on_pivot_signal);
+  }
+  ~PivotSignals() {
+    std::signal(SIGINT, SIG_DFL);
+    std::signal(SIGTERM, SIG_DFL);
+  }
+  PivotSignals(const PivotSignals&) = delete;
+  PivotSignals& operator=(const PivotSignals&) = delete;
+};
+/// Poses an interrupted collection needs to be solved.
+constexpr int kMinInterruptedPoses = 6;
+
 /// The live pivot's outcome (no truth: the probe is in a hand, not in the simulator).
 struct LivePivot {
   control::PivotResult result;
   std::vector<std::size_t> kept;
   int pairs = 0, seen = 0, taken = 0;
   double spread_deg = 0.0;
+  bool interrupted = false;  ///< Ctrl-C ended the collection before --poses were taken
 };
 
 // The endoscope watches the probe's marker while a hand rocks the probe with its face's centre on a
 // fixed point (a divot): each pair rectified, the marker tracked on the left image, a pose taken
 // when it turned by 2 deg or more from every pose taken before (control::PivotPoseSelector), until
 // --poses are taken, --seconds of pairs (their capture clock) have gone by or the source ends.
+// Ctrl-C ends it too: the poses taken so far are solved when there are at least 6.
 LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder>& recorder) {
   hal::sources::StereoSourceOptions so;
   so.rectified = o.rectified;
@@ -311,7 +335,13 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
   constexpr auto kStall = std::chrono::seconds(5);
   auto last_pair = std::chrono::steady_clock::now();
   std::string ended;
+  const PivotSignals signals;
   while (static_cast<int>(selector.poses().size()) < o.poses) {
+    if (g_pivot_stop.load()) {
+      r.interrupted = true;
+      ended = "--stereo " + o.stereo + ": interrupted";
+      break;
+    }
     constexpr std::int64_t kGrabNs = 200'000'000;
     const Status st = source->grab(frame, kGrabNs);
     if (st.code() == StatusCode::deactivate) {
@@ -328,7 +358,7 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
     last_pair = std::chrono::steady_clock::now();
     if (first_ns < 0) first_ns = frame.capture_ns;
     if (static_cast<double>(frame.capture_ns - first_ns) * 1e-9 > o.seconds) {
-      ended = "--seconds " + num(o.seconds) + " of pairs went by";
+      ended = "--stereo " + o.stereo + ": --seconds " + num(o.seconds) + " of pairs went by";
       break;
     }
     ++r.pairs;
@@ -347,7 +377,7 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
     if (tty) {
       std::fprintf(stderr, "\rcalibrate pivot: %d pairs, marker in %d, %d/%d poses taken, turned %.1f deg  ", r.pairs,
                    r.seen, r.taken, o.poses, selector.spread_deg());
-    } else if (frame.capture_ns - last_report_ns >= 2'000'000'000) {
+    } else if (frame.capture_ns - last_report_ns >= 1'000'000'000) {
       last_report_ns = frame.capture_ns;
       std::fprintf(stderr, "calibrate pivot: %d pairs, marker in %d, %d/%d poses taken, turned %.1f deg\n", r.pairs,
                    r.seen, r.taken, o.poses, selector.spread_deg());
@@ -355,12 +385,16 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
   }
   if (tty) std::fputc('\n', stderr);
   r.spread_deg = selector.spread_deg();
-  if (r.taken < o.poses) {
-    throw io::InputError("calibrate pivot: --stereo " + o.stereo + ": " + (ended.empty() ? "stopped" : ended) +
-                         " after " + std::to_string(r.pairs) + " pairs (the marker in " + std::to_string(r.seen) +
-                         ") with " + std::to_string(r.taken) + " of " + std::to_string(o.poses) +
-                         " poses taken (each turned 2 deg or more from the others; turned " + num(r.spread_deg) +
-                         " deg in all): rock the probe further about its contact point, or lower --poses");
+  if (r.interrupted && r.taken >= kMinInterruptedPoses) {
+    std::fprintf(stderr, "calibrate pivot: interrupted: solving the %d poses taken (of %d)\n", r.taken, o.poses);
+  } else if (r.taken < o.poses) {
+    throw io::InputError(
+        "calibrate pivot: " + ended + " after " + std::to_string(r.pairs) + " pairs (the marker in " +
+        std::to_string(r.seen) + ") with " + std::to_string(r.taken) + " of " + std::to_string(o.poses) +
+        " poses taken (each turned 2 deg or more from the others; turned " + num(r.spread_deg) + " deg in all): " +
+        (r.interrupted
+             ? "an interrupted collection is solved from " + std::to_string(kMinInterruptedPoses) + " poses on"
+             : std::string("rock the probe further about its contact point, or lower --poses")));
   }
   try {
     r.result = control::pivot_calibration_robust(selector.poses(), &r.kept);
@@ -445,6 +479,7 @@ int run_pivot(const PivotOptions& o) {
                           {"visited", visited},
                           {"unseen", unseen},
                           {"turned_deg", live ? nlohmann::json(lp.spread_deg) : none},
+                          {"interrupted", live ? nlohmann::json(lp.interrupted) : none},
                           {"contact_point_mm", {m_to_mm(p.x()), m_to_mm(p.y()), m_to_mm(p.z())}},
                           {"pivot_point_mm", {m_to_mm(res.p_C.x()), m_to_mm(res.p_C.y()), m_to_mm(res.p_C.z())}},
                           {"contact_error_mm", live ? none : nlohmann::json(mock.contact_error_mm)},
@@ -457,8 +492,8 @@ int run_pivot(const PivotOptions& o) {
     if (live) {
       std::printf(
           "pivot calibration, --stereo %s: %d poses taken from %d pairs (%d without the marker), turned %.1f "
-          "deg\n",
-          o.stereo.c_str(), o.poses, visited, unseen, lp.spread_deg);
+          "deg%s\n",
+          o.stereo.c_str(), lp.taken, visited, unseen, lp.spread_deg, lp.interrupted ? " (interrupted)" : "");
     } else {
       std::printf("pivot calibration, --hal %s, %d poses (%d visited, %d without the marker), seed %llu\n",
                   o.hal.c_str(), o.poses, visited, unseen, static_cast<unsigned long long>(o.seed));
@@ -474,7 +509,7 @@ int run_pivot(const PivotOptions& o) {
                   mock.contact_error_mm, mock.pivot_error_mm);
     }
     std::printf("  %-22s %.3f mm RMS over %zu poses (%zu left out as slipped)\n", "residual", res.rms_mm, kept.size(),
-                static_cast<std::size_t>(o.poses) - kept.size());
+                static_cast<std::size_t>(live ? lp.taken : o.poses) - kept.size());
     if (!o.record.empty()) std::printf("  recorded: %s\n", o.record.c_str());
     if (!o.out.empty()) std::printf("  written: %s\n", o.out.c_str());
   }

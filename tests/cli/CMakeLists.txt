@@ -316,14 +316,15 @@ set_tests_properties(cli:record_replay cli:record_cut cli:record_reference cli:r
 set_tests_properties(cli:record_live PROPERTIES RUN_SERIAL TRUE)
 set_tests_properties(cli:record_killed cli:record_reference PROPERTIES RUN_SERIAL TRUE)
 # The pivot watched through a stereo source: the mock's recording stands in for the endoscope.
-foreach(case record live short residual)
+foreach(case record live short residual interrupt)
   add_test(NAME cli:pivot_${case}
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/pivot.sh $<TARGET_FILE:tissue-scan> ${case}
                    ${CMAKE_CURRENT_BINARY_DIR}/pivot_${case})
   set_tests_properties(cli:pivot_${case} PROPERTIES TIMEOUT 300)
 endforeach()
 set_tests_properties(cli:pivot_record PROPERTIES FIXTURES_SETUP pivot_recording)
-set_tests_properties(cli:pivot_live cli:pivot_short cli:pivot_residual PROPERTIES FIXTURES_REQUIRED pivot_recording)
+set_tests_properties(cli:pivot_live cli:pivot_short cli:pivot_residual cli:pivot_interrupt
+                     PROPERTIES FIXTURES_REQUIRED pivot_recording)
 ts_cli_test(scan_bad_record 1 ARGS scan --record /nonexistent/dir/run.tsrec
             STDERR "recording '/nonexistent/dir/run.tsrec': cannot create it: No such file or directory")
 ts_cli_test(replay_not_recording 1 ARGS replay ${TS_CLI_DATA}/plan_outside.yaml

@@ -6,6 +6,8 @@
 #            are within 0.05 mm of the bench probe's); the probe file it writes is read by the scan
 #   short    the source ends before --poses are taken: the counts named, exit 1, no probe file, and the
 #            run's own recording closed and readable (every pair it read)
+#   interrupt  SIGINT (Ctrl-C) mid-collection: the poses taken so far are solved (exit 0, the JSON says
+#            interrupted), within 0.05 mm of the mock's contact point
 #   residual a residual above --max-rms-mm: refused, the residual named, no probe file
 set -euo pipefail
 EXE="$1"; CASE="$2"; OUT="$3"
@@ -19,7 +21,7 @@ field() { grep -o "\"$1\":[^,}]*" "$2" | head -1 | cut -d: -f2; }
 case "$CASE" in
   record)
     rm -f "$REC"
-    "$EXE" calibrate pivot --poses 16 --seed 4 --record "$REC" --json >"$DIR/mock.json" 2>"$OUT/mock.err" ||
+    "$EXE" calibrate pivot --poses 40 --seed 4 --record "$REC" --json >"$DIR/mock.json" 2>"$OUT/mock.err" ||
       fail "mock exited $?: $(cat "$OUT/mock.err")"
     [[ -s "$REC" ]] || fail "no recording"
     [[ "$(field recording "$DIR/mock.json")" == "\"$REC\"" ]] || fail "$(cat "$DIR/mock.json")"
@@ -44,15 +46,35 @@ case "$CASE" in
     ;;
   short)
     rm -f "$OUT/probe.yaml" "$OUT/short.tsrec"
-    if "$EXE" calibrate pivot --stereo "record:$REC" --poses 40 --record "$OUT/short.tsrec" -o "$OUT/probe.yaml" \
+    if "$EXE" calibrate pivot --stereo "record:$REC" --poses 60 --record "$OUT/short.tsrec" -o "$OUT/probe.yaml" \
       >"$OUT/short.out" 2>"$OUT/short.err"; then
-      fail "40 poses from 16 pairs succeeded"
+      fail "60 poses from 40 pairs succeeded"
     fi
-    grep -q "end of the recording after 16 pairs (the marker in 16) with 16 of 40 poses taken" "$OUT/short.err" ||
-      fail "$(cat "$OUT/short.err")"
+    grep -q "end of the recording after 40 pairs (the marker in 40) with [34][0-9] of 60 poses taken" \
+      "$OUT/short.err" || fail "$(cat "$OUT/short.err")"
     [[ ! -e "$OUT/probe.yaml" ]] || fail "a probe file was written"
-    "$EXE" cloud --stereo "record:$OUT/short.tsrec" --frame 15 -o "$OUT/last.ply" >"$OUT/cloud.out" 2>"$OUT/cloud.err" ||
-      fail "the run's recording does not hold its 16 pairs: $(cat "$OUT/cloud.err")"
+    "$EXE" cloud --stereo "record:$OUT/short.tsrec" --frame 39 -o "$OUT/last.ply" >"$OUT/cloud.out" 2>"$OUT/cloud.err" ||
+      fail "the run's recording does not hold its 40 pairs: $(cat "$OUT/cloud.err")"
+    ;;
+  interrupt)
+    "$EXE" calibrate pivot --stereo "record:$REC" --poses 60 --json >"$OUT/int.json" 2>"$OUT/int.err" &
+    pid=$!
+    # The progress line after one second of pairs (25 of the 40): then Ctrl-C.
+    for _ in $(seq 1 1500); do
+      grep -q "calibrate pivot: [0-9]* pairs" "$OUT/int.err" && break
+      kill -0 "$pid" 2>/dev/null || break
+      sleep 0.02
+    done
+    kill -INT "$pid" 2>/dev/null || fail "the collection ended before the interrupt: $(cat "$OUT/int.err")"
+    wait "$pid" || fail "interrupted collection exited $?: $(cat "$OUT/int.err")"
+    grep -q "interrupted: solving the [0-9]* poses taken (of 60)" "$OUT/int.err" || fail "$(cat "$OUT/int.err")"
+    [[ "$(field interrupted "$OUT/int.json")" == true ]] || fail "$(cat "$OUT/int.json")"
+    (( $(field kept "$OUT/int.json") >= 6 )) || fail "$(cat "$OUT/int.json")"
+    for k in 1 2 3; do
+      a=$(arr contact_point_mm $k "$OUT/int.json"); b=$(arr contact_point_mm $k "$DIR/mock.json")
+      awk -v a="$a" -v b="$b" 'BEGIN { d = a - b; exit !(d < 0.05 && d > -0.05) }' ||
+        fail "contact point coordinate $k: interrupted $a mm, mock $b mm"
+    done
     ;;
   residual)
     rm -f "$OUT/probe.yaml"
