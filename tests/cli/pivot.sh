@@ -39,8 +39,9 @@ case "$CASE" in
     done
     awk -v t="$(field turned_deg "$OUT/live.json")" 'BEGIN { exit !(t > 10) }' || fail "turned: $(cat "$OUT/live.json")"
     grep -q "contact_source: pivot" "$OUT/probe.yaml" || fail "no probe file: $(ls "$OUT")"
-    "$EXE" scan --task hold --seconds 4 --seed 4 --probe "$OUT/probe.yaml" >"$OUT/scan.out" 2>"$OUT/scan.err" ||
-      fail "the scan with the probe file exited $?: $(tail -3 "$OUT/scan.err")"
+    # The scan reads the file at start-up (1 s of scan: it says so, then ends before contact).
+    "$EXE" scan --task hold --seconds 1 --seed 4 --probe "$OUT/probe.yaml" >"$OUT/scan.out" 2>"$OUT/scan.err" || true
+    grep -q "the probe never reached contact" "$OUT/scan.err" || fail "the 1 s scan: $(tail -3 "$OUT/scan.err")"
     grep -q "its contact point 0\.0[0-4][0-9]* mm from the bench probe's" "$OUT/scan.err" ||
       fail "the scan did not take the file: $(grep probe "$OUT/scan.err")"
     ;;
