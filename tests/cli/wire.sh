@@ -27,16 +27,19 @@ mkdir -p "$OUT"
 if [[ ( "$CASE" == realtime_scan || "$CASE" == live_scan ) && -z "${TS_WIRE_ATTEMPT:-}" ]]; then
   # On a shared (virtual) machine the host can stall the servo or the emulator for ten milliseconds
   # or more; the arm then faults safely (a joint driven too fast by the held current, a glitch, the
-  # watchdog, stale data), as it must. Those faults, and only those, get one more attempt with a
-  # fresh emulator; both attempts' output is kept. Any other failure, or two in a row, fails.
-  rc=0
-  TS_WIRE_ATTEMPT=1 bash "$0" "$@" >"$OUT/attempt1.log" 2>&1 || rc=$?
-  cat "$OUT/attempt1.log"
-  [[ $rc -eq 0 ]] && exit 0
-  grep -qE "arm fault: (joint [0-9]+: (velocity|encoder step)|board [0-9]+: watchdog|no fresh data)|arm start-up failed: no fresh data" \
-    "$OUT/attempt1.log" || exit "$rc"
-  echo "wire.sh $CASE: the first attempt was faulted by a host stall (above): once more"
-  TS_WIRE_ATTEMPT=2 exec bash "$0" "$EXE" "$CASE" "$OUT/attempt2"
+  # watchdog, stale data), as it must. Those faults, and only those, get up to two more attempts
+  # with a fresh emulator (as run_cli.cmake's RETRY does; a fresh-clone CI once saw two in a row);
+  # every attempt's output is kept. Any other failure, or three in a row, fails.
+  for attempt in 1 2 3; do
+    rc=0
+    TS_WIRE_ATTEMPT=$attempt bash "$0" "$EXE" "$CASE" "$OUT/attempt$attempt" >"$OUT/attempt$attempt.log" 2>&1 || rc=$?
+    cat "$OUT/attempt$attempt.log"
+    [[ $rc -eq 0 ]] && exit 0
+    grep -qE "arm fault: (joint [0-9]+: (velocity|encoder step)|board [0-9]+: watchdog|no fresh data)|arm start-up failed: no fresh data" \
+      "$OUT/attempt$attempt.log" || exit "$rc"
+    [[ $attempt -lt 3 ]] && echo "wire.sh $CASE: attempt $attempt was faulted by a host stall (above): once more"
+  done
+  exit "$rc"
 fi
 EMU_ARGS=(--seconds 300)
 case "$CASE" in
