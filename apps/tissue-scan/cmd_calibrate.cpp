@@ -18,6 +18,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
@@ -256,8 +257,41 @@ struct PivotOptions {
   double seconds = 120.0;
   double max_rms_mm = 1.0;
   std::string record;
+  std::string snapshot;
   bool mock_only_given = false;  ///< --seed or --tilt on the command line
 };
+
+// The check a picture gives: on the last left image the marker was seen in, its axes (x red, y
+// green, z blue, 10 mm), the pivot found (green cross) and the calibrated contact point carried by
+// that image's marker pose (red circle: on the cross when the fit holds), with the figures.
+void write_pivot_snapshot(const std::string& path, const cv::Mat& left, const kernels::RectifiedCamera& cam,
+                          const Pose& C_T_M, const control::PivotResult& res, std::size_t poses) {
+  if (left.empty()) {
+    throw io::InputError("calibrate pivot: --snapshot " + path + ": no image showed the marker");
+  }
+  cv::Mat img = left.clone();
+  auto project = [&](const Vec3& p) {
+    const double z = std::max(p.z(), 1e-6);
+    const double f = cam.f_px, cx = cam.cx, cy = cam.cy;
+    return cv::Point(static_cast<int>(std::lround(f * p.x() / z + cx)),
+                     static_cast<int>(std::lround(f * p.y() / z + cy)));
+  };
+  const Vec3 o = C_T_M.translation();
+  const cv::Scalar axis_colour[3] = {{0, 0, 255}, {0, 255, 0}, {255, 0, 0}};
+  for (int k = 0; k < 3; ++k) {
+    cv::line(img, project(o), project(o + 0.010 * C_T_M.linear().col(k)), axis_colour[k], 2, cv::LINE_AA);
+  }
+  cv::drawMarker(img, project(res.p_C), cv::Scalar(0, 255, 0), cv::MARKER_CROSS, 24, 2, cv::LINE_AA);
+  cv::circle(img, project(C_T_M * res.p_M), 8, cv::Scalar(0, 0, 255), 2, cv::LINE_AA);
+  char line[160];
+  std::snprintf(line, sizeof line, "contact point (%.2f, %.2f, %.2f) mm in the marker frame", m_to_mm(res.p_M.x()),
+                m_to_mm(res.p_M.y()), m_to_mm(res.p_M.z()));
+  cv::putText(img, line, {10, 22}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 2);
+  std::snprintf(line, sizeof line, "residual %.3f mm RMS over %zu poses; cross: pivot, circle: contact point",
+                res.rms_mm, poses);
+  cv::putText(img, line, {10, 46}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 2);
+  io::write_image(path, img);
+}
 
 nlohmann::json pivot_recording_meta(const PivotOptions& o, const kernels::RectifiedCamera& cam, int w, int h,
                                     double rate_hz) {
@@ -299,6 +333,9 @@ struct LivePivot {
   int pairs = 0, seen = 0, taken = 0;
   double spread_deg = 0.0;
   bool interrupted = false;  ///< Ctrl-C ended the collection before --poses were taken
+  cv::Mat last_left;         ///< the last rectified left image the marker was seen in, and its pose
+  Pose last_C_T_M = Pose::Identity();
+  kernels::RectifiedCamera camera;
 };
 
 // The endoscope watches the probe's marker while a hand rocks the probe with its face's centre on a
@@ -328,6 +365,7 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
   control::MarkerTracker tracker(geometry.camera);
   control::PivotPoseSelector selector(2.0);
   LivePivot r;
+  r.camera = geometry.camera;
   cv::Mat left, right, grey;
   const bool tty = isatty(STDERR_FILENO) != 0;
   std::int64_t first_ns = -1, last_report_ns = 0;
@@ -373,6 +411,8 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
     if (e.found) {
       ++r.seen;
       r.taken += selector.offer(e.C_T_M) ? 1 : 0;
+      left.copyTo(r.last_left);
+      r.last_C_T_M = e.C_T_M;
     }
     if (tty) {
       std::fprintf(stderr, "\rcalibrate pivot: %d pairs, marker in %d, %d/%d poses taken, turned %.1f deg  ", r.pairs,
@@ -420,6 +460,16 @@ int run_pivot(const PivotOptions& o) {
   if (!live && (!o.calib.empty() || o.rectified)) {
     throw io::InputError("calibrate pivot: --calib and --rectified describe the endoscope: give --stereo SOURCE");
   }
+  // The outputs' folders before anything is collected: a rocked probe's poses are not lost to a typo.
+  for (const auto& [option, path] :
+       {std::pair<const char*, const std::string&>{"-o", o.out}, {"--snapshot", o.snapshot}}) {
+    const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+    std::error_code ec;
+    if (!path.empty() && !dir.empty() && !std::filesystem::is_directory(dir, ec)) {
+      throw io::InputError("calibrate pivot: " + std::string(option) + " " + path + ": the folder '" + dir.string() +
+                           "' does not exist");
+    }
+  }
   // The probe described by --probe (read once: its geometry and its array length), or the bench's.
   io::ProbeFile described;
   if (!o.probe.empty()) described = io::read_probe_file(o.probe);
@@ -450,11 +500,15 @@ int run_pivot(const PivotOptions& o) {
   const control::PivotResult& res = live ? lp.result : mock.result;
   const std::vector<std::size_t>& kept = live ? lp.kept : mock.kept;
   const control::ProbeGeometry calibrated = live ? control::with_contact_point(nominal, res.p_M) : mock.calibrated;
+  if (!o.snapshot.empty()) {
+    write_pivot_snapshot(o.snapshot, live ? lp.last_left : mock.last_left, live ? lp.camera : mock.camera,
+                         live ? lp.last_C_T_M : mock.last_C_T_M, res, kept.size());
+  }
   if (res.rms_mm > o.max_rms_mm) {
     throw io::InputError("calibrate pivot: the contact point moved while the probe was rocked (residual " +
                          num(res.rms_mm) + " mm RMS over " + std::to_string(kept.size()) +
                          " poses, above --max-rms-mm " + num(o.max_rms_mm) +
-                         "): rest the face's centre in a divot and keep it there; nothing written");
+                         "): rest the face's centre in a divot and keep it there; no probe file written");
   }
   const Vec3 p = res.p_M;
   if (!o.out.empty()) {
@@ -487,6 +541,7 @@ int run_pivot(const PivotOptions& o) {
                           {"rms_mm", res.rms_mm},
                           {"probe", calibrated.name},
                           {"recording", o.record.empty() ? none : nlohmann::json(o.record)},
+                          {"snapshot", o.snapshot.empty() ? none : nlohmann::json(o.snapshot)},
                           {"output", o.out}});
   } else {
     if (live) {
@@ -511,6 +566,7 @@ int run_pivot(const PivotOptions& o) {
     std::printf("  %-22s %.3f mm RMS over %zu poses (%zu left out as slipped)\n", "residual", res.rms_mm, kept.size(),
                 static_cast<std::size_t>(live ? lp.taken : o.poses) - kept.size());
     if (!o.record.empty()) std::printf("  recorded: %s\n", o.record.c_str());
+    if (!o.snapshot.empty()) std::printf("  snapshot: %s\n", o.snapshot.c_str());
     if (!o.out.empty()) std::printf("  written: %s\n", o.out.c_str());
   }
   return kExitOk;
@@ -579,6 +635,9 @@ Subcommand calibrate_subcommand() {
                        "Refuse the result (write nothing) when the fit's residual is above this")
             ->check(CLI::Range(0.0, 100.0))
             ->capture_default_str();
+        pv->add_option("--snapshot", po->snapshot,
+                       "Draw the result on the last image the marker was seen in (its axes, the pivot, the contact "
+                       "point) and write it here (PNG)");
         pv->add_option("--record", po->record,
                        "Record the pairs watched (rectified) to this file; replay with --stereo record:FILE");
         pv->add_option("--poses", po->poses, "Marker poses to collect")

@@ -198,7 +198,10 @@ MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeom
       continue;
     }
     seen.push_back(e.C_T_M);
+    watch.pair.left.copyTo(r.last_left);
+    r.last_C_T_M = e.C_T_M;
   }
+  r.camera = cfg.rig.camera;
   if (static_cast<int>(seen.size()) < poses) {
     throw io::InputError("calibrate pivot: the marker was seen at only " + std::to_string(seen.size()) + " of " +
                          std::to_string(r.visited) + " probe poses (wanted " + std::to_string(poses) +

@@ -103,6 +103,9 @@ struct MockPivot {
   double contact_error_mm = 0.0;  ///< |p_M - truth|
   double pivot_error_mm = 0.0;    ///< |p_C - truth|
   std::vector<std::size_t> kept;  ///< the poses the solution uses (control::pivot_calibration_robust)
+  cv::Mat last_left;              ///< the last left image the marker was seen in (BGR), and its pose
+  Pose last_C_T_M = Pose::Identity();
+  kernels::RectifiedCamera camera;  ///< the rectified left camera of those images
 };
 /// Pivot calibration on a still bench world of `seed`: the probe rests its contact point on a fixed
 /// point and is rocked about it through `poses` seeded tilts (up to max_tilt_deg from the start,

@@ -148,6 +148,8 @@ ts_cli_test(calibrate_pivot_qla 1 ARGS calibrate pivot --hal qla STDERR "the piv
 ts_cli_test(calibrate_pivot_stereo_tilt 1 ARGS calibrate pivot --stereo v4l2:/dev/video_ts_none --tilt 10
             STDERR "--seed and --tilt set the bench world's rocking")
 ts_cli_test(calibrate_pivot_calib_alone 1 ARGS calibrate pivot --calib x.yaml STDERR "give --stereo SOURCE")
+ts_cli_test(calibrate_pivot_bad_snapshot_dir 1 ARGS calibrate pivot --snapshot /nonexistent/dir/pivot.png
+            STDERR "--snapshot /nonexistent/dir/pivot.png: the folder '/nonexistent/dir' does not exist")
 ts_cli_test(calibrate_pivot_no_device 1 ARGS calibrate pivot --stereo v4l2:/dev/video_ts_none
             STDERR "no device '/dev/video_ts_none'")
 ts_cli_test(calibrate_pivot_no_marker 1 ARGS calibrate pivot

@@ -27,9 +27,9 @@ case "$CASE" in
     [[ "$(field recording "$DIR/mock.json")" == "\"$REC\"" ]] || fail "$(cat "$DIR/mock.json")"
     ;;
   live)
-    rm -f "$OUT/probe.yaml"
-    "$EXE" calibrate pivot --stereo "record:$REC" --poses 12 -o "$OUT/probe.yaml" --json >"$OUT/live.json" \
-      2>"$OUT/live.err" || fail "live exited $?: $(cat "$OUT/live.err")"
+    rm -f "$OUT/probe.yaml" "$OUT/pivot.png"
+    "$EXE" calibrate pivot --stereo "record:$REC" --poses 12 -o "$OUT/probe.yaml" --snapshot "$OUT/pivot.png" --json \
+      >"$OUT/live.json" 2>"$OUT/live.err" || fail "live exited $?: $(cat "$OUT/live.err")"
     [[ "$(field contact_error_mm "$OUT/live.json")" == null ]] || fail "a truth without a simulator: $(cat "$OUT/live.json")"
     [[ "$(field kept "$OUT/live.json")" == 12 ]] || fail "$(cat "$OUT/live.json")"
     for k in 1 2 3; do
@@ -39,6 +39,9 @@ case "$CASE" in
     done
     awk -v t="$(field turned_deg "$OUT/live.json")" 'BEGIN { exit !(t > 10) }' || fail "turned: $(cat "$OUT/live.json")"
     grep -q "contact_source: pivot" "$OUT/probe.yaml" || fail "no probe file: $(ls "$OUT")"
+    # The snapshot: a PNG of the camera's size (the IHDR's width and height, 720 x 576).
+    [[ "$(head -c 8 "$OUT/pivot.png" | od -An -tx1 | tr -d ' \n')" == 89504e470d0a1a0a ]] || fail "no PNG snapshot"
+    [[ "$(od -An -tu1 -j16 -N8 "$OUT/pivot.png" | tr -s ' ')" == " 0 0 2 208 0 0 2 64" ]] || fail "snapshot size"
     # The scan reads the file at start-up (1 s of scan: it says so, then ends before contact).
     "$EXE" scan --task hold --seconds 1 --seed 4 --probe "$OUT/probe.yaml" >"$OUT/scan.out" 2>"$OUT/scan.err" || true
     grep -q "the probe never reached contact" "$OUT/scan.err" || fail "the 1 s scan: $(tail -3 "$OUT/scan.err")"
@@ -83,7 +86,7 @@ case "$CASE" in
       >"$OUT/res.out" 2>"$OUT/res.err"; then
       fail "a residual above --max-rms-mm was accepted"
     fi
-    grep -q "residual 0\.0[0-9]* mm RMS over 12 poses, above --max-rms-mm 0.001.*nothing written" "$OUT/res.err" ||
+    grep -q "residual 0\.0[0-9]* mm RMS over 12 poses, above --max-rms-mm 0.001.*no probe file written" "$OUT/res.err" ||
       fail "$(cat "$OUT/res.err")"
     [[ ! -e "$OUT/probe.yaml" ]] || fail "a probe file was written"
     ;;
