@@ -264,12 +264,14 @@ struct PivotOptions {
 // The check a picture gives: on the last left image the marker was seen in, its axes (x red, y
 // green, z blue, 10 mm), the pivot found (green cross) and the calibrated contact point carried by
 // that image's marker pose (red circle: on the cross when the fit holds), with the figures.
-void write_pivot_snapshot(const std::string& path, const cv::Mat& left, const kernels::RectifiedCamera& cam,
-                          const Pose& C_T_M, const control::PivotResult& res, std::size_t poses) {
-  if (left.empty()) {
+void write_pivot_snapshot(const std::string& path, const PivotFit& fit) {
+  if (fit.last_left.empty()) {
     throw io::InputError("calibrate pivot: --snapshot " + path + ": no image showed the marker");
   }
-  cv::Mat img = left.clone();
+  const kernels::RectifiedCamera& cam = fit.camera;
+  const Pose& C_T_M = fit.last_C_T_M;
+  const control::PivotResult& res = fit.result;
+  cv::Mat img = fit.last_left.clone();
   auto project = [&](const Vec3& p) {
     const double z = std::max(p.z(), 1e-6);
     const double f = cam.f_px, cx = cam.cx, cy = cam.cy;
@@ -288,7 +290,7 @@ void write_pivot_snapshot(const std::string& path, const cv::Mat& left, const ke
                 m_to_mm(res.p_M.y()), m_to_mm(res.p_M.z()));
   cv::putText(img, line, {10, 22}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 2);
   std::snprintf(line, sizeof line, "residual %.3f mm RMS over %zu poses; cross: pivot, circle: contact point",
-                res.rms_mm, poses);
+                res.rms_mm, fit.kept.size());
   cv::putText(img, line, {10, 46}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 2);
   io::write_image(path, img);
 }
@@ -325,17 +327,15 @@ struct PivotSignals {
 };
 /// Poses an interrupted collection needs to be solved.
 constexpr int kMinInterruptedPoses = 6;
+/// A hand-rocked pose is taken when it has turned this far from every pose taken before.
+constexpr double kPivotSeparationDeg = 2.0;
 
 /// The live pivot's outcome (no truth: the probe is in a hand, not in the simulator).
 struct LivePivot {
-  control::PivotResult result;
-  std::vector<std::size_t> kept;
+  PivotFit fit;
   int pairs = 0, seen = 0, taken = 0;
   double spread_deg = 0.0;
   bool interrupted = false;  ///< Ctrl-C ended the collection before --poses were taken
-  cv::Mat last_left;         ///< the last rectified left image the marker was seen in, and its pose
-  Pose last_C_T_M = Pose::Identity();
-  kernels::RectifiedCamera camera;
 };
 
 // The endoscope watches the probe's marker while a hand rocks the probe with its face's centre on a
@@ -363,9 +363,9 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
   frame.left.reset(ci.width_px, ci.height_px, 3);
   frame.right.reset(ci.width_px, ci.height_px, 3);
   control::MarkerTracker tracker(geometry.camera);
-  control::PivotPoseSelector selector(2.0);
+  control::PivotPoseSelector selector(kPivotSeparationDeg);
   LivePivot r;
-  r.camera = geometry.camera;
+  r.fit.camera = geometry.camera;
   cv::Mat left, right, grey;
   const bool tty = isatty(STDERR_FILENO) != 0;
   std::int64_t first_ns = -1, last_report_ns = 0;
@@ -374,7 +374,7 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
   auto last_pair = std::chrono::steady_clock::now();
   std::string ended;
   const PivotSignals signals;
-  while (static_cast<int>(selector.poses().size()) < o.poses) {
+  while (r.taken < o.poses) {
     if (g_pivot_stop.load()) {
       r.interrupted = true;
       ended = "--stereo " + o.stereo + ": interrupted";
@@ -410,9 +410,10 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
         frame.capture_ns);
     if (e.found) {
       ++r.seen;
-      r.taken += selector.offer(e.C_T_M) ? 1 : 0;
-      left.copyTo(r.last_left);
-      r.last_C_T_M = e.C_T_M;
+      (void)selector.offer(e.C_T_M);
+      r.taken = static_cast<int>(selector.poses().size());
+      left.copyTo(r.fit.last_left);
+      r.fit.last_C_T_M = e.C_T_M;
     }
     if (tty) {
       std::fprintf(stderr, "\rcalibrate pivot: %d pairs, marker in %d, %d/%d poses taken, turned %.1f deg  ", r.pairs,
@@ -431,13 +432,14 @@ LivePivot run_live_pivot(const PivotOptions& o, std::unique_ptr<io::ScanRecorder
     throw io::InputError(
         "calibrate pivot: " + ended + " after " + std::to_string(r.pairs) + " pairs (the marker in " +
         std::to_string(r.seen) + ") with " + std::to_string(r.taken) + " of " + std::to_string(o.poses) +
-        " poses taken (each turned 2 deg or more from the others; turned " + num(r.spread_deg) + " deg in all): " +
+        " poses taken (each turned " + num(kPivotSeparationDeg) + " deg or more from the others; turned " +
+        num(r.spread_deg) + " deg in all): " +
         (r.interrupted
              ? "an interrupted collection is solved from " + std::to_string(kMinInterruptedPoses) + " poses on"
              : std::string("rock the probe further about its contact point, or lower --poses")));
   }
   try {
-    r.result = control::pivot_calibration_robust(selector.poses(), &r.kept);
+    r.fit.result = control::pivot_calibration_robust(selector.poses(), &r.fit.kept);
   } catch (const std::invalid_argument& e) {
     throw io::InputError(std::string("calibrate pivot: ") + e.what());
   }
@@ -492,18 +494,16 @@ int run_pivot(const PivotOptions& o) {
       rec = std::make_unique<io::ScanRecorder>(
           o.record, pivot_recording_meta(o, cfg.rig.camera, cfg.rig.width_px, cfg.rig.height_px, cfg.camera_rate_hz));
     }
-    mock = run_mock_pivot(o.seed, o.poses, nominal, o.tilt_deg, rec.get());
+    mock = run_mock_pivot(o.seed, o.poses, o.tilt_deg, rec.get());
   }
   if (rec && !rec->close()) {
     throw io::InputError("calibrate pivot: --record " + o.record + ": " + rec->error());
   }
-  const control::PivotResult& res = live ? lp.result : mock.result;
-  const std::vector<std::size_t>& kept = live ? lp.kept : mock.kept;
-  const control::ProbeGeometry calibrated = live ? control::with_contact_point(nominal, res.p_M) : mock.calibrated;
-  if (!o.snapshot.empty()) {
-    write_pivot_snapshot(o.snapshot, live ? lp.last_left : mock.last_left, live ? lp.camera : mock.camera,
-                         live ? lp.last_C_T_M : mock.last_C_T_M, res, kept.size());
-  }
+  const PivotFit& fit = live ? lp.fit : mock.fit;
+  const control::PivotResult& res = fit.result;
+  const std::vector<std::size_t>& kept = fit.kept;
+  const control::ProbeGeometry calibrated = control::with_contact_point(nominal, res.p_M);
+  if (!o.snapshot.empty()) write_pivot_snapshot(o.snapshot, fit);
   if (res.rms_mm > o.max_rms_mm) {
     throw io::InputError("calibrate pivot: the contact point moved while the probe was rocked (residual " +
                          num(res.rms_mm) + " mm RMS over " + std::to_string(kept.size()) +

@@ -159,8 +159,7 @@ MockHandEye run_mock_hand_eye(std::uint64_t seed, int poses, bool model_errors, 
   return r;
 }
 
-MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeometry& nominal, double max_tilt_deg,
-                         io::ScanRecorder* recorder) {
+MockPivot run_mock_pivot(std::uint64_t seed, int poses, double max_tilt_deg, io::ScanRecorder* recorder) {
   hal::mock::BenchConfig cfg;
   cfg.motion = {hal::MotionKind::still, hal::Axis::x, seed};
   cfg.seed = seed;
@@ -198,23 +197,22 @@ MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeom
       continue;
     }
     seen.push_back(e.C_T_M);
-    watch.pair.left.copyTo(r.last_left);
-    r.last_C_T_M = e.C_T_M;
+    watch.pair.left.copyTo(r.fit.last_left);
+    r.fit.last_C_T_M = e.C_T_M;
   }
-  r.camera = cfg.rig.camera;
+  r.fit.camera = cfg.rig.camera;
   if (static_cast<int>(seen.size()) < poses) {
     throw io::InputError("calibrate pivot: the marker was seen at only " + std::to_string(seen.size()) + " of " +
                          std::to_string(r.visited) + " probe poses (wanted " + std::to_string(poses) +
                          "): reduce --poses or the tilt");
   }
   try {
-    r.result = control::pivot_calibration_robust(seen, &r.kept);
+    r.fit.result = control::pivot_calibration_robust(seen, &r.fit.kept);
   } catch (const std::invalid_argument& e) {
     throw io::InputError(std::string("calibrate pivot: ") + e.what());
   }
-  r.calibrated = control::with_contact_point(nominal, r.result.p_M);
-  r.contact_error_mm = m_to_mm((r.result.p_M - r.truth.M_T_P.translation()).norm());
-  r.pivot_error_mm = m_to_mm((r.result.p_C - pivot).norm());
+  r.contact_error_mm = m_to_mm((r.fit.result.p_M - r.truth.M_T_P.translation()).norm());
+  r.pivot_error_mm = m_to_mm((r.fit.result.p_C - pivot).norm());
   return r;
 }
 

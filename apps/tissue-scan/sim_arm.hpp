@@ -95,26 +95,31 @@ void finish_hand_eye(MockHandEye& r, const control::PsmKinematics& kin, int pose
                                             const control::PsmKinematics& kin = control::PsmKinematics{},
                                             bool refine = true);
 
-struct MockPivot {
+/// What a pivot collection solved (on the bench or through the endoscope), with the last image
+/// that showed the marker for `calibrate pivot --snapshot`.
+struct PivotFit {
   control::PivotResult result;
-  control::ProbeGeometry truth;       ///< the bench probe's contact frame
-  control::ProbeGeometry calibrated;  ///< `nominal` with the pivot-calibrated contact point
+  std::vector<std::size_t> kept;  ///< the poses the solution uses (control::pivot_calibration_robust)
+  cv::Mat last_left;              ///< the last rectified left image the marker was seen in (BGR), and its pose
+  Pose last_C_T_M = Pose::Identity();
+  kernels::RectifiedCamera camera;  ///< the rectified left camera of those images
+};
+
+struct MockPivot {
+  PivotFit fit;
+  control::ProbeGeometry truth;  ///< the bench probe's contact frame
   int visited = 0, unseen = 0;
   double contact_error_mm = 0.0;  ///< |p_M - truth|
   double pivot_error_mm = 0.0;    ///< |p_C - truth|
-  std::vector<std::size_t> kept;  ///< the poses the solution uses (control::pivot_calibration_robust)
-  cv::Mat last_left;              ///< the last left image the marker was seen in (BGR), and its pose
-  Pose last_C_T_M = Pose::Identity();
-  kernels::RectifiedCamera camera;  ///< the rectified left camera of those images
 };
 /// Pivot calibration on a still bench world of `seed`: the probe rests its contact point on a fixed
 /// point and is rocked about it through `poses` seeded tilts (up to max_tilt_deg from the start,
 /// about axes across the face, with a twist about the face normal); the marker tracker watches the
-/// rendered probe and control::pivot_calibration_robust solves. `nominal` is the probe description
-/// whose contact point is refined. With `recorder`, every rendered pair goes to it (stereo records,
+/// rendered probe and control::pivot_calibration_robust solves. With `recorder`, every rendered pair
+/// goes to it (stereo records,
 /// 25 Hz capture times from 0), so the run can be replayed as a live one (`--stereo record:FILE`).
 /// Throws io::InputError when too few poses show the marker or the solution is refused.
-[[nodiscard]] MockPivot run_mock_pivot(std::uint64_t seed, int poses, const control::ProbeGeometry& nominal,
-                                       double max_tilt_deg = 25.0, io::ScanRecorder* recorder = nullptr);
+[[nodiscard]] MockPivot run_mock_pivot(std::uint64_t seed, int poses, double max_tilt_deg = 25.0,
+                                       io::ScanRecorder* recorder = nullptr);
 
 }  // namespace ts::app
