@@ -27,17 +27,17 @@ mkdir -p "$OUT"
 if [[ ( "$CASE" == realtime_scan || "$CASE" == live_scan ) && -z "${TS_WIRE_ATTEMPT:-}" ]]; then
   # On a shared (virtual) machine the host can stall the servo or the emulator for ten milliseconds
   # or more; the arm then faults safely (a joint driven too fast by the held current, a glitch, the
-  # watchdog, stale data), as it must. Those faults, and only those, get up to two more attempts
-  # with a fresh emulator (as run_cli.cmake's RETRY does; a fresh-clone CI once saw two in a row);
-  # every attempt's output is kept. Any other failure, or three in a row, fails.
-  for attempt in 1 2 3; do
+  # watchdog, stale data), as it must. Those faults, and only those, get up to four more attempts
+  # with a fresh emulator, 5 s apart (fresh-clone CIs on 12-24 saw two, then three in a row within
+  # 25 s); every attempt's output is kept. Any other failure, or five in a row, fails.
+  for attempt in 1 2 3 4 5; do
     rc=0
     TS_WIRE_ATTEMPT=$attempt bash "$0" "$EXE" "$CASE" "$OUT/attempt$attempt" >"$OUT/attempt$attempt.log" 2>&1 || rc=$?
     cat "$OUT/attempt$attempt.log"
     [[ $rc -eq 0 ]] && exit 0
     grep -qE "arm fault: (joint [0-9]+: (velocity|encoder step)|board [0-9]+: watchdog|no fresh data)|arm start-up failed: no fresh data" \
       "$OUT/attempt$attempt.log" || exit "$rc"
-    [[ $attempt -lt 3 ]] && echo "wire.sh $CASE: attempt $attempt was faulted by a host stall (above): once more"
+    [[ $attempt -lt 5 ]] && echo "wire.sh $CASE: attempt $attempt was faulted by a host stall (above): once more" && sleep 5
   done
   exit "$rc"
 fi
@@ -123,8 +123,9 @@ case "$CASE" in
       fail "calibrate exited $?: $(cat "$OUT/he.err")"
     "$EXE" plan --image "$(dirname "$0")/../data/tracking/surgt_labelling_invivo/left_0000.png" \
       --points "270,328 330,328" --task hold -o "$OUT/plan.yaml" >/dev/null 2>&1 || fail "plan failed"
+    # The reply budget as in realtime_scan (5 ms): the contract here is the live loop, not the latency.
     "$EXE" scan --hal qla --port "$SPEC" --stereo bench --ultrasound bench --hand-eye "$OUT/he.yaml" \
-      --plan "$OUT/plan.yaml" --seconds "${TS_REALTIME_SECONDS:-12}" --json "$OUT/scan.json" >"$OUT/scan.txt" \
+      --plan "$OUT/plan.yaml" --cycle-timeout-us 5000 --seconds "${TS_REALTIME_SECONDS:-12}" --json "$OUT/scan.json" >"$OUT/scan.txt" \
       2>"$OUT/scan.err" || fail "scan exited $?: $(tail -5 "$OUT/scan.err")"
     python3 - "$OUT/scan.json" <<'PY' || fail "JSON: $(cat "$OUT/scan.json")"
 import json, sys
