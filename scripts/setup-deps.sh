@@ -8,7 +8,7 @@ PACKAGES=(
   g++ cmake make git pkg-config
   libeigen3-dev libopencv-dev libopencv-contrib-dev libhwy-dev
   catch2 libbenchmark-dev libcli11-dev nlohmann-json3-dev
-  clang-format clang-14 libfuzzer-14-dev libclang-rt-14-dev
+  clang-format clang-14 clang-tidy-14 libfuzzer-14-dev libclang-rt-14-dev
   rt-tests
 )
 

@@ -33,7 +33,7 @@ struct CaptureOptions {
   bool json = false;
 };
 
-struct Stream {
+struct CaptureStream {
   std::string name;
   long long frames = 0;
   std::int64_t first_ns = 0, last_ns = 0;
@@ -103,7 +103,7 @@ int run_capture(const CaptureOptions& o) {
   if (us && !us->activate().is_ok()) throw io::InputError("capture: --ultrasound " + o.ultrasound + " does not start");
   std::ofstream csv(dir / "frames.csv");
   csv << "stream,index,sequence,capture_ns\n";
-  Stream st, ut;
+  CaptureStream st, ut;
   st.name = "stereo";
   ut.name = "ultrasound";
   std::string error;
@@ -159,7 +159,7 @@ int run_capture(const CaptureOptions& o) {
   if (o.json) {
     io::emit_json_object(j);
   } else {
-    for (const Stream* s : {&st, &ut}) {
+    for (const CaptureStream* s : {&st, &ut}) {
       if ((s == &st && o.stereo.empty()) || (s == &ut && o.ultrasound.empty())) continue;
       std::printf("%-10s %lld frames, %.2f Hz from the capture times, %llu dropped, %llu sequence gaps%s%s\n",
                   s->name.c_str(), s->frames, s->rate_hz(), static_cast<unsigned long long>(s->dropped),

@@ -320,6 +320,7 @@ int run_eval(const EvalOptions& o) {
   std::signal(SIGINT, on_eval_signal);
   std::signal(SIGTERM, on_eval_signal);
   std::vector<std::thread> pool;
+  pool.reserve(static_cast<std::size_t>(jobs));
   for (int j = 0; j < jobs; ++j) pool.emplace_back(worker);
   for (auto& th : pool) th.join();
   std::signal(SIGINT, SIG_DFL);

@@ -279,6 +279,7 @@ cv::Mat ultrasound_overlay(const cv::Mat& left, const Image<std::uint8_t>& us, c
   cv::addWeighted(out, 0.25, warped_bgr, 0.75, 0.0, blend);
   blend.copyTo(out, mask);
   std::vector<cv::Point> poly;
+  poly.reserve(dst.size());
   for (const auto& q : dst) poly.emplace_back(static_cast<int>(std::lround(q.x)), static_cast<int>(std::lround(q.y)));
   cv::polylines(out, poly, true, cv::Scalar(0, 220, 255), 1, cv::LINE_AA);
   return out;
@@ -1785,7 +1786,7 @@ int run_scan(const ScanOptions& o) {
         g << num(r.t) << ',' << num(r.mm) << ',' << num(r.deg) << ',' << num(r.cam_mm) << '\n';
       if (!f || !g) throw io::InputError("scan: cannot write the report's CSV files in '" + o.report + "'");
     }
-    auto series = [](const char* name, cv::Scalar colour, const auto& rows, auto get_x, auto get_y) {
+    auto series = [](const char* name, const cv::Scalar& colour, const auto& rows, auto get_x, auto get_y) {
       io::PlotSeries ps{name, colour, {}, {}};
       for (const auto& r : rows) {
         ps.x.push_back(get_x(r));

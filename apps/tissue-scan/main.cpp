@@ -30,9 +30,7 @@ int usage_error(const std::string& message) {
   return ts::app::kExitUsage;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+int run(int argc, char** argv) {
   CLI::App app{
       "tissue-scan: autonomous ultrasound tissue scanning under free-form motion on the dVRK\n"
       "(Zhan, Cartucho, Giannarou). Run 'tissue-scan <subcommand> --help' for details.",
@@ -81,4 +79,19 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "tissue-scan: error: %s\n", e.what());
     return ts::app::kExitFailure;
   }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // What run() does not catch (an option table the parser refuses, memory exhausted while setting
+  // up) still ends with a message and an exit code, not std::terminate.
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "tissue-scan: internal error: %s\n", e.what());
+  } catch (...) {
+    std::fprintf(stderr, "tissue-scan: internal error: unknown exception\n");
+  }
+  return ts::app::kExitFailure;
 }

@@ -1,4 +1,5 @@
 #include "ts/control/executive.hpp"
+#include "ts/core/errno_text.hpp"
 
 #include <pthread.h>
 #include <sched.h>
@@ -65,7 +66,7 @@ bool lock_process_memory(std::string& note) {
     note = "memory locked (mlockall)";
     return true;
   }
-  note = std::string("mlockall refused: ") + std::strerror(errno) +
+  note = std::string("mlockall refused: ") + ts::errno_text(errno).c_str() +
          " (raise memlock in /etc/security/limits.conf); page faults may add latency";
   return false;
 }
@@ -73,14 +74,14 @@ bool lock_process_memory(std::string& note) {
 ScopedFifo::ScopedFifo(int priority) {
   sched_param old{};
   if (const int r = pthread_getschedparam(pthread_self(), &old_policy_, &old); r != 0) {
-    note_ = std::string("SCHED_FIFO ") + std::to_string(priority) + " not tried: " + std::strerror(r);
+    note_ = std::string("SCHED_FIFO ") + std::to_string(priority) + " not tried: " + ts::errno_text(r).c_str();
     return;
   }
   old_priority_ = old.sched_priority;
   sched_param sp{};
   sp.sched_priority = priority;
   if (const int r = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp); r != 0) {
-    note_ = "SCHED_FIFO " + std::to_string(priority) + " refused (" + std::strerror(r) +
+    note_ = "SCHED_FIFO " + std::to_string(priority) + " refused (" + ts::errno_text(r).c_str() +
             "), running as before: give the user rtprio (limits.conf) or CAP_SYS_NICE";
     return;
   }
@@ -195,7 +196,7 @@ Executive::ThreadSetup Executive::configure_thread(const rates::RateGroup& group
       setup.fifo = true;
       note += "SCHED_FIFO " + std::to_string(group.priority);
     } else {
-      note += "SCHED_FIFO " + std::to_string(group.priority) + " refused (" + std::strerror(r) +
+      note += "SCHED_FIFO " + std::to_string(group.priority) + " refused (" + ts::errno_text(r).c_str() +
               "), running SCHED_OTHER: give the user rtprio (limits.conf) or CAP_SYS_NICE";
     }
   } else {
@@ -206,7 +207,7 @@ Executive::ThreadSetup Executive::configure_thread(const rates::RateGroup& group
       if (setpriority(PRIO_PROCESS, tid, group.nice) == 0) {
         note += ", nice " + std::to_string(group.nice);
       } else {
-        note += ", nice " + std::to_string(group.nice) + " refused (" + std::strerror(errno) +
+        note += ", nice " + std::to_string(group.nice) + " refused (" + ts::errno_text(errno).c_str() +
                 "): give the user a nice limit (limits.conf) or CAP_SYS_NICE";
       }
     }
@@ -221,7 +222,7 @@ Executive::ThreadSetup Executive::configure_thread(const rates::RateGroup& group
       setup.pinned = true;
       note += ", pinned to CPU " + std::to_string(cpus - 1);
     } else {
-      note += std::string(", CPU pinning refused (") + std::strerror(r) + ")";
+      note += std::string(", CPU pinning refused (") + ts::errno_text(r).c_str() + ")";
     }
   }
   return setup;

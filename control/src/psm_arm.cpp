@@ -36,23 +36,26 @@ ActuatorIO actuator(const char* name, int board, int axis, int dir, double cpt, 
   return a;
 }
 
-const std::array<ActuatorIO, 7> kClassicPsmIO{{
-    actuator("outer_yaw", 0, 0, -1, 14400, 56.50, 1.34, -43.75 * kDeg, 99.18 * kDeg, 5 * kDeg, -91 * kDeg, 91 * kDeg),
-    actuator("outer_pitch", 0, 1, -1, 14400, 56.50, 1.34, -43.75 * kDeg, 99.18 * kDeg, 5 * kDeg, -53 * kDeg, 53 * kDeg),
-    actuator("insertion", 0, 2, 1, 14400, 336.6, 0.67, 0.060, -0.010, 0.005, 0.0, 0.240),
-    actuator("disc_1", 0, 3, -1, 4000, 11.71, 0.67, 80 * kDeg, -180 * kDeg, 5 * kDeg, -174 * kDeg, 174 * kDeg),
-    actuator("disc_2", 1, 0, -1, 4000, 11.71, 0.67, 80 * kDeg, -180 * kDeg, 5 * kDeg, -174 * kDeg, 174 * kDeg),
-    actuator("disc_3", 1, 1, 1, 4000, 11.71, 0.67, 80 * kDeg, -180 * kDeg, 5 * kDeg, -174 * kDeg, 174 * kDeg),
-    actuator("disc_4", 1, 2, 1, 4000, 11.71, 0.67, 80 * kDeg, -180 * kDeg, 5 * kDeg, -174 * kDeg, 174 * kDeg),
-}};
-
 /// Display unit of an actuator's position: insertion in mm, the others in degrees.
 double shown(std::size_t i, double v) { return i == 2 ? v * 1e3 : v / kDeg; }
 const char* unit(std::size_t i) { return i == 2 ? "mm" : "deg"; }
 
 }  // namespace
 
-const std::array<ActuatorIO, 7>& classic_psm_io() noexcept { return kClassicPsmIO; }
+const std::array<ActuatorIO, 7>& classic_psm_io() {
+  // Built on first use (its names are strings), not at static initialisation.
+  static const std::array<ActuatorIO, 7> kClassicPsmIO{{
+      actuator("outer_yaw", 0, 0, -1, 14400, 56.50, 1.34, -43.75 * kDeg, 99.18 * kDeg, 5 * kDeg, -91 * kDeg, 91 * kDeg),
+      actuator("outer_pitch", 0, 1, -1, 14400, 56.50, 1.34, -43.75 * kDeg, 99.18 * kDeg, 5 * kDeg, -53 * kDeg,
+               53 * kDeg),
+      actuator("insertion", 0, 2, 1, 14400, 336.6, 0.67, 0.060, -0.010, 0.005, 0.0, 0.240),
+      actuator("disc_1", 0, 3, -1, 4000, 11.71, 0.67, 80 * kDeg, -180 * kDeg, 5 * kDeg, -174 * kDeg, 174 * kDeg),
+      actuator("disc_2", 1, 0, -1, 4000, 11.71, 0.67, 80 * kDeg, -180 * kDeg, 5 * kDeg, -174 * kDeg, 174 * kDeg),
+      actuator("disc_3", 1, 1, 1, 4000, 11.71, 0.67, 80 * kDeg, -180 * kDeg, 5 * kDeg, -174 * kDeg, 174 * kDeg),
+      actuator("disc_4", 1, 2, 1, 4000, 11.71, 0.67, 80 * kDeg, -180 * kDeg, 5 * kDeg, -174 * kDeg, 174 * kDeg),
+  }};
+  return kClassicPsmIO;
+}
 
 const char* to_string(ArmState s) noexcept {
   switch (s) {
@@ -90,7 +93,7 @@ PsmArm::PsmArm(hal::ArmIO& io, PsmKinematics kinematics, double period_s, PsmArm
     : io_(io),
       kin_(kinematics),
       period_s_(period_s),
-      c_(std::move(config)),
+      c_(config),
       servo_(std::move(kinematics), c_.gains, period_s, limits) {
   servo_.set_acceleration_limits(c_.trajectory_acceleration);
   if (!std::isfinite(c_.jaw_effort_Nm) || std::abs(c_.jaw_effort_Nm) > 0.16) {

@@ -185,8 +185,8 @@ std::vector<Waypoint> build_scan_plan(std::span<const Eigen::Vector2d> polyline,
   for (std::size_t i = 1; i < vertices.size(); ++i) {
     const Vec3 a = vertices[i - 1].p_C0, b = vertices[i].p_C0;
     const double len = (b - a).norm();
-    for (double d = p.spacing_m; d < len - 1e-9; d += p.spacing_m) {
-      const double f = d / len;
+    for (int k = 1; static_cast<double>(k) * p.spacing_m < len - 1e-9; ++k) {
+      const double f = static_cast<double>(k) * p.spacing_m / len;
       plan.push_back(
           {a + f * (b - a), ((1.0 - f) * vertices[i - 1].inward_C0 + f * vertices[i].inward_C0).normalized()});
     }

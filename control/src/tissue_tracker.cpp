@@ -169,7 +169,7 @@ bool TissueTracker::box_inside(const kernels::Box& b) const {
 
 std::optional<Vec3> TissueTracker::centre_point(ImageView<const float> cloud, const StereoGray& stereo, float cx,
                                                 float cy) const {
-  const auto p = kernels::surface_point(cloud, cam_, cx, cy, p_.cloud_window, p_.min_cloud_points);
+  auto p = kernels::surface_point(cloud, cam_, cx, cy, p_.cloud_window, p_.min_cloud_points);
   if (!p || !p_.refine_depth || stereo.left.empty() || stereo.right.empty()) return p;
   const float fb = cam_.f_px * cam_.baseline_m;
   const float d0 = fb / static_cast<float>(p->z()) - cam_.doffs;

@@ -1,4 +1,5 @@
 #include "ts/firmware_bridge/port.hpp"
+#include "ts/core/errno_text.hpp"
 
 #include <algorithm>
 #include <cerrno>
@@ -120,7 +121,7 @@ Status Port::send(std::size_t bytes, const io::Endpoint& to) noexcept {
   if (n != static_cast<long>(bytes)) {
     ++stats_.send_errors;
     return Status::error("%s: send failed: %s", config_.target.to_string().c_str(),
-                         std::strerror(n < 0 ? static_cast<int>(-n) : EIO));
+                         ts::errno_text(n < 0 ? static_cast<int>(-n) : EIO).c_str());
   }
   return Status::ok();
 }

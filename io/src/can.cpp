@@ -1,4 +1,5 @@
 #include "ts/io/can.hpp"
+#include "ts/core/errno_text.hpp"
 
 #include <fcntl.h>
 #include <linux/can/error.h>
@@ -77,7 +78,7 @@ CanSocket CanSocket::open(const std::string& iface) {
   const int fd = ::socket(PF_CAN, SOCK_RAW | SOCK_CLOEXEC | SOCK_NONBLOCK, CAN_RAW);
   if (fd < 0) {
     const int e = errno;
-    throw InputError("cannot open a SocketCAN socket for '" + iface + "': " + std::strerror(e) +
+    throw InputError("cannot open a SocketCAN socket for '" + iface + "': " + ts::errno_text(e).c_str() +
                      (e == EAFNOSUPPORT || e == EPROTONOSUPPORT
                           ? " (this kernel has no AF_CAN support: load the can and can_raw modules, e.g. "
                             "'modprobe can_raw'; without CAN support, run against the simulated drives)"
@@ -89,7 +90,7 @@ CanSocket CanSocket::open(const std::string& iface) {
   ifreq ifr{};
   std::strncpy(ifr.ifr_name, iface.c_str(), IFNAMSIZ - 1);
   if (::ioctl(fd, SIOCGIFINDEX, &ifr) < 0) {
-    throw InputError("no CAN interface '" + iface + "': " + std::strerror(errno) +
+    throw InputError("no CAN interface '" + iface + "': " + ts::errno_text(errno).c_str() +
                      " (list them with 'ip link show type can'; a virtual bus: 'ip link add dev vcan0 type vcan && "
                      "ip link set up vcan0')");
   }
@@ -97,7 +98,7 @@ CanSocket CanSocket::open(const std::string& iface) {
   addr.can_family = AF_CAN;
   addr.can_ifindex = ifr.ifr_ifindex;
   if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) < 0) {
-    throw InputError("cannot bind to CAN interface '" + iface + "': " + std::strerror(errno) +
+    throw InputError("cannot bind to CAN interface '" + iface + "': " + ts::errno_text(errno).c_str() +
                      " (is it up? 'ip link set up " + iface + "')");
   }
   const int one = 1;
@@ -123,7 +124,7 @@ CanSocket CanSocket::adopt(int fd, std::string name) {
 std::pair<CanSocket, CanSocket> CanSocket::pair(const std::string& name) {
   int sv[2] = {-1, -1};
   if (::socketpair(AF_UNIX, SOCK_SEQPACKET | SOCK_CLOEXEC, 0, sv) != 0) {
-    throw InputError("cannot create a local CAN bus (socketpair): " + std::string(std::strerror(errno)));
+    throw InputError("cannot create a local CAN bus (socketpair): " + std::string(ts::errno_text(errno).c_str()));
   }
   return {adopt(sv[0], name), adopt(sv[1], name)};
 }
@@ -421,7 +422,7 @@ CandumpRecord parse_candump(const std::string& line, const std::string& where) {
 CandumpWriter::CandumpWriter(const std::string& path) : path_(path) {
   f_ = std::fopen(path.c_str(), "w");
   if (f_ == nullptr) {
-    throw InputError("cannot write CAN log '" + path + "': " + std::strerror(errno));
+    throw InputError("cannot write CAN log '" + path + "': " + ts::errno_text(errno).c_str());
   }
 }
 
@@ -434,7 +435,7 @@ CandumpWriter::~CandumpWriter() {
 void CandumpWriter::write(const CandumpRecord& r) {
   const std::string s = format_candump(r) + "\n";
   if (std::fputs(s.c_str(), f_) < 0 || std::fflush(f_) != 0) {
-    throw InputError("cannot write CAN log '" + path_ + "': " + std::strerror(errno));
+    throw InputError("cannot write CAN log '" + path_ + "': " + ts::errno_text(errno).c_str());
   }
 }
 
@@ -451,7 +452,7 @@ void CandumpWriter::log(std::int64_t time_ns, const std::string& iface, const ca
 std::vector<CandumpRecord> read_candump(const std::string& path) {
   std::ifstream in(path);
   if (!in) {
-    throw InputError("cannot open CAN log '" + path + "': " + std::strerror(errno));
+    throw InputError("cannot open CAN log '" + path + "': " + ts::errno_text(errno).c_str());
   }
   std::vector<CandumpRecord> out;
   std::string line;

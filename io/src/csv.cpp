@@ -112,10 +112,11 @@ std::size_t CsvTable::column(std::string_view name) const {
 double CsvTable::number(std::size_t row, std::size_t col) const {
   const std::string& s = rows.at(row).at(col);
   const char* begin = s.c_str();
-  char* end = nullptr;
+  char* parsed_end = nullptr;
   errno = 0;
-  const double v = std::strtod(begin, &end);
-  while (end != nullptr && (*end == ' ' || *end == '\t')) ++end;
+  const double v = std::strtod(begin, &parsed_end);
+  const char* end = parsed_end != nullptr ? parsed_end : begin;  // strtod sets it
+  while (*end == ' ' || *end == '\t') ++end;
   if (s.empty() || end == begin || *end != '\0' || errno == ERANGE || !std::isfinite(v)) {
     throw InputError(path + ":" + std::to_string(lines.at(row)) + ": column '" + header.at(col) + "' is '" + s +
                      "', not a finite number");

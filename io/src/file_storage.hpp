@@ -3,6 +3,7 @@
 #pragma once
 
 #include <unistd.h>
+#include "ts/core/errno_text.hpp"
 
 #include <cerrno>
 #include <cmath>
@@ -25,14 +26,15 @@ inline void check_storage_path(const std::string& path, bool write, const std::s
   if (!write) {
     std::ifstream f(path);
     const int err = errno;  // before any allocation of the message
-    if (!f) throw InputError("cannot open " + what + " '" + path + "': " + std::strerror(err));
+    if (!f) throw InputError("cannot open " + what + " '" + path + "': " + ts::errno_text(err).c_str());
     return;
   }
   const std::filesystem::path parent = std::filesystem::path(path).parent_path();
   const std::string folder = parent.empty() ? std::string(".") : parent.string();
   if (::access(folder.c_str(), W_OK) != 0) {
     const int err = errno;
-    throw InputError("cannot write " + what + " '" + path + "': folder '" + folder + "': " + std::strerror(err));
+    throw InputError("cannot write " + what + " '" + path + "': folder '" + folder +
+                     "': " + ts::errno_text(err).c_str());
   }
 }
 

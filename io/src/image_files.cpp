@@ -1,4 +1,5 @@
 #include "ts/io/image_files.hpp"
+#include "ts/core/errno_text.hpp"
 
 #include <cerrno>
 #include <cmath>
@@ -19,7 +20,7 @@ namespace {
 cv::Mat load(const std::string& path, int flags) {
   std::ifstream probe(path, std::ios::binary);
   if (!probe) {
-    throw InputError("cannot open image '" + path + "': " + std::strerror(errno));
+    throw InputError("cannot open image '" + path + "': " + ts::errno_text(errno).c_str());
   }
   cv::Mat m;
   try {
@@ -73,7 +74,7 @@ void write_image(const std::string& path, const cv::Mat& image) {
 void write_pfm(const std::string& path, ImageView<const float> map) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) {
-    throw InputError("cannot write '" + path + "': " + std::strerror(errno));
+    throw InputError("cannot write '" + path + "': " + ts::errno_text(errno).c_str());
   }
   out << "Pf\n" << map.width() << ' ' << map.height() << "\n-1.0\n";
   std::vector<float> row(static_cast<std::size_t>(map.width()));
@@ -87,14 +88,14 @@ void write_pfm(const std::string& path, ImageView<const float> map) {
   }
   out.flush();
   if (!out) {
-    throw InputError("cannot write '" + path + "': " + std::strerror(errno) + " (disk full?)");
+    throw InputError("cannot write '" + path + "': " + ts::errno_text(errno).c_str() + " (disk full?)");
   }
 }
 
 Image<float> read_pfm(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) {
-    throw InputError("cannot open '" + path + "': " + std::strerror(errno));
+    throw InputError("cannot open '" + path + "': " + ts::errno_text(errno).c_str());
   }
   std::string magic;
   int w = 0, h = 0;
@@ -120,7 +121,7 @@ Image<float> read_pfm(const std::string& path) {
 void write_ply(const std::string& path, const CloudPoint* points, std::size_t count) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) {
-    throw InputError("cannot write '" + path + "': " + std::strerror(errno));
+    throw InputError("cannot write '" + path + "': " + ts::errno_text(errno).c_str());
   }
   out << "ply\nformat binary_little_endian 1.0\ncomment tissue-scan point cloud, metres, left camera frame\n"
       << "element vertex " << count << "\n"
@@ -136,7 +137,7 @@ void write_ply(const std::string& path, const CloudPoint* points, std::size_t co
   }
   out.flush();
   if (!out) {
-    throw InputError("cannot write '" + path + "': " + std::strerror(errno) + " (disk full?)");
+    throw InputError("cannot write '" + path + "': " + ts::errno_text(errno).c_str() + " (disk full?)");
   }
 }
 

@@ -1,4 +1,5 @@
 #include "ts/io/process.hpp"
+#include "ts/core/errno_text.hpp"
 
 #include <fcntl.h>
 #include <spawn.h>
@@ -22,6 +23,7 @@ int run_process(const std::string& program, const std::vector<std::string>& args
   posix_spawn_file_actions_adddup2(&fa, STDOUT_FILENO, STDERR_FILENO);
   posix_spawn_file_actions_addopen(&fa, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
   std::vector<char*> argv;
+  argv.reserve(args.size() + 1);
   for (const std::string& a : args) {
     argv.push_back(const_cast<char*>(a.c_str()));
   }
@@ -30,7 +32,7 @@ int run_process(const std::string& program, const std::vector<std::string>& args
   const int rc = posix_spawn(&pid, program.c_str(), &fa, nullptr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&fa);
   if (rc != 0) {
-    throw InputError("cannot start '" + program + "': " + std::strerror(rc));
+    throw InputError("cannot start '" + program + "': " + ts::errno_text(rc).c_str());
   }
   int status = 0;
   while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {

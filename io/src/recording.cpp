@@ -1,4 +1,5 @@
 #include "ts/io/recording.hpp"
+#include "ts/core/errno_text.hpp"
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -53,7 +54,7 @@ std::uint64_t get_u64(const std::uint8_t* p) {
   return v;
 }
 
-std::string os_error() { return std::strerror(errno); }
+std::string os_error() { return ts::errno_text(errno).c_str(); }
 
 /// Reads exactly n bytes at `offset`; false at end of file or on an error.
 bool pread_all(int fd, std::uint8_t* p, std::size_t n, std::uint64_t offset) {

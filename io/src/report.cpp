@@ -55,11 +55,17 @@ std::vector<double> nice_ticks(double lo, double hi, int count) {
   const double mag = std::pow(10.0, std::floor(std::log10(raw)));
   const double norm = raw / mag;
   const double step = (norm < 1.5 ? 1.0 : norm < 3.0 ? 2.0 : norm < 7.0 ? 5.0 : 10.0) * mag;
+  // Tick k is (first + k) step, counted rather than accumulated: an accumulated v += step never
+  // moves when step is below v's resolution (a range of 1e5 at an offset of 1e20) and the loop
+  // would not end. The count is bounded for the same reason.
+  const double first = std::ceil(lo / step - 1e-9);
   std::vector<double> t;
-  for (double v = std::ceil(lo / step - 1e-9) * step; v <= hi + 1e-9 * step; v += step) {
+  for (int k = 0; k <= 4 * std::max(1, count) + 2; ++k) {
+    const double v = (first + k) * step;
+    if (!(v <= hi + 1e-9 * step)) break;
     t.push_back(v);
   }
-  return t;
+  return t.empty() ? std::vector<double>{lo} : t;
 }
 
 void write_plot_png(const std::string& path, const PlotSpec& spec, int width, int height) {

@@ -311,7 +311,7 @@ MarkerRecord decode_marker(std::span<const std::uint8_t> b, const std::string& w
 
 Pose decode_pose(std::span<const std::uint8_t> b, const std::string& where) {
   In in(b, where, "pose");
-  const Pose p = in.pose("pose");
+  Pose p = in.pose("pose");
   in.done();
   return p;
 }

@@ -1,4 +1,5 @@
 #include "ts/io/udp.hpp"
+#include "ts/core/errno_text.hpp"
 
 #include <arpa/inet.h>
 #include <poll.h>
@@ -74,19 +75,19 @@ UdpSocket UdpSocket::bind(const Endpoint& local, bool reuse, bool broadcast) {
   UdpSocket s;
   s.fd_ = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
   if (s.fd_ < 0) {
-    throw InputError(std::string("cannot create a UDP socket: ") + std::strerror(errno));
+    throw InputError(std::string("cannot create a UDP socket: ") + ts::errno_text(errno).c_str());
   }
   const int one = 1;
   if (reuse && ::setsockopt(s.fd_, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one) != 0) {
-    throw InputError(std::string("cannot set SO_REUSEADDR: ") + std::strerror(errno));
+    throw InputError(std::string("cannot set SO_REUSEADDR: ") + ts::errno_text(errno).c_str());
   }
   if (broadcast && ::setsockopt(s.fd_, SOL_SOCKET, SO_BROADCAST, &one, sizeof one) != 0) {
-    throw InputError(std::string("cannot set SO_BROADCAST: ") + std::strerror(errno));
+    throw InputError(std::string("cannot set SO_BROADCAST: ") + ts::errno_text(errno).c_str());
   }
   const sockaddr_in sa = local.to_sockaddr();
   if (::bind(s.fd_, reinterpret_cast<const sockaddr*>(&sa), sizeof sa) != 0) {
     const int e = errno;
-    throw InputError("cannot bind UDP " + local.to_string() + ": " + std::strerror(e) +
+    throw InputError("cannot bind UDP " + local.to_string() + ": " + ts::errno_text(e).c_str() +
                      (e == EADDRINUSE      ? " (another program uses this port; pick another with --port)"
                       : e == EADDRNOTAVAIL ? " (no local interface has this address; check --bind)"
                                            : ""));

@@ -21,6 +21,16 @@ TEST_CASE("report: nice ticks cover the range in steps of 1, 2 or 5 x 10^k", "[i
   const auto u = io::nice_ticks(-3.0, 27.0, 6);
   CHECK(u[1] - u[0] == Approx(5.0));
   CHECK(io::nice_ticks(1.0, 1.0).size() == 1);
+  // Exact multiples, not accumulated sums.
+  CHECK(io::nice_ticks(0.0, 1.0, 10)[3] == 3 * 0.1);
+}
+
+TEST_CASE("report: nice ticks end on a range far below the offset's resolution", "[io][report]") {
+  // A step of 1e4 at 1e20 is below one ulp (16384): accumulating it would never reach the end.
+  const auto t = io::nice_ticks(1e20, 1e20 + 1e5, 8);
+  CHECK(!t.empty());
+  CHECK(t.size() <= 34);
+  for (const double v : t) CHECK(std::isfinite(v));
 }
 
 TEST_CASE("report: a plot is drawn with its series and target line; bad series are refused", "[io][report]") {
@@ -47,7 +57,7 @@ TEST_CASE("report: a plot is drawn with its series and target line; bad series a
   int series_px = 0, target_px = 0;
   for (int y = 0; y < img.rows; ++y) {
     for (int x = 0; x < img.cols; ++x) {
-      const cv::Vec3b p = img.at<cv::Vec3b>(y, x);
+      const cv::Vec3b& p = img.at<cv::Vec3b>(y, x);
       series_px += p[0] > 150 && p[1] < 120 && p[2] < 60;
       target_px += p[2] > 150 && p[0] < 120 && p[1] < 120;
     }

@@ -1,4 +1,5 @@
 #include "ts/hal/canopen/stage.hpp"
+#include "ts/core/errno_text.hpp"
 
 #include <algorithm>
 #include <cerrno>
@@ -182,7 +183,8 @@ Status CanopenStage::configure() {
   drain();
   for (const auto& ax : axes_) {
     if (bus_.send(co::nmt(co::NmtCommand::reset_communication, ax.node)) != 0) {
-      return fail("CAN bus " + bus_.name() + ": cannot send NMT reset communication (" + std::strerror(errno) + ")");
+      return fail("CAN bus " + bus_.name() + ": cannot send NMT reset communication (" + ts::errno_text(errno).c_str() +
+                  ")");
     }
   }
   const std::int64_t deadline = monotonic_ns() + config_.boot_timeout_ns;
@@ -194,7 +196,7 @@ Status CanopenStage::configure() {
     can_frame f{};
     const int r = bus_.receive(f, nullptr, left);
     if (r < 0) {
-      return fail("CAN bus " + bus_.name() + ": receive failed (" + std::strerror(-r) + ")");
+      return fail("CAN bus " + bus_.name() + ": receive failed (" + ts::errno_text(-r).c_str() + ")");
     }
     if (r == 1) {
       on_frame(f);
@@ -528,12 +530,14 @@ Status CanopenStage::command_position(const Vec3& position_m) noexcept {
     }
     const int r = bus_.send(rpdo1(a, cw));
     if (r != 0 && r != -ENOBUFS) {
-      return trip(-1, 0, "CAN bus %s: send failed (%s); all axes stopped", bus_.name().c_str(), std::strerror(-r));
+      return trip(-1, 0, "CAN bus %s: send failed (%s); all axes stopped", bus_.name().c_str(),
+                  ts::errno_text(-r).c_str());
     }
   }
   pp_toggle_ = !pp_toggle_;
   if (const int r = bus_.send(co::sync_frame()); r != 0 && r != -ENOBUFS) {
-    return trip(-1, 0, "CAN bus %s: send failed (%s); all axes stopped", bus_.name().c_str(), std::strerror(-r));
+    return trip(-1, 0, "CAN bus %s: send failed (%s); all axes stopped", bus_.name().c_str(),
+                ts::errno_text(-r).c_str());
   }
   ++cycles_;
   // Collect this SYNC's TPDOs within the reply budget.
@@ -547,7 +551,8 @@ Status CanopenStage::command_position(const Vec3& position_m) noexcept {
     can_frame f{};
     const int r = bus_.receive(f, nullptr, left);
     if (r < 0) {
-      return trip(-1, 0, "CAN bus %s: receive failed (%s); all axes stopped", bus_.name().c_str(), std::strerror(-r));
+      return trip(-1, 0, "CAN bus %s: receive failed (%s); all axes stopped", bus_.name().c_str(),
+                  ts::errno_text(-r).c_str());
     }
     if (r == 1) {
       on_frame(f);

@@ -816,7 +816,8 @@ struct SimulatedDrives::Impl {
   }
 };
 
-SimulatedDrives::SimulatedDrives(io::CanSocket bus, std::vector<int> nodes, std::uint64_t seed, SimDriveOptions options)
+SimulatedDrives::SimulatedDrives(io::CanSocket bus, std::vector<int> nodes, std::uint64_t seed,
+                                 const SimDriveOptions& options)
     : nodes_(std::move(nodes)), impl_(std::make_unique<Impl>()) {
   if (nodes_.empty()) {
     throw std::invalid_argument("simulated drives: no node ids");

@@ -120,6 +120,17 @@ Mesh cylinder_mesh(const Vec3& origin, const Vec3& dir, double radius, double le
 
 }  // namespace
 
+/// One view's lighting and colouring state, a row at a time.
+struct StereoRenderer::RowShader {
+  const GBuffer* g = nullptr;
+  cv::Mat* image = nullptr;
+  cv::Mat* normals = nullptr;
+  std::vector<float> diffuse, highlight;
+  detail::LightRow light{};
+  detail::ColourRow colour{};
+  detail::MarkerRow marker{};
+};
+
 StereoRenderer::StereoRenderer(const EndoscopeRig& rig, const Phantom& phantom, const ProbeModel& probe,
                                RenderOptions options, std::uint64_t seed)
     : rig_(rig), phantom_(phantom), probe_(probe), options_(options), seed_(seed) {
@@ -183,9 +194,9 @@ void StereoRenderer::rasterise(const Mesh& mesh, const Pose& C_T_mesh, double vi
   const float f = rig_.camera.f_px, cx = rig_.camera.cx, cy = rig_.camera.cy;
   const int W = rig_.width_px, H = rig_.height_px;
   struct Projected {
-    float x, y, iz;  // screen position, 1/z
+    float x = 0, y = 0, iz = 0;  // screen position, 1/z
     Eigen::Vector3f n;
-    float u, v;
+    float u = 0, v = 0;
   };
   std::vector<Projected> pv(mesh.vertices.size());
   for (std::size_t i = 0; i < mesh.vertices.size(); ++i) {
@@ -259,17 +270,6 @@ void StereoRenderer::rasterise(const Mesh& mesh, const Pose& C_T_mesh, double vi
     detail::raster_triangle(tri);
   }
 }
-
-/// One view's lighting and colouring state, a row at a time.
-struct StereoRenderer::RowShader {
-  const GBuffer* g = nullptr;
-  cv::Mat* image = nullptr;
-  cv::Mat* normals = nullptr;
-  std::vector<float> diffuse, highlight;
-  detail::LightRow light{};
-  detail::ColourRow colour{};
-  detail::MarkerRow marker{};
-};
 
 void StereoRenderer::init_shader(const GBuffer& g, double view_x, cv::Mat& image, cv::Mat* normals,
                                  RowShader& s) const {

@@ -49,13 +49,12 @@ constexpr float kScatterScale = 40.0f;  ///< int8 units per standard deviation o
 /// Heterogeneous parenchyma: the echogenicity varies by 1 + sum a sin(k.p + phase) (three plane
 /// waves of 5-12 mm wavelength, +-25 % at most), evaluated along a beam by phasor rotation.
 struct Wave {
-  Vec3 k;  ///< rad/m
+  std::array<double, 3> k;  ///< rad/m
   double a, phase;
 };
 constexpr int kWaves = 3;
-const std::array<Wave, kWaves> kParenchyma{{{Vec3(830.0, 210.0, 470.0), 0.10, 0.3},
-                                            {Vec3(-260.0, 540.0, -420.0), 0.08, 1.9},
-                                            {Vec3(150.0, -330.0, 1120.0), 0.07, 4.1}}};
+constexpr std::array<Wave, kWaves> kParenchyma{
+    {{{830.0, 210.0, 470.0}, 0.10, 0.3}, {{-260.0, 540.0, -420.0}, 0.08, 1.9}, {{150.0, -330.0, 1120.0}, 0.07, 4.1}}};
 
 /// log2 to 4e-4 (the exponent plus a 4096-entry table over the mantissa's top bits); x > 0.
 inline float fast_log2(float x) noexcept {
@@ -257,9 +256,10 @@ UltrasoundContact UltrasoundSimulator::render(const Pose& T_T_P, std::uint64_t f
     std::array<std::complex<double>, kWaves> phasor, step;
     for (int w = 0; w < kWaves; ++w) {
       const Wave& wv = kParenchyma[static_cast<std::size_t>(w)];
+      const Vec3 wave_k(wv.k[0], wv.k[1], wv.k[2]);
       const Vec3 q0 = e + (surf + (r0 + 0.5) * axial) * ez;
-      phasor[static_cast<std::size_t>(w)] = std::polar(1.0, wv.k.dot(q0) + wv.phase);
-      step[static_cast<std::size_t>(w)] = std::polar(1.0, wv.k.dot(ez) * axial);
+      phasor[static_cast<std::size_t>(w)] = std::polar(1.0, wave_k.dot(q0) + wv.phase);
+      step[static_cast<std::size_t>(w)] = std::polar(1.0, wave_k.dot(ez) * axial);
     }
     for (int r = r0; r < rows_; ++r) {
       double hetero = 1.0;

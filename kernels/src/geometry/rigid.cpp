@@ -41,7 +41,7 @@ std::optional<Pose> kabsch(std::span<const Vec3> src, std::span<const Vec3> dst,
     H += (src[i] - cs) * (dst[i] - cd).transpose();
   }
   const Eigen::JacobiSVD<Mat3> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Vec3 sv = svd.singularValues();
+  const Vec3& sv = svd.singularValues();
   if (!(sv(0) > 0.0) || sv(1) < 1e-12 * sv(0)) return std::nullopt;
   // Reflection fix: flip the axis of the smallest singular value when det(V U^T) < 0.
   Mat3 D = Mat3::Identity();
@@ -140,7 +140,6 @@ RansacRigidResult ransac_rigid(std::span<const Vec3> src, std::span<const Vec3> 
     const int count = score(*refined, mask, sum2);
     if (count >= best) {
       best = count;
-      best_sum2 = sum2;
       best_T = *refined;
       best_mask = mask;
       if (const auto again = kabsch(src, dst, best_use)) best_T = *again;

@@ -1563,12 +1563,13 @@ void cell_lists_from_bits(const std::uint64_t* sets, int n_cells, int words, std
   const auto nw = static_cast<std::size_t>(words);
   for (int c = 0; c < n_cells; ++c) {
     const std::uint64_t* a = sets + static_cast<std::size_t>(c) * nw;
-    const std::uint64_t* b = c + 1 < n_cells ? a + nw : nullptr;
+    const std::uint64_t* b = a + nw;  // the next cell's set, read only when there is one
+    const bool has_next = c + 1 < n_cells;
     std::int16_t* cell = cells + static_cast<std::ptrdiff_t>(c) * stride;
     std::int16_t* pair = pairs + static_cast<std::ptrdiff_t>(c) * stride;
     int count = 0, pair_count = 0;
     for (std::size_t k = 0; k < nw; ++k) {
-      const std::uint64_t bk = b != nullptr ? b[k] : 0;
+      const std::uint64_t bk = has_next ? b[k] : 0;
       for (std::uint64_t m = a[k] | bk; m != 0; m &= m - 1) {
         const int bit = std::countr_zero(m);
         const int d = 64 * static_cast<int>(k) + bit;

@@ -234,7 +234,8 @@ struct WindowPlace {
 static WindowPlace PlaceWindow(const flow_detail::LevelPtrs& l, std::ptrdiff_t stride, VF cx, VF cy, int win) {
   const DF df;
   const DI di;
-  const VF r = hn::Set(df, static_cast<float>(win / 2));
+  const int half = win / 2;  // win is odd
+  const VF r = hn::Set(df, static_cast<float>(half));
   const VF fl_x = hn::Floor(cx);
   const VF fl_y = hn::Floor(cy);
   const VF x0 = hn::Sub(fl_x, r);
@@ -512,7 +513,8 @@ struct RefPlace {
   float fx, fy;
 };
 RefPlace ref_place(const LevelPtrs& l, std::ptrdiff_t stride, float cx, float cy, int win) {
-  const float r = static_cast<float>(win / 2);
+  const int half = win / 2;  // win is odd
+  const float r = static_cast<float>(half);
   const float fl_x = std::floor(cx), fl_y = std::floor(cy);
   const float x0 = fl_x - r, y0 = fl_y - r;
   const bool fits = x0 >= window_lo(l) && y0 >= window_lo(l) && x0 <= window_hi_x(l, win) && y0 <= window_hi_y(l, win);

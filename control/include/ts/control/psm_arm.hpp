@@ -67,7 +67,7 @@ struct ActuatorIO {
 /// The Classic PSM's IO configuration: the dVRK generator's constants (drive directions, counts
 /// per turn, gear ratios, Kt, maximum currents, soft limits, pot tolerances) and the bench PSM's
 /// potentiometer calibration. A lab's own files replace it (io issue).
-[[nodiscard]] const std::array<ActuatorIO, 7>& classic_psm_io() noexcept;
+[[nodiscard]] const std::array<ActuatorIO, 7>& classic_psm_io();
 
 /// A lab's own arm's IO: the seven actuators' conversions, limits and potentiometer tolerances, and
 /// the arm's two board ids (board A carries actuator 1); read from its dVRK IO configuration file

@@ -50,7 +50,7 @@ struct ScanCommand {
 class ScanSequence {
  public:
   /// The task ends at task_end_s (scan time); the sequence starts in approach at t = 0.
-  ScanSequence(double task_end_s, ScanSequenceParams params = {});
+  explicit ScanSequence(double task_end_s, ScanSequenceParams params = {});
 
   /// One probe cycle at scan time t_s. Returns error (the reason names the phase and what was not
   /// reached) when a phase times out; the sequence has then switched to retreat.

@@ -150,7 +150,7 @@ class TissueTracker {
  public:
   /// camera: the rectified left camera (f, cx, cy; the cloud must be in its frame). Throws
   /// std::invalid_argument for parameters outside their documented ranges.
-  TissueTracker(const kernels::RectifiedCamera& camera, TissueTrackerParams params = {});
+  explicit TissueTracker(const kernels::RectifiedCamera& camera, TissueTrackerParams params = {});
 
   /// Places the ROIs on the reference frame. bgr: 8-bit, 3 channels; cloud: float, 3 channels
   /// (x, y, z metres in C, NaN = no point), same size. Returns the estimate of the reference

@@ -26,7 +26,7 @@ struct VisionSupervisorConfig {
 
 class VisionSupervisor {
  public:
-  explicit VisionSupervisor(VisionSupervisorConfig config = {}) : c_(config) {}
+  explicit VisionSupervisor(const VisionSupervisorConfig& config = {}) : c_(config) {}
 
   /// One cycle: `servo_goal` is what visual servoing asks for (valid only when the marker was seen
   /// recently); returns the goal to command and sets mode().

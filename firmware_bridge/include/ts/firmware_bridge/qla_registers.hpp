@@ -154,10 +154,10 @@ inline constexpr double kSecondsPerTick = 256.0 / kSysClock_Hz;
   if (period_ns <= 0 || ticks > 65535.5) {
     return std::nullopt;
   }
-  return static_cast<std::uint16_t>(ticks + 0.5);
+  return static_cast<std::uint16_t>(ticks + 0.5);  // NOLINT(bugprone-incorrect-roundings): ticks > 0, constexpr
 }
 [[nodiscard]] constexpr std::int64_t ns_from_ticks(std::uint16_t ticks) noexcept {
-  return static_cast<std::int64_t>(ticks * kSecondsPerTick * 1e9 + 0.5);
+  return static_cast<std::int64_t>(ticks * kSecondsPerTick * 1e9 + 0.5);  // NOLINT(bugprone-incorrect-roundings): >= 0
 }
 }  // namespace watchdog
 

@@ -154,9 +154,10 @@ class ScanRecorder {
 
  private:
   using Body = std::variant<std::vector<std::uint8_t>, StereoRecord, UltrasoundRecord>;
+  // NOLINTNEXTLINE(bugprone-exception-escape): moving the cv::Mat of a record does not throw
   struct Item {
-    ScanRecordType type;
-    std::int64_t t_ns;
+    ScanRecordType type{};
+    std::int64_t t_ns = 0;
     Body body;
   };
   bool push(ScanRecordType type, std::int64_t t_ns, Body body, int images);

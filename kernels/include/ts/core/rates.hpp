@@ -24,7 +24,7 @@ struct RateGroup {
 };
 
 [[nodiscard]] constexpr std::int64_t period_from_hz(double hz) noexcept {
-  return static_cast<std::int64_t>(1e9 / hz + 0.5);
+  return static_cast<std::int64_t>(1e9 / hz + 0.5);  // NOLINT(bugprone-incorrect-roundings): hz > 0, constexpr
 }
 
 /// Servo loop: read boards, joint/Cartesian control, PID, write boards (the dVRK IO/PID rate).

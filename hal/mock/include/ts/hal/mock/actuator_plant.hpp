@@ -43,7 +43,7 @@ struct ActuatorSpec {
 
 class ActuatorPlant final : public fw::Plant {
  public:
-  ActuatorPlant(std::uint8_t board_a = 6, std::uint8_t board_b = 7, std::uint64_t seed = 1);
+  explicit ActuatorPlant(std::uint8_t board_a = 6, std::uint8_t board_b = 7, std::uint64_t seed = 1);
 
   void drive(std::uint8_t board_id, int axis, const fw::MotorDrive& d) noexcept override;
   void advance(std::int64_t dt_ns) noexcept override;

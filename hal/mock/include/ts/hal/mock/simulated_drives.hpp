@@ -56,7 +56,7 @@ class SimulatedDrives {
  public:
   /// Drives at `nodes` (1..127, distinct) on `bus`; they boot (boot-up message) when the thread
   /// starts, which the constructor does.
-  SimulatedDrives(io::CanSocket bus, std::vector<int> nodes, std::uint64_t seed, SimDriveOptions options = {});
+  SimulatedDrives(io::CanSocket bus, std::vector<int> nodes, std::uint64_t seed, const SimDriveOptions& options = {});
   ~SimulatedDrives();
   SimulatedDrives(const SimulatedDrives&) = delete;
   SimulatedDrives& operator=(const SimulatedDrives&) = delete;

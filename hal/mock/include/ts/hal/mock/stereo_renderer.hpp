@@ -63,7 +63,7 @@ class StereoRenderer {
   struct Mesh {
     std::vector<Vertex> vertices;
     std::vector<std::uint32_t> indices;  ///< triangles
-    Label label;
+    Label label = Label::background;
     /// Drawn only where nothing is drawn yet (the platform: the tissue on it is always nearer).
     bool fill_only = false;
   };
