@@ -1,6 +1,11 @@
 #include <catch2/catch.hpp>
+#include <cerrno>
+#include <cstring>
 #include <string>
+#include <thread>
+#include <vector>
 
+#include "ts/core/errno_text.hpp"
 #include "ts/core/rates.hpp"
 #include "ts/core/status.hpp"
 
@@ -63,4 +68,26 @@ TEST_CASE("The rates table is consistent", "[core][rates]") {
   CHECK(kProbe.nice >= -20);
   CHECK(kBoardCycleTimeout_ns < kServo.period_ns);
   CHECK(kMaxStaleReads * kServo.period_ns < kBoardWatchdog_ns);
+}
+
+TEST_CASE("errno_text gives each thread the C library's own text", "[core][errno]") {
+  CHECK(std::string(ts::errno_text(ENOENT).c_str()) == "No such file or directory");
+  CHECK(std::string(ts::errno_text(0).c_str()) == "Success");
+  // An unknown value: glibc writes its number into the caller's buffer, the case a shared buffer
+  // would race on. Two threads with different values each read their own.
+  std::vector<std::string> seen(2);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 2; ++t) {
+    threads.emplace_back([t, &seen] {
+      bool same = true;
+      for (int i = 0; i < 20000; ++i) {
+        const std::string text = ts::errno_text(100000 + t).c_str();
+        same = same && text == "Unknown error " + std::to_string(100000 + t);
+      }
+      seen[static_cast<std::size_t>(t)] = same ? "ok" : "clobbered";
+    });
+  }
+  for (auto& th : threads) th.join();
+  CHECK(seen[0] == "ok");
+  CHECK(seen[1] == "ok");
 }
