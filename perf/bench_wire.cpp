@@ -142,9 +142,7 @@ CycleResult servo_cycles(int n, fw::Protocol protocol, bool lockstep) {
   return r;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+int run(int argc, char** argv) {
   int cycles = 5000;
   std::string json_path;
   for (int i = 1; i < argc; ++i) {
@@ -200,4 +198,15 @@ int main(int argc, char** argv) {
     }
   }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_wire: %s\n", e.what());
+    return 1;
+  }
 }

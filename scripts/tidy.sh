@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Runs clang-tidy (the checks in .clang-tidy, every finding an error) on the project's sources with
 # the release build's compile_commands.json, one process per core. Exits non-zero on any finding.
-# It takes about 20 s per translation unit (the analyzer), so the whole tree is 15-25 minutes on
-# 2 cores: it is a developer's check before a commit, not a CI stage.
-# Usage: scripts/tidy.sh                 every .cpp of apps/ control/ firmware_bridge/ hal/ io/ kernels/
+# It takes about 20 s per translation unit (the analyzer), so the whole tree (157 files) is about
+# 30 minutes on 2 cores: it is a developer's check before a commit, not a CI stage.
+# tests/.clang-tidy and perf/.clang-tidy relax two checks each for test and benchmark code.
+# Usage: scripts/tidy.sh                 every .cpp of the tree (the fuzzers aside)
 #        scripts/tidy.sh --changed [REV] the .cpp files changed since REV (default HEAD), committed or not
 #        scripts/tidy.sh FILE...         these files
 set -euo pipefail
@@ -18,7 +19,7 @@ fi
 files=()
 if [ $# -eq 0 ]; then
   mapfile -t files < <(git ls-files 'apps/*.cpp' 'control/*.cpp' 'firmware_bridge/*.cpp' 'hal/*.cpp' 'io/*.cpp' \
-    'kernels/*.cpp')
+    'kernels/*.cpp' 'tests/*.cpp' 'perf/*.cpp' | grep -v '^tests/fuzz/fuzz_')  # the fuzzers build with clang only
 elif [ "$1" = "--changed" ]; then
   rev="${2:-HEAD}"
   if ! git rev-parse --verify -q "${rev}^{commit}" >/dev/null; then

@@ -19,7 +19,6 @@ namespace {
 
 using namespace ts;
 using control::ArmState;
-using hal::mock::ArmFault;
 using hal::mock::ArmFaultKind;
 namespace qla = fw::qla;
 

@@ -29,7 +29,8 @@ TEST_CASE("Free-form motion respects its bounds and starts at rest", "[hal][moti
     CHECK(m.pose(0.0).translation().norm() < 1e-15);
     Vec3 lo = Vec3::Constant(1e9), hi = Vec3::Constant(-1e9);
     double max_speed = 0, max_angle = 0, moved = 0;
-    for (double t = 0; t < 600.0; t += 0.01) {
+    for (int k = 0; k < 60000; ++k) {
+      const double t = 0.01 * k;
       const Pose T = m.pose(t);
       lo = lo.cwiseMin(T.translation());
       hi = hi.cwiseMax(T.translation());
@@ -56,7 +57,8 @@ TEST_CASE("The same seed gives the same motion; another seed another", "[hal][mo
 TEST_CASE("In-hand rotation stays within 10 degrees without translating", "[hal][motion]") {
   const TissueMotion m({MotionKind::in_hand, Axis::x, 3});
   double max_angle = 0;
-  for (double t = 0; t < 300.0; t += 0.02) {
+  for (int k = 0; k < 15000; ++k) {
+    const double t = 0.02 * k;
     max_angle = std::max(max_angle, rotation_angle(m.pose(t).linear()));
     REQUIRE(m.pose(t).translation().norm() == 0.0);
   }

@@ -12,7 +12,7 @@ using ts::io::read_csv;
 
 namespace {
 std::string write_temp(const std::string& name, const std::string& text) {
-  const auto path = (std::filesystem::temp_directory_path() / name).string();
+  auto path = (std::filesystem::temp_directory_path() / name).string();
   std::ofstream(path, std::ios::binary) << text;
   return path;
 }

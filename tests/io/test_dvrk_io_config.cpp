@@ -82,7 +82,7 @@ TEST_CASE("dVRK PID file: the Classic PSM's gains; bad versions, indices and fie
     const auto at = b.find(from);
     REQUIRE(at != std::string::npos);
     b.replace(at, from.size(), to);
-    const auto f = (std::filesystem::temp_directory_path() / name).string();
+    auto f = (std::filesystem::temp_directory_path() / name).string();
     std::ofstream(f) << b;
     return f;
   };

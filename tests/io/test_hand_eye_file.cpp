@@ -82,7 +82,7 @@ TEST_CASE("probe file: written and read back; missing name, millimetres and bad 
   CHECK_FALSE(g.created.empty());
 
   auto write = [&](const std::string& name, const std::string& body) {
-    const std::string p = (dir / name).string();
+    std::string p = (dir / name).string();
     std::ofstream(p) << "%YAML:1.0\n---\n" << body;
     return p;
   };

@@ -23,7 +23,7 @@ std::vector<std::uint8_t> body(std::size_t n, std::uint32_t seed) {
 
 /// Writes 50 records of 1-3000 bytes at 0.1 s steps (chunks of 1 s: 5 chunks), closed or not.
 std::string write_sample(const std::string& name, bool close_it) {
-  const std::string path = temp_path(name);
+  std::string path = temp_path(name);
   io::RecordingOptions opt;
   opt.chunk_ns = 1'000'000'000;
   auto* w = new io::RecordingWriter(path, {{"run", "test"}, {"seed", 7}}, opt);
@@ -120,7 +120,7 @@ TEST_CASE("recording: a closed file cut anywhere keeps its complete chunks", "[i
   const std::string path = write_sample("ts_rec_cut.tsrec", true);
   const std::uint64_t size = std::filesystem::file_size(path);
   const io::RecordingReader whole(path);
-  const auto chunks = whole.chunks();
+  const auto& chunks = whole.chunks();
   for (const std::uint64_t cut : {size - 1, size - 17, chunks[3].offset + 40, chunks[1].offset}) {
     const std::string p2 = temp_path("ts_rec_cut2.tsrec");
     std::filesystem::copy_file(path, p2, std::filesystem::copy_options::overwrite_existing);

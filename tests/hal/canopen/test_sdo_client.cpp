@@ -51,9 +51,7 @@ struct Server {
         std::uint32_t code = 0;
         std::memcpy(&code, f.data + 4, 4);
         last_abort_seen = code;
-      } else if ((cmd & 0xE0) == 0x20 && index == 0x6040) {
-        reply({0x60, i0, i1, sub, 0, 0, 0, 0});
-      } else if (cmd == 0x21 && index == 0x1010) {
+      } else if (((cmd & 0xE0) == 0x20 && index == 0x6040) || (cmd == 0x21 && index == 0x1010)) {
         reply({0x60, i0, i1, sub, 0, 0, 0, 0});
       } else if ((cmd & 0xE0) == 0x00) {  // download segment
         const int n = 7 - ((cmd >> 1) & 7);

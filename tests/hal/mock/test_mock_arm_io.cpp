@@ -8,7 +8,6 @@
 namespace {
 
 using namespace ts;
-using hal::mock::ArmFault;
 using hal::mock::ArmFaultKind;
 namespace qla = fw::qla;
 

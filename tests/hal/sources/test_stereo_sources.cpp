@@ -15,7 +15,7 @@ using namespace ts::hal;
 namespace {
 
 std::filesystem::path temp_dir(const std::string& name) {
-  const auto d = std::filesystem::temp_directory_path() / name;
+  auto d = std::filesystem::temp_directory_path() / name;
   std::filesystem::remove_all(d);
   std::filesystem::create_directories(d);
   return d;

@@ -151,6 +151,7 @@ TEST_CASE("Triangle scan: every target writes the reference's pixels", "[kernels
     if (k % 23 == 0) {
       c[2][1] = c[1][1] = c[0][1];
     }
+    // NOLINTNEXTLINE(clang-analyzer-cplusplus.Move): std::sort moves whole elements, the analyser loses track
     std::sort(c.begin(), c.end(), [](const auto& a, const auto& b) { return a[0] < b[0]; });
     if (c[2][0] <= c[0][0]) {
       continue;
