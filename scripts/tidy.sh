@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Runs clang-tidy (the checks in .clang-tidy, every finding an error) on the project's sources with
 # the release build's compile_commands.json, one process per core. Exits non-zero on any finding.
-# It takes about 20 s per translation unit (the analyzer), so the whole tree (157 files) is about
-# 30 minutes on 2 cores: it is a developer's check before a commit, not a CI stage.
+# The analyzer takes 5-20 s per translation unit: the whole tree (157 files) took 18 minutes on
+# 2 cores (2026-12-25), so it is a developer's check before a commit, not a CI stage.
 # tests/.clang-tidy and perf/.clang-tidy relax two checks each for test and benchmark code.
 # Usage: scripts/tidy.sh                 every .cpp of the tree (the fuzzers aside)
 #        scripts/tidy.sh --changed [REV] the .cpp files changed since REV (default HEAD), committed or not
