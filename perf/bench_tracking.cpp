@@ -131,7 +131,8 @@ void ours_median_flow(benchmark::State& state, bool large) {
     if (k < sc.warped.size()) {
       for (std::size_t i = 0; i < out.size(); ++i) {
         const Box& b = out[i].box;
-        acc.add(sc.warps[w], sc.boxes[i], out[i].ok, b.x, b.y, b.w, b.h);
+        acc.add(sc.warps[w], sc.boxes[i], out[i].ok, static_cast<double>(b.x), static_cast<double>(b.y),
+                static_cast<double>(b.w), static_cast<double>(b.h));
       }
     }
     ++k;
@@ -151,7 +152,8 @@ void opencv_median_flow(benchmark::State& state, bool large) {
     for (std::size_t i = 0; i < sc.boxes.size(); ++i) {
       trackers[i] = cv::legacy::TrackerMedianFlow::create();
       const Box& b = sc.boxes[i];
-      trackers[i]->init(sc.bgr, cv::Rect2d(b.x, b.y, b.w, b.h));
+      trackers[i]->init(sc.bgr, cv::Rect2d(static_cast<double>(b.x), static_cast<double>(b.y), static_cast<double>(b.w),
+                                           static_cast<double>(b.h)));
     }
     const std::size_t w = k % sc.warped.size();
     state.ResumeTiming();

@@ -274,7 +274,7 @@ void write_pivot_snapshot(const std::string& path, const PivotFit& fit) {
   cv::Mat img = fit.last_left.clone();
   auto project = [&](const Vec3& p) {
     const double z = std::max(p.z(), 1e-6);
-    const double f = cam.f_px, cx = cam.cx, cy = cam.cy;
+    const double f = static_cast<double>(cam.f_px), cx = static_cast<double>(cam.cx), cy = static_cast<double>(cam.cy);
     return cv::Point(static_cast<int>(std::lround(f * p.x() / z + cx)),
                      static_cast<int>(std::lround(f * p.y() / z + cy)));
   };

@@ -417,7 +417,7 @@ void StereoRenderer::render(const SceneState& scene, std::uint64_t frame, Render
   std::array<GBuffer*, 2> gs{&g_left_, &g_right_};
   for (int v = 0; v < 2; ++v) {
     GBuffer& g = *gs[static_cast<std::size_t>(v)];
-    g.z.setTo(kInf);
+    g.z.setTo(static_cast<double>(kInf));
     g.label.setTo(0);
     // Front to back: the tissue behind the probe fails the depth test instead of writing its
     // attributes there first; the platform last, where nothing else is.

@@ -40,7 +40,8 @@ struct Cam {
 };
 Cam cam_of(const hal::mock::BenchWorld& w) {
   const auto& c = w.config().rig.camera;
-  return {c.f_px, c.cx, c.cy, c.baseline_m};
+  return {static_cast<double>(c.f_px), static_cast<double>(c.cx), static_cast<double>(c.cy),
+          static_cast<double>(c.baseline_m)};
 }
 
 double median(std::vector<double> v) {
@@ -91,7 +92,7 @@ TEST_CASE("Rendered depth lies on the phantom and disparity is f B / z", "[hal][
       // The normal is the surface's, seen from the camera.
       const cv::Vec3f n = pair.normals_left.at<cv::Vec3f>(y, x);
       const Vec3 n_true = world.tissue_pose(t).linear() * world.phantom().normal(q.x(), q.y());
-      CHECK(Vec3(n[0], n[1], n[2]).dot(n_true) > 0.995);
+      CHECK(n_true.dot(Eigen::Vector3f(n[0], n[1], n[2]).cast<double>()) > 0.995);
     }
   }
   CHECK(tissue > 8000);  // most of the view is tissue

@@ -84,7 +84,8 @@ TEST_CASE("MedianFlow: on known warps of the in-vivo frame, no worse than OpenCV
     for (std::size_t i = 0; i < boxes.size(); ++i) {
       auto tracker = cv::legacy::TrackerMedianFlow::create();
       const auto& in = boxes[i];
-      tracker->init(bgr, cv::Rect2d(in.x, in.y, in.w, in.h));
+      tracker->init(bgr, cv::Rect2d(static_cast<double>(in.x), static_cast<double>(in.y), static_cast<double>(in.w),
+                                    static_cast<double>(in.h)));
       cv::Rect2d r;
       if (!tracker->update(b_bgr, r)) {
         ++their_fail;

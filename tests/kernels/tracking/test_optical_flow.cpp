@@ -121,7 +121,7 @@ TEST_CASE("lucas_kanade: recovers known warps of the in-vivo frame; SIMD agrees 
   std::vector<double> err;
   for (std::size_t i = 0; i < from.size(); ++i) {
     if (!ref_ok[i]) continue;
-    const cv::Point2d m = warp.map(a.size(), {from[i].x, from[i].y});
+    const cv::Point2d m = warp.map(a.size(), {static_cast<double>(from[i].x), static_cast<double>(from[i].y)});
     err.push_back(std::hypot(static_cast<double>(ref_to[i].x) - m.x, static_cast<double>(ref_to[i].y) - m.y));
   }
   REQUIRE(err.size() >= 290);

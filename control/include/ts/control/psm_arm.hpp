@@ -208,7 +208,7 @@ class PsmArm {
   hal::ArmCommand cmd_{};
   std::array<double, 7> q_{}, qd_{}, pot_{}, q_prev_{}, effort_{};
   std::array<std::int64_t, 7> pot_bad_since_{};
-  bool have_measure_ = false, preloaded_ = false, preload_sent_ = false, amps_requested_ = false;
+  bool preloaded_ = false, preload_sent_ = false, amps_requested_ = false;
   int stale_ = 0, write_failures_ = 0;
   std::int64_t last_cycle_ns_ = -1;
   double step_s_ = 0.0;  ///< time since the previous cycle (>= the period)
