@@ -551,8 +551,11 @@ struct GroupPacker {
     const auto p01 = hn::ReorderDemote2To(d16, hn::BitCast(d32, s0), hn::BitCast(d32, s1));
     const auto p23 = hn::ReorderDemote2To(d16, hn::BitCast(d32, s2), hn::BitCast(d32, s3));
     const auto p = hn::ReorderDemote2To(d16, hn::BitCast(d32, p01), hn::BitCast(d32, p23));
-    auto unused = hn::Zero(d32);
-    return hn::ReorderWidenMulAccumulate(d32, p, ones, hn::Zero(d32), unused);
+    // The pair sums per lane need both accumulators: x86's pmaddwd leaves them all in the first,
+    // EMU128 (clang's fallback target) puts the odd products in the second.
+    auto odd = hn::Zero(d32);
+    const auto even = hn::ReorderWidenMulAccumulate(d32, p, ones, hn::Zero(d32), odd);
+    return hn::RearrangeToOddPlusEven(even, odd);
   }
   // The packed lanes of label(k, b), the value put in block b of source vector k (k < 4): how
   // Pack orders its inputs on this target, measured rather than assumed.
