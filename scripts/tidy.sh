@@ -3,7 +3,7 @@
 # the release build's compile_commands.json, one process per core. Exits non-zero on any finding.
 # The analyzer takes 5-20 s per translation unit: the whole tree (157 files) took 18 minutes on
 # 2 cores (2026-12-25), so it is a developer's check before a commit, not a CI stage.
-# tests/.clang-tidy and perf/.clang-tidy relax two checks each for test and benchmark code.
+# tests/.clang-tidy relaxes two checks for test code, perf/.clang-tidy one for the benchmarks.
 # Usage: scripts/tidy.sh                 every .cpp of the tree (the fuzzers aside)
 #        scripts/tidy.sh --changed [REV] the .cpp files changed since REV (default HEAD), committed or not
 #        scripts/tidy.sh FILE...         these files

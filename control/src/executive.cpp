@@ -1,5 +1,4 @@
 #include "ts/control/executive.hpp"
-#include "ts/core/errno_text.hpp"
 
 #include <pthread.h>
 #include <sched.h>
@@ -15,6 +14,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "ts/core/errno_text.hpp"
 #include "ts/core/monotonic.hpp"
 
 namespace ts::control {

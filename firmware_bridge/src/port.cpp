@@ -1,5 +1,4 @@
 #include "ts/firmware_bridge/port.hpp"
-#include "ts/core/errno_text.hpp"
 
 #include <algorithm>
 #include <cerrno>
@@ -7,6 +6,7 @@
 #include <ctime>
 #include <thread>
 
+#include "ts/core/errno_text.hpp"
 #include "ts/core/monotonic.hpp"
 #include "ts/firmware_bridge/qla_registers.hpp"
 #include "ts/io/errors.hpp"

@@ -1,5 +1,4 @@
 #include "ts/io/can.hpp"
-#include "ts/core/errno_text.hpp"
 
 #include <fcntl.h>
 #include <linux/can/error.h>
@@ -17,6 +16,7 @@
 #include <ctime>
 #include <fstream>
 
+#include "ts/core/errno_text.hpp"
 #include "ts/io/errors.hpp"
 
 namespace ts::io {

@@ -1,10 +1,11 @@
 #include "ts/io/errors.hpp"
-#include "ts/core/errno_text.hpp"
 
 #include <cerrno>
 #include <cstring>
 #include <fstream>
 #include <sstream>
+
+#include "ts/core/errno_text.hpp"
 
 namespace ts::io {
 

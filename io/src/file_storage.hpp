@@ -3,7 +3,6 @@
 #pragma once
 
 #include <unistd.h>
-#include "ts/core/errno_text.hpp"
 
 #include <cerrno>
 #include <cmath>
@@ -14,6 +13,7 @@
 #include <opencv2/core.hpp>
 #include <string>
 
+#include "ts/core/errno_text.hpp"
 #include "ts/core/pose.hpp"
 #include "ts/io/errors.hpp"
 

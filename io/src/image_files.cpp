@@ -1,5 +1,4 @@
 #include "ts/io/image_files.hpp"
-#include "ts/core/errno_text.hpp"
 
 #include <cerrno>
 #include <cmath>
@@ -12,6 +11,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "ts/core/errno_text.hpp"
 #include "ts/io/errors.hpp"
 
 namespace ts::io {

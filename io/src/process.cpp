@@ -1,5 +1,4 @@
 #include "ts/io/process.hpp"
-#include "ts/core/errno_text.hpp"
 
 #include <fcntl.h>
 #include <spawn.h>
@@ -10,6 +9,7 @@
 #include <cstring>
 #include <filesystem>
 
+#include "ts/core/errno_text.hpp"
 #include "ts/io/errors.hpp"
 
 extern char** environ;

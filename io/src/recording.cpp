@@ -1,5 +1,4 @@
 #include "ts/io/recording.hpp"
-#include "ts/core/errno_text.hpp"
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -13,6 +12,7 @@
 #include <limits>
 #include <new>
 
+#include "ts/core/errno_text.hpp"
 #include "ts/io/crc32.hpp"
 #include "ts/io/errors.hpp"
 

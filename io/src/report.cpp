@@ -65,7 +65,7 @@ std::vector<double> nice_ticks(double lo, double hi, int count) {
     if (!(v <= hi + 1e-9 * step)) break;
     t.push_back(v);
   }
-  return t.empty() ? std::vector<double>{lo} : t;
+  return t;
 }
 
 void write_plot_png(const std::string& path, const PlotSpec& spec, int width, int height) {

@@ -1,5 +1,4 @@
 #include "ts/io/udp.hpp"
-#include "ts/core/errno_text.hpp"
 
 #include <arpa/inet.h>
 #include <poll.h>
@@ -9,6 +8,7 @@
 #include <cerrno>
 #include <cstring>
 
+#include "ts/core/errno_text.hpp"
 #include "ts/io/errors.hpp"
 
 namespace ts::io {

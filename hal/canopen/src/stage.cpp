@@ -1,5 +1,4 @@
 #include "ts/hal/canopen/stage.hpp"
-#include "ts/core/errno_text.hpp"
 
 #include <algorithm>
 #include <cerrno>
@@ -13,6 +12,7 @@
 #include <utility>
 #include <vector>
 
+#include "ts/core/errno_text.hpp"
 #include "ts/hal/canopen/sdo_client.hpp"
 #include "ts/hal/clock.hpp"
 
