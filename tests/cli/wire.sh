@@ -29,13 +29,14 @@ if [[ ( "$CASE" == realtime_scan || "$CASE" == live_scan ) && -z "${TS_WIRE_ATTE
   # or more; the arm then faults safely (a joint driven too fast by the held current, a glitch, the
   # watchdog, stale data), as it must. Those faults, and only those, get up to four more attempts
   # with a fresh emulator, 5 s apart (fresh-clone CIs on 12-24 saw two, then three in a row within
-  # 25 s); every attempt's output is kept. Any other failure, or five in a row, fails.
+  # 25 s), in the run or already in the start-up (the CI of 381a035: the boards' watchdog expired
+  # while the arm started); every attempt's output is kept. Any other failure, or five in a row, fails.
   for attempt in 1 2 3 4 5; do
     rc=0
     TS_WIRE_ATTEMPT=$attempt bash "$0" "$EXE" "$CASE" "$OUT/attempt$attempt" >"$OUT/attempt$attempt.log" 2>&1 || rc=$?
     cat "$OUT/attempt$attempt.log"
     [[ $rc -eq 0 ]] && exit 0
-    grep -qE "arm fault: (joint [0-9]+: (velocity|encoder step)|board [0-9]+: watchdog|no fresh data)|arm start-up failed: no fresh data" \
+    grep -qE "arm fault: (joint [0-9]+: (velocity|encoder step)|board [0-9]+: watchdog|no fresh data)|arm start-up failed: (no fresh data|board [0-9]+: watchdog)" \
       "$OUT/attempt$attempt.log" || exit "$rc"
     [[ $attempt -lt 5 ]] && echo "wire.sh $CASE: attempt $attempt was faulted by a host stall (above): once more" && sleep 5
   done
