@@ -100,6 +100,11 @@ struct ScanOptions {
   bool no_goal_velocity = false;
   bool no_depth_refine = false;
   double goal_lead_ms = 30.0;
+  // Virtual time: how long after its release each vision loop's result reaches the other loops
+  // (the rates table's figures, the loops' work on the robot).
+  double probe_latency_ms = 1e-6 * static_cast<double>(rates::kProbe.latency_ns);
+  double tissue_latency_ms = 1e-6 * static_cast<double>(rates::kTissue.latency_ns);
+  bool latency_given = false;
   std::string json;
   std::string out;
   std::vector<std::string> faults;
@@ -436,6 +441,11 @@ int run_scan(const ScanOptions& o) {
   // A live scan (--ultrasound): the pairs from the endoscope, the frames from the ultrasound machine,
   // the arm over the boards, the hand-eye calibration from a file; no bench world, so no truth.
   const bool live = !o.ultrasound.empty();
+  if (o.latency_given && (o.realtime || live)) {
+    throw io::InputError(
+        "scan: --probe-latency-ms and --tissue-latency-ms set the delivery delay of the virtual-time bench; "
+        "with --realtime or a live scan a loop's result is delivered when its work is done: leave them out");
+  }
   hal::mock::BenchConfig cfg;
   cfg.motion = {hal::parse_motion_kind(o.motion), hal::parse_axis(o.axis), o.seed};
   cfg.seed = o.seed;
@@ -952,6 +962,9 @@ int run_scan(const ScanOptions& o) {
   probe_group.rate_hz = live ? 1e9 / static_cast<double>(camera_ns) : cfg.camera_rate_hz;
   probe_group.period_ns = camera_ns;
   probe_group.deadline_ns = camera_ns;
+  probe_group.latency_ns = std::min(camera_ns, static_cast<std::int64_t>(std::llround(o.probe_latency_ms * 1e6)));
+  rates::RateGroup tissue_group = rates::kTissue;
+  tissue_group.latency_ns = static_cast<std::int64_t>(std::llround(o.tissue_latency_ms * 1e6));
   // With --realtime the loops' threads are made (stacks, priorities, pinning) before the arm is
   // powered, and the start-up runs at the servo's priority until they take over: creating them
   // between the start-up and the loops left the boards without a command for 7 ms on a quiet
@@ -962,7 +975,7 @@ int run_scan(const ScanOptions& o) {
   if (threaded) {
     (void)control::lock_process_memory(memory_note);
     std::fprintf(stderr, "scan: %s\n", memory_note.c_str());
-    exec.prepare_realtime({probe_group, rates::kTissue, rates::kServo});
+    exec.prepare_realtime({probe_group, tissue_group, rates::kServo});
     startup_fifo.emplace(rates::kServo.priority);
     std::fprintf(stderr, "scan: arm start-up: %s\n", startup_fifo->note().c_str());
   }
@@ -1048,6 +1061,7 @@ int run_scan(const ScanOptions& o) {
   Vec3 goal_v = Vec3::Zero();
   std::int64_t goal_ns = 0;
   goal_box.publish(goal_words(goal, goal_v, goal_ns));
+  GoalWords probe_result = goal_words(goal, goal_v, goal_ns);  // the probe cycle's goal, until delivered
   std::atomic<bool> tip_wanted{false};
   long long tip_timeouts = 0;
   long long pairs_dropped = 0;
@@ -1514,13 +1528,17 @@ int run_scan(const ScanOptions& o) {
       record_event(t_ns, std::string("phase ") + control::to_string(timeline[recorded_phases].first) +
                              (sequence.stop_reason().empty() ? "" : " (" + sequence.stop_reason() + ")"));
     }
-    goal_box.publish(goal_words(goal, goal_v, goal_ns));
+    probe_result = goal_words(goal, goal_v, goal_ns);
   };
+  // The probe cycle's goal, handed to the servo on the executive's delivery (virtual time: one probe
+  // latency after the release; real time: when the work is done). The goal keeps its own time, so
+  // the servo carries it on across the delay (control::carried_goal).
+  auto probe_deliver = [&](std::int64_t /*deadline*/) { goal_box.publish(probe_result); };
 
-  Exposure tissue_ex;  // the tissue loop's own copy of the newest delivered pair
-  auto tissue_step = [&](std::int64_t deadline) {
-    const std::int64_t t_ns = deadline - exec.start_ns();
-    const double t = static_cast<double>(t_ns) * 1e-9;
+  Exposure tissue_ex;                     // the tissue loop's own copy of the newest delivered pair
+  control::TissueEstimate tissue_result;  // its cycle's estimate, until delivered
+  bool tissue_pending = false;
+  auto tissue_step = [&](std::int64_t /*deadline*/) {
     {
       const std::lock_guard<std::mutex> lock(mu);
       if (newest_delivered < 0) return;
@@ -1537,9 +1555,21 @@ int run_scan(const ScanOptions& o) {
     const auto a = std::chrono::steady_clock::now();
     reconstruct(tex.pair, false);
     const auto b = std::chrono::steady_clock::now();
-    const control::TissueEstimate e = vision.update_tissue(tex.pair.left);
+    tissue_result = vision.update_tissue(tex.pair.left);
+    tissue_pending = true;
     t_track.add(wall_ms(b));
     if (wall_ms(a) > 1e-6 * static_cast<double>(tissue_ns)) overruns.fetch_add(1, std::memory_order_relaxed);
+  };
+  // The tissue cycle's result, handed to the probe loop: on the executive's delivery (virtual time:
+  // one tissue latency after the release, the time the work takes on the robot; real time: when
+  // the work is done).
+  auto tissue_deliver = [&](std::int64_t deadline) {
+    if (!tissue_pending) return;
+    tissue_pending = false;
+    const std::int64_t t_ns = deadline - exec.start_ns();
+    const double t = static_cast<double>(t_ns) * 1e-9;
+    const control::TissueEstimate& e = tissue_result;
+    const Exposure& tex = tissue_ex;
     const std::lock_guard<std::mutex> lock(mu);
     shown_rois = tissue.rois();
     record_tissue(t_ns, io::ScanRecordType::tissue_estimate, tex.sequence, e);
@@ -1587,8 +1617,8 @@ int run_scan(const ScanOptions& o) {
     }
   };
 
-  exec.add(probe_group, guarded(probe_step));
-  exec.add(rates::kTissue, guarded(tissue_step));
+  exec.add(probe_group, guarded(probe_step), guarded(probe_deliver));
+  exec.add(tissue_group, guarded(tissue_step), guarded(tissue_deliver));
   exec.add(rates::kServo, guarded(servo_step));
   control::RealtimeReport realtime_report;
   if (threaded) {
@@ -1692,6 +1722,12 @@ int run_scan(const ScanOptions& o) {
       {"tissue_prediction", !o.no_mc && !o.no_predict},
       {"tissue_depth_refinement", !o.no_depth_refine},
       {"goal_lead_ms", !o.no_mc && !o.no_predict ? o.goal_lead_ms : 0.0},
+      // Virtual time: the fixed delays from a vision loop's release to its result's delivery; real
+      // time: null (the work itself is the delay).
+      {"delivery_latency_ms", threaded
+                                  ? nlohmann::json(nullptr)
+                                  : nlohmann::json{{"probe", 1e-6 * static_cast<double>(probe_group.latency_ns)},
+                                                   {"tissue", 1e-6 * static_cast<double>(tissue_group.latency_ns)}}},
       {"goal_velocity", goal_velocity},
       {"coupling",
        coupling
@@ -2024,6 +2060,18 @@ Subcommand scan_subcommand() {
                        "following it (0: none; with motion compensation and prediction only)")
             ->check(CLI::Range(0.0, 100.0))
             ->capture_default_str();
+        sub.add_option("--probe-latency-ms", o->probe_latency_ms,
+                       "Virtual time: the probe loop's goal reaches the servo this long after the marker image "
+                       "is processed (its work on the robot; at most a camera period)")
+            ->check(CLI::Range(0.0, 40.0))
+            ->capture_default_str()
+            ->each([o](const std::string&) { o->latency_given = true; });
+        sub.add_option("--tissue-latency-ms", o->tissue_latency_ms,
+                       "Virtual time: the tissue loop's estimate reaches the probe loop this long after its pair "
+                       "is taken (ELAS and tracking on the robot; at most a tissue period)")
+            ->check(CLI::Range(0.0, 100.0))
+            ->capture_default_str()
+            ->each([o](const std::string&) { o->latency_given = true; });
         sub.add_flag("--no-depth-refine", o->no_depth_refine,
                      "Take the tissue tracker's ROI depths from the ELAS cloud as they are, without aligning the "
                      "stereo pair around each ROI centre");

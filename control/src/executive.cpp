@@ -97,14 +97,20 @@ ScopedFifo::~ScopedFifo() {
   }
 }
 
-std::size_t Executive::add(const rates::RateGroup& group, Step step) {
+std::size_t Executive::add(const rates::RateGroup& group, Step step, Step deliver) {
+  const std::string name(group.name);
   if (group.period_ns <= 0) {
-    throw std::invalid_argument("executive: group '" + std::string(group.name) + "' has no period");
+    throw std::invalid_argument("executive: group '" + name + "' has no period");
   }
   if (!step) {
-    throw std::invalid_argument("executive: group '" + std::string(group.name) + "' has no step");
+    throw std::invalid_argument("executive: group '" + name + "' has no step");
   }
-  groups_.push_back({group, std::move(step), {}});
+  if (deliver && (group.latency_ns < 0 || group.latency_ns > group.period_ns)) {
+    throw std::invalid_argument("executive: group '" + name + "': delivery latency " +
+                                std::to_string(group.latency_ns) + " ns is outside 0.." +
+                                std::to_string(group.period_ns) + " ns (its period)");
+  }
+  groups_.push_back({group, std::move(step), std::move(deliver), {}});
   return groups_.size() - 1;
 }
 
@@ -113,34 +119,78 @@ void Executive::run_virtual(hal::VirtualClock& clock, std::int64_t duration_ns) 
   const std::int64_t end = start + duration_ns;
   stop_.store(false);
   start_ns_.store(start, std::memory_order_release);
+  constexpr std::int64_t kNone = -1;
   std::vector<std::int64_t> next(groups_.size());
+  // Per group: the time its last cycle's result is due (kNone: nothing pending), that cycle's
+  // release and its work so far (step, then delivery: one cycle's work in the statistics).
+  std::vector<std::int64_t> due(groups_.size(), kNone), released(groups_.size(), 0), work(groups_.size(), 0);
   for (std::size_t i = 0; i < groups_.size(); ++i) {
     next[i] = start + groups_[i].group.period_ns;
   }
+  auto deliver = [&](std::size_t i) {
+    Group& g = groups_[i];
+    clock.sleep_until_ns(due[i]);
+    const std::int64_t t0 = monotonic_ns();
+    g.deliver(released[i]);
+    g.stats.exec.add(work[i] + monotonic_ns() - t0);
+    due[i] = kNone;
+  };
   for (;;) {
+    if (stop_.load(std::memory_order_relaxed)) {
+      break;
+    }
+    // The earliest event: a result due (before any release at the same time: a result delivered
+    // at t is there for the steps released at t), else a release; ties in the order added.
+    std::size_t best_due = groups_.size();
+    for (std::size_t i = 0; i < groups_.size(); ++i) {
+      if (due[i] != kNone && due[i] <= end && (best_due == groups_.size() || due[i] < due[best_due])) {
+        best_due = i;
+      }
+    }
     std::size_t best = groups_.size();
     for (std::size_t i = 0; i < groups_.size(); ++i) {
       if (next[i] <= end && (best == groups_.size() || next[i] < next[best])) {
         best = i;
       }
     }
-    if (best == groups_.size() || stop_.load(std::memory_order_relaxed)) {
+    if (best_due != groups_.size() && (best == groups_.size() || due[best_due] <= next[best])) {
+      deliver(best_due);
+      continue;
+    }
+    if (best == groups_.size()) {
       break;
     }
     Group& g = groups_[best];
     clock.sleep_until_ns(next[best]);
     const std::int64_t t0 = monotonic_ns();
     g.step(next[best]);
-    g.stats.exec.add(monotonic_ns() - t0);
+    const std::int64_t step_ns = monotonic_ns() - t0;
     g.stats.jitter.add(0);
     if (g.stats.cycles > 0) {
       g.stats.period.add(g.group.period_ns);
     }
     ++g.stats.cycles;
+    if (g.deliver) {
+      released[best] = next[best];
+      work[best] = step_ns;
+      due[best] = next[best] + g.group.latency_ns;
+      if (g.group.latency_ns == 0 && !stop_.load(std::memory_order_relaxed)) {
+        deliver(best);
+      }
+    } else {
+      g.stats.exec.add(step_ns);
+    }
     next[best] += g.group.period_ns;
   }
+  // Results still pending (the run stopped, or they fall due after its end) are not delivered;
+  // their cycles' work still counts.
+  for (std::size_t i = 0; i < groups_.size(); ++i) {
+    if (due[i] != kNone) {
+      groups_[i].stats.exec.add(work[i]);
+    }
+  }
   if (!stop_.load(std::memory_order_relaxed)) {
-    clock.sleep_until_ns(end);  // a stopped run leaves the clock at its last release
+    clock.sleep_until_ns(end);  // a stopped run leaves the clock at its last event
   }
 }
 
@@ -169,6 +219,9 @@ void Executive::run_group(Group& g, std::int64_t start_ns, std::int64_t end_ns, 
     }
     last_wake = wake;
     g.step(next);
+    if (g.deliver) {
+      g.deliver(next);  // in real time the result is there when the work is done
+    }
     const std::int64_t done = monotonic_ns();
     previous_done = done;
     g.stats.exec.add(done - wake);

@@ -202,7 +202,7 @@ ts_cli_test(scan_short_hold 0 ARGS scan --motion profile1 --task hold --seconds 
             FILE2 ${TS_SCAN_REPORT}/servoing.csv
             FILE2_REGEX "^t_s,[a-z_,]+,contact,probe_lateral_mm,probe_elevation_mm,probe_press_mm\n.*\n[0-9.]+,[-0-9.e,]+,1,-?[0-9.e-]+,-?[0-9.e-]+,-?[0-9.e-]+\n"
             FILE ${TS_SCAN_REPORT}/scan.json
-            FILE_REGEX "\"contact_time_s\": [0-9.]+,.*\"cpu_target\":.*\"faults\": \\[[^]]*\"marker_hidden@5:0.4\"[^]]*\\],.*\"loops\": {.*\"marker_misses\": 1[0-9],.*\"overruns\":.*\"probe_hz\":.*\"servo_hz\":.*\"tissue_hz\":.*\"seed\": 2,.*\"servoing\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+,.*\"translation_error_mm\": {.*\"sim_seconds\":.*\"timing_ms\": {.*\"marker\":.*\"reconstruction\":.*\"servo_cycle\":.*\"tracking\":.*\"tracking\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+.*\"ultrasound\": {.*\"contact_fraction\": [0-9.]+,.*\"ncc_mean\": [0-9.]+.*\"wall_seconds\":")
+            FILE_REGEX "\"contact_time_s\": [0-9.]+,.*\"cpu_target\":.*\"delivery_latency_ms\": {[^}]*\"probe\": 5.0,[^}]*\"tissue\": 30.0[^}]*},.*\"faults\": \\[[^]]*\"marker_hidden@5:0.4\"[^]]*\\],.*\"loops\": {.*\"marker_misses\": 1[0-9],.*\"overruns\":.*\"probe_hz\":.*\"servo_hz\":.*\"tissue_hz\":.*\"seed\": 2,.*\"servoing\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+,.*\"translation_error_mm\": {.*\"sim_seconds\":.*\"timing_ms\": {.*\"marker\":.*\"reconstruction\":.*\"servo_cycle\":.*\"tracking\":.*\"tracking\": {.*\"rotation_error_deg\": {.*\"mean\": [0-9.]+.*\"ultrasound\": {.*\"contact_fraction\": [0-9.]+,.*\"ncc_mean\": [0-9.]+.*\"wall_seconds\":")
 # The loops on their own threads (--realtime): the same sequence reaches contact and the results
 # carry the executive's statistics per loop. A sanitizer build runs the vision several times slower
 # than its real-time budget (the probe loop drops camera pairs), so it is given longer.
@@ -254,6 +254,10 @@ ts_cli_test(scan_live_bad_hand_eye 1 ARGS ${TS_LIVE_ARGS} --hal qla --stereo v4l
 ts_cli_test(scan_live_bench_only 1 ARGS ${TS_LIVE_ARGS} --hal qla --stereo v4l2:/dev/video63 --fault marker_hidden@1:1
             --hand-eye ${TS_CLI_DATA}/plan_outside.yaml --plan ${TS_CLI_DATA}/plan_outside.yaml
             STDERR "--fault scripts the bench world")
+# The vision loops' delivery latencies are the virtual-time bench's; in real time the work is the delay.
+ts_cli_test(scan_latency_realtime 1 ARGS scan --realtime --tissue-latency-ms 10
+            STDERR "--tissue-latency-ms set the delivery delay of the virtual-time bench")
+ts_cli_test(scan_latency_range 2 ARGS scan --probe-latency-ms 41 STDERR "--probe-latency-ms")
 ts_cli_test(scan_live_only_option 1 ARGS scan --calib ${TS_CLI_DATA}/plan_outside.yaml
             STDERR "--calib belongs to a live scan \\(--ultrasound SOURCE\\)")
 ts_cli_test(scan_live_no_camera 1 ARGS ${TS_LIVE_ARGS} --hal qla --stereo v4l2:/dev/video63

@@ -55,6 +55,100 @@ TEST_CASE("Virtual time releases every group at its absolute deadlines, in order
   CHECK(calls2 == calls);
 }
 
+TEST_CASE("Virtual time delivers a group's result one latency after its release", "[control][executive]") {
+  // A 10 Hz group whose result is due 30 ms after its release, read by a 25 Hz group: the result
+  // of the release at t is what every release from t + 30 ms on sees, never one before.
+  control::Executive ex;
+  hal::VirtualClock clock(0);
+  rates::RateGroup slow = rates::kTissue;
+  slow.latency_ns = 30'000'000;
+  std::int64_t computed = -1, delivered = -1;               // the release whose result is computed / visible
+  std::vector<std::pair<std::int64_t, std::int64_t>> seen;  // (reader's release, result it sees)
+  std::vector<std::int64_t> deliveries;
+  ex.add(rates::kProbe, [&](std::int64_t t) { seen.emplace_back(t, delivered); });
+  ex.add(
+      slow, [&](std::int64_t t) { computed = t; },
+      [&](std::int64_t t) {
+        CHECK(t == computed);  // the release of the cycle being delivered
+        CHECK(clock.now_ns() == t + slow.latency_ns);
+        deliveries.push_back(clock.now_ns());
+        delivered = t;
+      });
+  ex.run_virtual(clock, 1'000'000'000);
+  REQUIRE(deliveries.size() == 9);  // the release at 1 s would be due after the run's end: dropped
+  CHECK(deliveries.front() == 130'000'000);
+  CHECK(ex.stats(1).cycles == 10);
+  CHECK(ex.stats(1).exec.count() == 10);  // the undelivered cycle's work counts too
+  for (const auto& [t, result] : seen) {
+    const std::int64_t expected = t < 130'000'000 ? -1 : ((t - 30'000'000) / 100'000'000) * 100'000'000;
+    INFO("reader at " << t);
+    CHECK(result == expected);
+  }
+
+  // A latency of one period: due at the next release, and delivered before it.
+  control::Executive ex2;
+  hal::VirtualClock clock2(0);
+  rates::RateGroup whole = rates::kTissue;
+  whole.latency_ns = whole.period_ns;
+  std::vector<char> order;
+  ex2.add(
+      whole, [&](std::int64_t) { order.push_back('s'); }, [&](std::int64_t) { order.push_back('d'); });
+  ex2.run_virtual(clock2, 300'000'000);
+  CHECK(order == std::vector<char>{'s', 'd', 's', 'd', 's'});
+
+  // Latency 0: straight after the step. A stop from a step drops its delivery with every release.
+  control::Executive ex3;
+  hal::VirtualClock clock3(0);
+  rates::RateGroup now = rates::kProbe;
+  now.latency_ns = 0;
+  int steps = 0, delivered3 = 0;
+  ex3.add(
+      now,
+      [&](std::int64_t) {
+        if (++steps == 3) {
+          ex3.stop();
+        }
+      },
+      [&](std::int64_t t) {
+        CHECK(clock3.now_ns() == t);
+        ++delivered3;
+      });
+  ex3.run_virtual(clock3, 1'000'000'000);
+  CHECK(steps == 3);
+  CHECK(delivered3 == 2);
+
+  // A result cannot be due after the group's next release.
+  control::Executive bad;
+  rates::RateGroup late = rates::kProbe;
+  late.latency_ns = late.period_ns + 1;
+  CHECK_THROWS_WITH(bad.add(
+                        late, [](std::int64_t) {}, [](std::int64_t) {}),
+                    Catch::Contains("delivery latency 40000001 ns is outside 0..40000000 ns"));
+  late.latency_ns = -1;
+  CHECK_THROWS_AS(bad.add(
+                      late, [](std::int64_t) {}, [](std::int64_t) {}),
+                  std::invalid_argument);
+  CHECK_NOTHROW(bad.add(late, [](std::int64_t) {}));  // no delivery step: the latency is not used
+}
+
+TEST_CASE("In real time a group's result is delivered straight after its step", "[control][executive]") {
+  control::Executive ex;
+  const rates::RateGroup g{
+      "test", 500.0, rates::period_from_hz(500.0), 0, rates::period_from_hz(500.0), rates::period_from_hz(500.0)};
+  std::int64_t stepped = -1;
+  int mismatched = 0, deliveries = 0;
+  ex.add(
+      g, [&](std::int64_t t) { stepped = t; },
+      [&](std::int64_t t) {
+        mismatched += t == stepped ? 0 : 1;
+        ++deliveries;
+      });
+  (void)ex.run_realtime(50'000'000);
+  CHECK(deliveries == static_cast<int>(ex.stats(0).cycles));
+  CHECK(deliveries > 0);
+  CHECK(mismatched == 0);
+}
+
 TEST_CASE("A real-time overrun is counted and skipped, never caught up with a burst", "[control][executive]") {
   control::Executive ex;
   const rates::RateGroup g{"test", 500.0, rates::period_from_hz(500.0), 0, rates::period_from_hz(500.0), 0};

@@ -5,14 +5,17 @@
 // Two drivers run the same groups:
 //   run_virtual()  deterministic stepping on a hal::VirtualClock: releases in deadline order (ties
 //                  in the order the groups were added), time advanced to each deadline; the same
-//                  inputs give the same sequence of calls.
+//                  inputs give the same sequence of calls. Compute takes no virtual time, so a
+//                  group's result is handed on by its `deliver` step at release + the group's
+//                  latency_ns: the delay a loop's work puts between its input and its output.
 //   run_realtime() one thread per group on CLOCK_MONOTONIC; each asks for SCHED_FIFO at its
 //                  group's priority, memory is locked and the fastest group is pinned to the last
 //                  CPU; what was refused is reported (the loops run anyway). Waiting is a hybrid:
 //                  clock_nanosleep to `spin_ns` before the deadline, then a spin.
 //                  prepare_realtime() creates and configures those threads ahead of the run
 //                  (parked), so that a deadline kept across its start (the boards' watchdog) is
-//                  not lost to thread creation.
+//                  not lost to thread creation. A group's `deliver` runs right after its step:
+//                  the work itself is the latency.
 // A step is called with its release deadline (ns on the clock). Steps must not allocate, lock or
 // log on the servo path; the executive itself does none of these after start.
 #pragma once
@@ -193,8 +196,13 @@ class Executive {
  public:
   using Step = std::function<void(std::int64_t deadline_ns)>;
 
-  /// Adds a group; before running only. Returns its index.
-  std::size_t add(const rates::RateGroup& group, Step step);
+  /// Adds a group; before running only. Returns its index. `deliver` (optional) is the part of
+  /// the cycle that makes its result visible to the other loops, called with the cycle's release
+  /// deadline: in virtual time at release + group.latency_ns (before any release at that time; a
+  /// stop or the run's end drops a result not yet due), in real time straight after the step.
+  /// Throws std::invalid_argument for a group without a period, a missing step, or, with
+  /// `deliver`, a latency outside 0..period (a result must be delivered before the next release).
+  std::size_t add(const rates::RateGroup& group, Step step, Step deliver = {});
   [[nodiscard]] std::size_t size() const noexcept { return groups_.size(); }
   [[nodiscard]] const rates::RateGroup& group(std::size_t i) const { return groups_.at(i).group; }
   [[nodiscard]] const LoopStats& stats(std::size_t i) const { return groups_.at(i).stats; }
@@ -233,6 +241,7 @@ class Executive {
   struct Group {
     rates::RateGroup group;
     Step step;
+    Step deliver;
     LoopStats stats;
   };
   void run_group(Group& g, std::int64_t start_ns, std::int64_t end_ns, std::int64_t spin_ns);

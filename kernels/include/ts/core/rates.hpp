@@ -19,7 +19,7 @@ struct RateGroup {
   std::int64_t period_ns;    ///< 1e9 / rate_hz, rounded to the nanosecond
   int priority;              ///< SCHED_FIFO priority asked for in real-time mode (1..99; 0 = SCHED_OTHER)
   std::int64_t deadline_ns;  ///< a cycle finishing later than this after its release is an overrun
-  std::int64_t latency_ns;   ///< virtual-time mode: fixed delay from release to delivery of the result
+  std::int64_t latency_ns;   ///< virtual-time mode: fixed delay from release to delivery of the result (<= period)
   int nice = 0;              ///< real-time mode, SCHED_OTHER groups (priority 0): the thread's nice value
 };
 
@@ -35,12 +35,15 @@ inline constexpr RateGroup kServo{"servo", 1500.0, period_from_hz(1500.0), 80, p
 // threads for the rest of each second, the servo with them: 51 ms measured on 2 cores, past the
 // boards' 30 ms watchdog. The probe loop is niced above the tissue loop: its cycles are short and
 // its goal feeds the servo.
+// Delivery latencies (virtual time, where compute takes no time): a vision loop's result reaches
+// the other loops this long after its release, the time its work takes on the controller PC.
+// Measured here (2-core VM, AVX-512; docs/scan.md): marker detection + PnP + PBVS 0.8-2.2 ms a
+// call; ELAS + cloud + tracking 17-18 ms median, 26 ms at most. Rounded up with room for a busier
+// PC. In real time the latency is the work itself.
 /// Probe loop: KeyDot marker detection + PnP, PBVS control law (paper: 25 Hz).
-inline constexpr RateGroup kProbe{"probe", 25.0, period_from_hz(25.0), 0, period_from_hz(25.0), period_from_hz(25.0),
-                                  -5};
+inline constexpr RateGroup kProbe{"probe", 25.0, period_from_hz(25.0), 0, period_from_hz(25.0), 5'000'000, -5};
 /// Tissue loop: ELAS reconstruction + five-part tissue tracking (paper: about 10 Hz).
-inline constexpr RateGroup kTissue{"tissue", 10.0, period_from_hz(10.0), 0, period_from_hz(10.0), period_from_hz(10.0),
-                                   0};
+inline constexpr RateGroup kTissue{"tissue", 10.0, period_from_hz(10.0), 0, period_from_hz(10.0), 30'000'000, 0};
 
 inline constexpr std::array<RateGroup, 3> kAllGroups{kServo, kProbe, kTissue};
 
