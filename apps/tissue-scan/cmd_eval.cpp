@@ -26,9 +26,11 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "cli.hpp"
+#include "ts/core/rates.hpp"
 #include "ts/hal/mock/scene.hpp"
 #include "ts/io/csv.hpp"
 #include "ts/io/errors.hpp"
@@ -48,6 +50,9 @@ struct EvalOptions {
   std::string json;
   std::string report;
   std::string texture;  ///< scan --texture for every trial ("": the scan's default)
+  /// scan --probe-latency-ms / --tissue-latency-ms for every trial (the rates table's by default).
+  double probe_latency_ms = 1e-6 * static_cast<double>(rates::kProbe.latency_ns);
+  double tissue_latency_ms = 1e-6 * static_cast<double>(rates::kTissue.latency_ns);
 };
 
 struct MeanStd {
@@ -280,8 +285,11 @@ int run_eval(const EvalOptions& o) {
   std::error_code ec;
   std::filesystem::create_directories(base, ec);
   if (ec) throw io::InputError("eval: cannot create '" + base.string() + "': " + ec.message());
-  std::fprintf(stderr, "eval: %zu scans of %.0f s (seed %llu), %d at a time; trial logs in %s\n", trials.size(),
-               o.seconds, static_cast<unsigned long long>(o.seed), jobs, base.c_str());
+  std::fprintf(stderr,
+               "eval: %zu scans of %.0f s (seed %llu, delivery latency probe %g ms, tissue %g ms), %d at a time; trial "
+               "logs in %s\n",
+               trials.size(), o.seconds, static_cast<unsigned long long>(o.seed), o.probe_latency_ms,
+               o.tissue_latency_ms, jobs, base.c_str());
   const auto wall0 = std::chrono::steady_clock::now();
   std::atomic<std::size_t> next{0};
   std::atomic<int> done{0};
@@ -299,6 +307,13 @@ int run_eval(const EvalOptions& o) {
                                     "--task",      "hold",
                                     "--report",    dir.string()};
       if (t.no_mc) args.push_back("--no-mc");
+      for (const auto& [flag, ms] : {std::pair{"--probe-latency-ms", o.probe_latency_ms},
+                                     std::pair{"--tissue-latency-ms", o.tissue_latency_ms}}) {
+        char text[32];
+        std::snprintf(text, sizeof text, "%.17g", ms);
+        args.emplace_back(flag);
+        args.emplace_back(text);
+      }
       if (!o.texture.empty()) {
         args.push_back("--texture");
         args.push_back(o.texture);
@@ -383,6 +398,7 @@ int run_eval(const EvalOptions& o) {
                            {"seconds", o.seconds},
                            {"texture", o.texture.empty() ? hal::mock::default_texture_path() : o.texture},
                            {"jobs", jobs},
+                           {"delivery_latency_ms", {{"probe", o.probe_latency_ms}, {"tissue", o.tissue_latency_ms}}},
                            {"wall_seconds", wall_s},
                            {"interrupted", interrupted},
                            {"table_ii_servoing", t2.json},
@@ -459,6 +475,14 @@ Subcommand eval_subcommand() {
                        "Write a report here: index.html with the tables and Fig. 5, each trial's own report");
         sub.add_option("--texture", o->texture,
                        "Phantom texture image of every trial (default: the scan's, the in-vivo frame)");
+        sub.add_option("--probe-latency-ms", o->probe_latency_ms,
+                       "Every trial's probe delivery latency (scan --probe-latency-ms)")
+            ->check(CLI::Range(0.0, 40.0))
+            ->capture_default_str();
+        sub.add_option("--tissue-latency-ms", o->tissue_latency_ms,
+                       "Every trial's tissue delivery latency (scan --tissue-latency-ms)")
+            ->check(CLI::Range(0.0, 100.0))
+            ->capture_default_str();
         return [o] { return run_eval(*o); };
       }};
 }

@@ -231,6 +231,7 @@ ts_cli_test(scan_bad_fault 2 ARGS scan --fault marker_hidden@5 STDERR "marker_hi
 # here its options are checked.
 ts_cli_test(eval_bad_seconds 2 ARGS eval --seconds 1 STDERR "--seconds")
 ts_cli_test(eval_bad_jobs 2 ARGS eval --jobs 0 STDERR "--jobs")
+ts_cli_test(eval_bad_latency 2 ARGS eval --tissue-latency-ms 101 STDERR "--tissue-latency-ms")
 ts_cli_test(eval_bad_texture 1 ARGS eval --texture ${CMAKE_CURRENT_BINARY_DIR}/no_such_texture.png
             STDERR "eval: --texture: .*no_such_texture.png")
 ts_cli_test(scan_plan_outside 1 ARGS scan --plan ${TS_CLI_DATA}/plan_outside.yaml
