@@ -432,6 +432,9 @@ nlohmann::json recording_meta(const ScanOptions& o, int w, int h, double rate_hz
           {"stereo", o.stereo.empty() ? std::string("bench renderer") : o.stereo},
           {"camera", camera},
           {"vision", {{"elas_preset", kScanElasPreset}, {"max_disparity", kScanMaxDisparity}, {"normal_step", 2}}},
+          {"delivery_latency_ms", o.realtime || live
+                                      ? nlohmann::json(nullptr)
+                                      : nlohmann::json{{"probe", o.probe_latency_ms}, {"tissue", o.tissue_latency_ms}}},
           {"servo_period_ns", rates::kServo.period_ns}};
 }
 
