@@ -60,11 +60,14 @@ void print_info_table(const nlohmann::json& j) {
   for (const auto& t : j["simd"]["targets"]) {
     std::printf(" %s", t.get<std::string>().c_str());
   }
-  std::printf("\n\n%-8s %10s %12s %9s %13s\n", "loop", "rate (Hz)", "period (us)", "priority", "deadline (us)");
+  std::printf("\n\n%-8s %10s %12s %9s %13s %13s\n", "loop", "rate (Hz)", "period (us)", "priority", "deadline (us)",
+              "delivery (us)");
   for (const auto& g : rates::kAllGroups) {
-    std::printf("%-8.*s %10.1f %12.1f %9d %13.1f\n", static_cast<int>(g.name.size()), g.name.data(), g.rate_hz,
-                static_cast<double>(g.period_ns) * 1e-3, g.priority, static_cast<double>(g.deadline_ns) * 1e-3);
+    std::printf("%-8.*s %10.1f %12.1f %9d %13.1f %13.1f\n", static_cast<int>(g.name.size()), g.name.data(), g.rate_hz,
+                static_cast<double>(g.period_ns) * 1e-3, g.priority, static_cast<double>(g.deadline_ns) * 1e-3,
+                static_cast<double>(g.latency_ns) * 1e-3);
   }
+  std::printf("(delivery: virtual time's delay from a loop's release to its result, standing in for its work)\n");
   std::printf("\nboard watchdog %.1f ms, camera %dx%d at %.0f Hz (latency %.0f ms)\n",
               static_cast<double>(rates::kBoardWatchdog_ns) * 1e-6, rates::kImageWidth_px, rates::kImageHeight_px,
               rates::kCameraRate_hz, static_cast<double>(rates::kCameraLatency_ns) * 1e-6);

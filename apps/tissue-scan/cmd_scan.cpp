@@ -1989,6 +1989,10 @@ int run_scan(const ScanOptions& o) {
                   static_cast<unsigned long long>(ls.missed), 1e-3 * static_cast<double>(ls.jitter.percentile(0.99)),
                   1e-3 * static_cast<double>(ls.jitter.max()), i + 1 < exec.size() ? ";" : "\n");
     }
+  } else {
+    std::printf(
+        "  virtual time: the probe's goal delivered %.0f ms, the tissue estimate %.0f ms after its loop's release\n",
+        1e-6 * static_cast<double>(probe_group.latency_ns), 1e-6 * static_cast<double>(tissue_group.latency_ns));
   }
   std::printf(
       "  median ms per call: reconstruction %.1f, tracking %.1f, marker %.2f, servo cycle %.3f, ultrasound %.2f\n",
