@@ -16,6 +16,7 @@
 #include "ts/control/executive.hpp"
 #include "ts/control/joint_pid.hpp"
 #include "ts/control/psm_arm.hpp"
+#include "ts/core/pose.hpp"
 #include "ts/hal/mock/actuator_plant.hpp"
 #include "ts/hal/mock/mock_arm_io.hpp"
 #include "ts/io/errors.hpp"
@@ -41,6 +42,7 @@ struct Options {
   std::string out;
   std::string tool;
   std::string kinematics;
+  bool engage = false;
 };
 
 int run(const Options& o) {
@@ -97,8 +99,17 @@ int run(const Options& o) {
   config.gains = arm_gains_of(o.link, io_file);
   if (wire) config.board_ids = io_file.board_ids;
   config.home_jp = start_jp;
-  config.engage_tool = false;
+  config.engage_tool = o.engage;
   control::PsmArm psm(arm_io, kin, 1.0 / o.rate, config);
+  if (o.engage) {
+    const control::ToolModel& tool = kin.tool();
+    std::fprintf(stderr,
+                 "servo-bench: the start-up engages the tool %s: roll %.0f..%.0f deg, wrist pitch %.0f..%.0f deg, "
+                 "wrist yaw %.0f..%.0f deg, then home (nothing may be in its jaws)\n",
+                 tool.name.c_str(), rad_to_deg(tool.engage_lower[0]), rad_to_deg(tool.engage_upper[0]),
+                 rad_to_deg(tool.engage_lower[1]), rad_to_deg(tool.engage_upper[1]), rad_to_deg(tool.engage_lower[2]),
+                 rad_to_deg(tool.engage_upper[2]));
+  }
   if (Status st = psm.enable(); !st.is_ok()) {
     throw io::InputError("servo-bench: the arm: " + std::string(st.reason()));
   }
@@ -191,6 +202,7 @@ int run(const Options& o) {
                           {"tip_hold_error_max_mm", worst_mm},
                           {"arm_state", control::to_string(psm.state())},
                           {"holding_cycles", ready_cycles},
+                          {"tool_engaged", o.engage && ready_cycles > 0},
                           {"fault", fault[0] != '\0' ? nlohmann::json(fault) : nlohmann::json(nullptr)}});
   }
   return fault[0] != '\0' ? kExitFailure : kExitOk;
@@ -225,6 +237,9 @@ Subcommand servo_bench_subcommand() {
             ->check(CLI::ExistingFile);
         sub.add_option("-o,--output", o->out, "Directory for arm_log.csv (the last second of servo cycles)");
         sub.add_flag("--json", o->json, "Print the statistics as one JSON object on stdout");
+        sub.add_flag("--engage", o->engage,
+                     "Engage the tool after homing, as a newly inserted tool needs (roll and wrist through the "
+                     "tool file's \"tool-engage-position\" range and back; the jaws must be empty), then hold");
         return [o] { return run(*o); };
       }};
 }

@@ -44,6 +44,9 @@ control::ToolModel load_tool(const std::string& path) {
   t.actuator_to_joint = f.actuator_to_joint;
   t.jaw_min = f.jaw_min;
   t.jaw_max = f.jaw_max;
+  t.has_engage = f.has_engage;
+  t.engage_lower = f.engage_lower;
+  t.engage_upper = f.engage_upper;
   return t;
 }
 

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <fstream>
 #include <stdexcept>
+#include <string>
 
 namespace ts::control {
 namespace {
@@ -99,6 +100,15 @@ PsmArm::PsmArm(hal::ArmIO& io, PsmKinematics kinematics, double period_s, PsmArm
   if (!std::isfinite(c_.jaw_effort_Nm) || std::abs(c_.jaw_effort_Nm) > 0.16) {
     throw std::invalid_argument("PsmArm: jaw_effort_Nm must be within the tool's +-0.16 Nm");
   }
+  if (const ToolModel& tool = kin_.tool(); tool.has_engage) {
+    for (std::size_t j = 0; j < 4; ++j) {
+      if (!(tool.engage_lower[j] <= tool.engage_upper[j]) || !std::isfinite(tool.engage_lower[j]) ||
+          !std::isfinite(tool.engage_upper[j])) {
+        throw std::invalid_argument("PsmArm: the tool " + tool.name + "'s engage range, entry " +
+                                    std::to_string(j + 1) + ": lower must be finite and at most upper");
+      }
+    }
+  }
   cmd_.board_count = hal::kMaxBoardsPerArm;
   for (int b = 0; b < hal::kMaxBoardsPerArm; ++b) {
     cmd_.boards[static_cast<std::size_t>(b)].board_id = c_.board_ids[static_cast<std::size_t>(b)];
@@ -118,6 +128,12 @@ Status PsmArm::enable() noexcept {
   }
   if (state_ != ArmState::disabled) {
     return Status::ok();  // already on its way
+  }
+  if (c_.engage_tool && !kin_.tool().has_engage) {
+    return Status::error(
+        "PSM: the tool %s has no engage range (\"tool-engage-position\" in its dVRK tool file): "
+        "add it to the file, or start without the tool engage",
+        kin_.tool().name.c_str());
   }
   if (io_.state() == hal::LifecycleState::inactive) {
     if (Status s = io_.activate(); !s.is_ok()) {
@@ -406,11 +422,13 @@ Status PsmArm::run_state(std::int64_t now) noexcept {
     case ArmState::engaging: {
       JointVector target = c_.home_jp;
       if (state_ == ArmState::engaging && engage_leg_ < 2) {
-        const double sign = engage_leg_ == 0 ? 1.0 : -1.0;
+        // The tool's engage positions (upper, then lower), within the joint limits.
         const auto& rows = kin_.rows();
-        target[3] = std::clamp(c_.home_jp[3] + sign * c_.engage_roll_rad, rows[3].q_min + 0.01, rows[3].q_max - 0.01);
-        target[4] = c_.home_jp[4] + sign * c_.engage_wrist_rad;
-        target[5] = c_.home_jp[5] + sign * c_.engage_wrist_rad;
+        const ToolModel& tool = kin_.tool();
+        const std::array<double, 4>& p = engage_leg_ == 0 ? tool.engage_upper : tool.engage_lower;
+        for (std::size_t j = 3; j < 6; ++j) {
+          target[j] = std::clamp(p[j - 3], rows[j].q_min + 0.01, rows[j].q_max - 0.01);
+        }
       }
       if (Status s = servo_.servo_jp(target, 0.0); !s.is_ok()) {
         return Status::deactivate("%s: %.*s", to_string(state_), static_cast<int>(s.reason().size()),

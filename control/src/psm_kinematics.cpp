@@ -30,6 +30,9 @@ ToolModel large_needle_driver_400006() {
       0, 0, -1.2177, 1.2177;
   t.jaw_min = deg_to_rad(-40.0);
   t.jaw_max = deg_to_rad(80.0);
+  t.has_engage = true;  // roll +-260 deg, wrist +-15 deg
+  t.engage_lower = {deg_to_rad(-260.0), deg_to_rad(-15.0), deg_to_rad(-15.0), 0.0};
+  t.engage_upper = {deg_to_rad(260.0), deg_to_rad(15.0), deg_to_rad(15.0), 0.0};
   return t;
 }
 
@@ -38,6 +41,8 @@ ToolModel cadiere_forceps_400049() {
   t.name = "CADIERE_FORCEPS_400049";
   t.jaw_min = deg_to_rad(-20.0);
   t.jaw_max = deg_to_rad(80.0);
+  t.engage_lower = {deg_to_rad(-260.0), deg_to_rad(-10.0), deg_to_rad(-10.0), 0.0};  // wrist +-10 deg
+  t.engage_upper = {deg_to_rad(260.0), deg_to_rad(10.0), deg_to_rad(10.0), 0.0};
   return t;
 }
 

@@ -174,6 +174,12 @@ DvrkToolFile read_dvrk_tool(const std::string& path) {
     }
     t.engage_lower = vector4(engage.at("lower"), path + ": \"tool-engage-position\": \"lower\"");
     t.engage_upper = vector4(engage.at("upper"), path + ": \"tool-engage-position\": \"upper\"");
+    for (std::size_t i = 0; i < 4; ++i) {
+      if (t.engage_lower[i] > t.engage_upper[i]) {
+        throw InputError(path + ": \"tool-engage-position\": entry " + std::to_string(i + 1) + " has lower " +
+                         std::to_string(t.engage_lower[i]) + " above upper " + std::to_string(t.engage_upper[i]));
+      }
+    }
     t.has_engage = true;
   }
   return t;

@@ -96,6 +96,11 @@ ts_cli_test(servo_bench_fault 1 ARGS servo-bench --seconds 1 --watchdog-ms 300 -
 ts_cli_test(servo_bench_tool 0 ARGS servo-bench --seconds 0.3 --watchdog-ms 300
             --tool ${PROJECT_SOURCE_DIR}/tests/data/dvrk/CADIERE_FORCEPS_400049.json --json
             STDOUT "\"arm_state\":\"disabled\".*\"fault\":null")
+# The tool engage after homing, over the tool file's range, then the hold.
+ts_cli_test(servo_bench_engage 0 ARGS servo-bench --engage --seconds 8 --watchdog-ms 300
+            --tool ${PROJECT_SOURCE_DIR}/tests/data/dvrk/CADIERE_FORCEPS_400049.json --json
+            STDOUT "\"tool_engaged\":true"
+            STDERR "engages the tool CADIERE_FORCEPS_400049: roll -260..260 deg, wrist pitch -10..10 deg")
 ts_cli_test(servo_bench_bad_tool 1 ARGS servo-bench --tool ${CMAKE_CURRENT_SOURCE_DIR}/data/plan_outside.yaml
             STDERR "plan_outside.yaml: not a dVRK tool JSON file")
 ts_cli_test(servo_bench_bad_fault 2 ARGS servo-bench --fault bogus@1 STDERR "unknown kind 'bogus' \\(kinds: read_failure")

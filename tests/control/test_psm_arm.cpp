@@ -7,6 +7,7 @@
 #include <fstream>
 #include <limits>
 #include <string>
+#include <utility>
 
 #include "dvrk_files.hpp"
 #include "psm_model.hpp"
@@ -52,7 +53,7 @@ struct Bench {
   hal::mock::MockArmIO io{plant, clock};
   control::PsmArm arm;
 
-  Bench() : arm(io, control::PsmKinematics{}, kPeriod_s) {
+  explicit Bench(control::PsmKinematics kin = control::PsmKinematics{}) : arm(io, std::move(kin), kPeriod_s) {
     actuators.set_position(0, 12 * kDeg);  // somewhere off home: the preload must find it
     actuators.set_position(1, -7 * kDeg);
     actuators.set_position(2, 0.004);
@@ -102,6 +103,53 @@ struct Bench {
 };
 
 }  // namespace
+
+TEST_CASE("The tool engage visits the tool's own engage range: upper, lower, home", "[control][arm]") {
+  // A tool whose range differs from the built-in Cadiere's (roll -60..90 deg, wrist pitch -5..12,
+  // wrist yaw -8..3): the sweep follows the file, not a built-in symmetric range.
+  control::ToolModel tool = control::cadiere_forceps_400049();
+  tool.engage_lower = {-60 * kDeg, -5 * kDeg, -8 * kDeg, 0.0};
+  tool.engage_upper = {90 * kDeg, 12 * kDeg, 3 * kDeg, 0.0};
+  Bench b{control::PsmKinematics(tool)};
+  REQUIRE(b.arm.enable().is_ok());
+  std::array<double, 3> lo{0, 0, 0}, hi{0, 0, 0};
+  for (int i = 0; i < 15 * 1500 && b.arm.state() != ArmState::ready; ++i) {
+    REQUIRE(b.step().code() != StatusCode::deactivate);
+    if (b.arm.state() == ArmState::engaging) {
+      for (std::size_t j = 0; j < 3; ++j) {
+        lo[j] = std::min(lo[j], b.arm.measured_jp()[j + 3]);
+        hi[j] = std::max(hi[j], b.arm.measured_jp()[j + 3]);
+      }
+    }
+  }
+  REQUIRE(b.arm.state() == ArmState::ready);
+  for (std::size_t j = 0; j < 3; ++j) {
+    INFO("joint " << j + 4);
+    CHECK(lo[j] == Approx(tool.engage_lower[j]).margin(3.5 * kDeg));  // the goal tolerance, 3 deg
+    CHECK(hi[j] == Approx(tool.engage_upper[j]).margin(3.5 * kDeg));
+  }
+  for (std::size_t j = 3; j < 6; ++j) {
+    CHECK(b.arm.measured_jp()[j] == Approx(0.0).margin(3 * kDeg));  // and back home
+  }
+
+  // A tool without an engage range: enable() refuses to engage it, naming the tool.
+  control::ToolModel bare = tool;
+  bare.has_engage = false;
+  Bench nb{control::PsmKinematics(bare)};
+  const Status s = nb.arm.enable();
+  CHECK_FALSE(s.is_ok());
+  CHECK_THAT(std::string(s.reason()), Catch::Contains("CADIERE_FORCEPS_400049 has no engage range"));
+  CHECK(nb.arm.state() == ArmState::disabled);
+
+  // A range with lower above upper is refused when the arm is made.
+  control::ToolModel bad = tool;
+  bad.engage_lower[1] = 20 * kDeg;
+  hal::VirtualClock clock;
+  hal::mock::ActuatorPlant actuators{6, 7, 5};
+  hal::mock::MockArmIO io{actuators, clock};
+  CHECK_THROWS_WITH(control::PsmArm(io, control::PsmKinematics(bad), kPeriod_s),
+                    Catch::Contains("engage range, entry 2: lower must be finite and at most upper"));
+}
 
 TEST_CASE("PsmArm starts up through the boards: power, preload from the pots, amplifiers, homing, engage",
           "[control][arm]") {

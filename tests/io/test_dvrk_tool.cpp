@@ -77,6 +77,8 @@ TEST_CASE("dVRK tool: bad files are refused naming the file and the field", "[io
   refused(variant("[-1.5632, 0.0, 0.0, 0.0]", "[0.0, 0.0, 0.0, 0.0]"), "singular");
   refused(variant("[0.0, -1.0, 0.0, 0.0],", "[0.0, -2.0, 0.0, 0.0],"), "not a rigid transform");
   refused(variant("\"jaw\"", "\"claw\""), "\"jaw\" is missing");
+  refused(variant("\"lower\": [-4.53786, -0.174533", "\"lower\": [-4.53786, 0.3"),
+          "\"tool-engage-position\": entry 2 has lower 0.300000 above upper 0.174533");
   CHECK_THROWS_AS(io::read_dvrk_tool("/nonexistent/tool.json"), io::InputError);
 }
 

@@ -16,7 +16,8 @@
 //             every used amplifier to report on (amp_timeout_ns);
 //   homing    [ENABLED, busy]   servo_jp to `home_jp` (or, home_to_measured, the measured joints)
 //             within the velocity/acceleration limits;
-//   engaging  [ENABLED, busy]   tool engage: roll and wrist through the tool's engage range and back;
+//   engaging  [ENABLED, busy]   tool engage: roll and wrist to the tool's engage upper positions, its
+//             lower ones (within the joint limits) and back home;
 //   ready     [ENABLED, homed]  servo_jp / servo_cp / hold accepted; servo_cp only with the tool
 //             inserted past the cannula (insertion >= cannula_depth_m); the jaw held closed by
 //             effort when jaw_effort_Nm is set (it holds the pick-up probe);
@@ -93,9 +94,9 @@ struct PsmArmConfig {
   /// against them) instead of home_jp: the arm does not move at start-up. For a live scan, where
   /// the operator left the probe in the camera's view.
   bool home_to_measured = false;
+  /// After homing, the tool-engage sweep over the tool's engage range (ToolModel::engage_lower /
+  /// engage_upper, from its dVRK file): roll and wrist to the upper positions, the lower ones, home.
   bool engage_tool = true;
-  double engage_roll_rad = 260.0 * kPi / 180.0;  ///< Cadiere forceps: roll +-260 deg, wrist +-10 deg
-  double engage_wrist_rad = 10.0 * kPi / 180.0;
   double goal_tolerance_rad = 3.0 * kPi / 180.0;  ///< dVRK PSM goal tolerance
   double goal_tolerance_m = 0.001;
   double cannula_depth_m = 0.025;                 ///< servo_cp refused at smaller insertions

@@ -32,6 +32,12 @@ struct ToolModel {
   /// Actuator (discs 1-4) to joint (roll, wrist pitch, wrist yaw, jaw) positions.
   Eigen::Matrix4d actuator_to_joint = Eigen::Matrix4d::Identity();
   double jaw_min = 0.0, jaw_max = 0.0;
+  /// The tool-engage sweep (the dVRK tool file's "tool-engage-position"): roll, wrist pitch, wrist
+  /// yaw and jaw positions (rad), each lower <= upper. PsmArm's engage visits upper, then lower,
+  /// then its home, on roll and the wrist (the jaw holds by effort; its entry is not swept).
+  /// has_engage false: the tool's file gives no range and the arm refuses to engage it.
+  bool has_engage = false;
+  std::array<double, 4> engage_lower{}, engage_upper{};
 };
 
 [[nodiscard]] ToolModel cadiere_forceps_400049();
