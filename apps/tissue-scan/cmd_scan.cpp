@@ -2068,14 +2068,14 @@ Subcommand scan_subcommand() {
             ->check(CLI::Range(0.0, 100.0))
             ->capture_default_str();
         sub.add_option("--probe-latency-ms", o->probe_latency_ms,
-                       "Virtual time: the probe loop's goal reaches the servo this long after the marker image "
-                       "is processed (its work on the robot; at most a camera period)")
+                       "Virtual time: the probe loop's goal reaches the servo this long after the loop's release "
+                       "(marker, PnP and PBVS on the robot; at most a camera period)")
             ->check(CLI::Range(0.0, 40.0))
             ->capture_default_str()
             ->each([o](const std::string&) { o->latency_given = true; });
         sub.add_option("--tissue-latency-ms", o->tissue_latency_ms,
-                       "Virtual time: the tissue loop's estimate reaches the probe loop this long after its pair "
-                       "is taken (ELAS and tracking on the robot; at most a tissue period)")
+                       "Virtual time: the tissue loop's estimate reaches the probe loop this long after the loop's "
+                       "release (ELAS and tracking on the robot; at most a tissue period)")
             ->check(CLI::Range(0.0, 100.0))
             ->capture_default_str()
             ->each([o](const std::string&) { o->latency_given = true; });
