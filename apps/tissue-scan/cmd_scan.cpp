@@ -510,6 +510,27 @@ int run_scan(const ScanOptions& o) {
                              "; this scan is seed " + std::to_string(o.seed) + ", " + motion +
                              ": give the recording's --seed, --motion and --axis");
       }
+      // The probe in its images moved as that run's control moved it: the same delivery latencies
+      // and compensation, or the re-scan's figures are not the recording's. A recording without the
+      // field predates the latencies (0 / 0); null: recorded in real time, where the work was the delay.
+      if (!o.realtime && (!m.contains("delivery_latency_ms") || m["delivery_latency_ms"].is_object())) {
+        const nlohmann::json lat = m.value("delivery_latency_ms", nlohmann::json::object());
+        const double rp = lat.value("probe", 0.0), rt = lat.value("tissue", 0.0);
+        if (std::abs(rp - o.probe_latency_ms) > 1e-9 || std::abs(rt - o.tissue_latency_ms) > 1e-9) {
+          char why[320];
+          std::snprintf(why, sizeof why,
+                        " was recorded with delivery latencies probe %g ms, tissue %g ms; this scan runs with "
+                        "probe %g ms, tissue %g ms: give the recording's --probe-latency-ms %g --tissue-latency-ms %g",
+                        rp, rt, o.probe_latency_ms, o.tissue_latency_ms, rp, rt);
+          throw io::InputError("scan: --stereo " + o.stereo + why);
+        }
+      }
+      if (m.contains("motion_compensation") && m["motion_compensation"].is_boolean() &&
+          m["motion_compensation"].get<bool>() == o.no_mc) {
+        throw io::InputError("scan: --stereo " + o.stereo + " was recorded " +
+                             (o.no_mc ? "with motion compensation; this scan has --no-mc: leave it out"
+                                      : "with --no-mc; this scan compensates: give --no-mc"));
+      }
     }
     hal::sources::StereoSourceOptions so;
     so.rectified = !live || o.rectified;  // the bench endoscope's pairs are rectified

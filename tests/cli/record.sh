@@ -9,7 +9,8 @@
 #   corrupt    one byte flipped inside a chunk: a clear CRC error naming the chunk, exit 1
 #   cloud      the recording as a stereo source: `cloud --stereo record:FILE --frame 5` (its own camera)
 #   rescan     `scan --stereo record:FILE` with the recording's options re-scans it offline: the same
-#              figures as the recorded run; another seed is refused, naming both
+#              figures as the recorded run; another seed, other delivery latencies or --no-mc are
+#              refused, naming both
 #   capture    `capture` from the recording (pairs and ultrasound) into image sequences, and those
 #              read back as an images: source; the PNGs are the recorded pixels
 #   live       a live scan's dry run: `scan --ultrasound` with the recording standing in for the
@@ -111,6 +112,18 @@ case "$CASE" in
     set -e
     [[ $rc == 1 ]] || fail "another seed: exit $rc"
     grep -q "is a recording of seed 3.*this scan is seed 4" "$OUT/seed.err" || fail "$(cat "$OUT/seed.err")"
+    # Other delivery latencies, or compensation off, would move the probe otherwise than its images show.
+    set +e
+    "$EXE" scan --task hold --seconds 4 --seed 3 --tissue-latency-ms 10 --stereo "record:$REC" >/dev/null 2>"$OUT/lat.err"
+    rc=$?
+    "$EXE" scan --task hold --seconds 4 --seed 3 --no-mc --stereo "record:$REC" >/dev/null 2>"$OUT/mc.err"
+    rc_mc=$?
+    set -e
+    [[ $rc == 1 ]] || fail "other latencies: exit $rc"
+    grep -q "recorded with delivery latencies probe 5 ms, tissue 30 ms; this scan runs with probe 5 ms, tissue 10 ms" \
+      "$OUT/lat.err" || fail "$(cat "$OUT/lat.err")"
+    [[ $rc_mc == 1 ]] || fail "--no-mc: exit $rc_mc"
+    grep -q "recorded with motion compensation; this scan has --no-mc" "$OUT/mc.err" || fail "$(cat "$OUT/mc.err")"
     ;;
   capture)
     rm -rf "$OUT/seq" "$OUT/seq2"
