@@ -121,9 +121,10 @@ void Executive::run_virtual(hal::VirtualClock& clock, std::int64_t duration_ns) 
   start_ns_.store(start, std::memory_order_release);
   constexpr std::int64_t kNone = -1;
   std::vector<std::int64_t> next(groups_.size());
-  // Per group: the time its last cycle's result is due (kNone: nothing pending), that cycle's
-  // release and its work so far (step, then delivery: one cycle's work in the statistics).
-  std::vector<std::int64_t> due(groups_.size(), kNone), released(groups_.size(), 0), work(groups_.size(), 0);
+  // Per group: the time its last cycle's result is due (kNone: nothing pending; the cycle's release
+  // is that minus the latency) and that cycle's work so far (step, then delivery: one cycle's work
+  // in the statistics).
+  std::vector<std::int64_t> due(groups_.size(), kNone), work(groups_.size(), 0);
   for (std::size_t i = 0; i < groups_.size(); ++i) {
     next[i] = start + groups_[i].group.period_ns;
   }
@@ -131,7 +132,7 @@ void Executive::run_virtual(hal::VirtualClock& clock, std::int64_t duration_ns) 
     Group& g = groups_[i];
     clock.sleep_until_ns(due[i]);
     const std::int64_t t0 = monotonic_ns();
-    g.deliver(released[i]);
+    g.deliver(due[i] - g.group.latency_ns);
     g.stats.exec.add(work[i] + monotonic_ns() - t0);
     due[i] = kNone;
   };
@@ -170,13 +171,9 @@ void Executive::run_virtual(hal::VirtualClock& clock, std::int64_t duration_ns) 
       g.stats.period.add(g.group.period_ns);
     }
     ++g.stats.cycles;
-    if (g.deliver) {
-      released[best] = next[best];
+    if (g.deliver) {  // a latency of 0 is due now: the next pass delivers it before any other release
       work[best] = step_ns;
       due[best] = next[best] + g.group.latency_ns;
-      if (g.group.latency_ns == 0 && !stop_.load(std::memory_order_relaxed)) {
-        deliver(best);
-      }
     } else {
       g.stats.exec.add(step_ns);
     }
