@@ -32,6 +32,8 @@ struct Options {
   std::string tool;
   std::string kinematics;
   std::string place;
+  bool no_adapter = false;
+  bool no_tool = false;
 };
 
 /// --place: six joints "Q1,...,Q6" (rad, the insertion in m). Throws io::InputError naming the text.
@@ -90,6 +92,11 @@ Subcommand board_emulator_subcommand() {
                            "live scan (`scan --ultrasound`); default: the dVRK zero, jaws empty (a bench scan "
                            "places the arm itself)")
                 ->check(parses_as("JOINTS", parse_place));
+            sub.add_flag("--no-tool", o->no_tool,
+                         "Serve an arm with no tool in its sterile adapter: the tool input (board B bit 7) reads "
+                         "released, and the controller refuses to start");
+            sub.add_flag("--no-adapter", o->no_adapter,
+                         "Serve an arm with no sterile adapter (and so no tool): both presence inputs read released");
             return [o] {
               fw::EmulatorConfig cfg;
               cfg.bind = {io::parse_ipv4(o->bind), static_cast<std::uint16_t>(o->port)};
@@ -108,14 +115,19 @@ Subcommand board_emulator_subcommand() {
                 plant.place(parse_place(o->place));
                 plant.grasp(0.0);  // the probe between the jaws
               }
+              plant.actuators().set_adapter_present(!o->no_adapter);
+              plant.actuators().set_tool_present(!o->no_adapter && !o->no_tool);
               fw::BoardEmulator emulator(cfg, plant);
               emulator.open();
               std::fprintf(stderr,
                            "board-emulator: %zu QLA board(s) %s, firmware Rev %d (%s), on %s, %s; plant: the bench "
-                           "Classic PSM (seeded model errors); Ctrl-C to stop\n",
+                           "Classic PSM (seeded model errors)%s; Ctrl-C to stop\n",
                            cfg.boards.size(), o->boards.c_str(), cfg.firmware,
                            cfg.firmware >= 9 ? "Ethernet-only addressing" : "Ethernet/Firewire bridge",
-                           emulator.local().to_string().c_str(), cfg.lockstep ? "lockstep" : "real time");
+                           emulator.local().to_string().c_str(), cfg.lockstep ? "lockstep" : "real time",
+                           o->no_adapter ? ", no sterile adapter"
+                           : o->no_tool  ? ", no tool in the adapter"
+                                         : "");
               g_stop.store(false);
               std::signal(SIGINT, on_stop_signal);
               std::signal(SIGTERM, on_stop_signal);

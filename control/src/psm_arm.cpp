@@ -109,6 +109,17 @@ PsmArm::PsmArm(hal::ArmIO& io, PsmKinematics kinematics, double period_s, PsmArm
       }
     }
   }
+  for (const auto& [name, in] :
+       {std::pair{"adapter_input", &c_.adapter_input}, std::pair{"tool_input", &c_.tool_input}}) {
+    if (in->used && (in->board < 0 || in->board >= hal::kMaxBoardsPerArm || in->bit < 0 || in->bit > 31)) {
+      throw std::invalid_argument(std::string("PsmArm: ") + name + " board " + std::to_string(in->board) + " bit " +
+                                  std::to_string(in->bit) +
+                                  ": the board must be 0 or 1 (the arm's two) and the bit 0..31");
+    }
+  }
+  if (c_.presence_debounce_ns < 0) {
+    throw std::invalid_argument("PsmArm: presence_debounce_ns must be >= 0");
+  }
   cmd_.board_count = hal::kMaxBoardsPerArm;
   for (int b = 0; b < hal::kMaxBoardsPerArm; ++b) {
     cmd_.boards[static_cast<std::size_t>(b)].board_id = c_.board_ids[static_cast<std::size_t>(b)];
@@ -150,6 +161,9 @@ Status PsmArm::enable() noexcept {
   stale_ = write_failures_ = 0;
   fresh_ns_ = -1;
   engage_leg_ = 0;
+  present_ = {!c_.adapter_input.used, !c_.tool_input.used};  // until a fresh read shows them
+  seen_present_ = {false, false};
+  released_since_ = {-1, -1};
   goal_kind_ = Goal::hold;
   state_ = ArmState::powering;
   state_since_ns_ = -1;  // set by the first cycle
@@ -214,7 +228,56 @@ void PsmArm::convert(const hal::ArmFeedback& fb) noexcept {
   }
 }
 
+Status PsmArm::check_presence(std::int64_t now) noexcept {
+  const std::array<const PresenceInput*, 2> inputs{&c_.adapter_input, &c_.tool_input};
+  for (std::size_t k = 0; k < inputs.size(); ++k) {
+    const PresenceInput& in = *inputs[k];
+    if (!in.used) {
+      present_[k] = true;
+      continue;
+    }
+    const hal::BoardFeedback& bf = fb_.boards[static_cast<std::size_t>(in.board)];
+    present_[k] = (((bf.digital_inputs >> in.bit) & 1u) != 0) == in.pressed_value;
+    if (present_[k]) {
+      seen_present_[k] = true;
+      released_since_[k] = -1;
+      continue;
+    }
+    if (released_since_[k] < 0) {
+      released_since_[k] = now;
+    }
+    if (now - released_since_[k] < c_.presence_debounce_ns) {
+      continue;
+    }
+    const unsigned id = bf.board_id;
+    const double ms = static_cast<double>(c_.presence_debounce_ns) * 1e-6;
+    if (k == 0) {
+      return seen_present_[k] ? Status::deactivate(
+                                    "the sterile adapter was removed (its input, board %u bit %d, released for "
+                                    "%.0f ms): motion cancelled, amplifiers off",
+                                    id, in.bit, ms)
+                              : Status::deactivate(
+                                    "no sterile adapter on the arm (its input, board %u bit %d, reads released): "
+                                    "fit the adapter and the tool holding the probe, then start the arm again",
+                                    id, in.bit);
+    }
+    return seen_present_[k] ? Status::deactivate(
+                                  "the tool was removed from the sterile adapter (its input, board %u bit %d, "
+                                  "released for %.0f ms): the probe is gone with it; motion cancelled, "
+                                  "amplifiers off",
+                                  id, in.bit, ms)
+                            : Status::deactivate(
+                                  "no tool in the sterile adapter (its input, board %u bit %d, reads released): "
+                                  "insert the tool holding the probe, then start the arm again",
+                                  id, in.bit);
+  }
+  return Status::ok();
+}
+
 Status PsmArm::check(std::int64_t now) noexcept {
+  if (Status s = check_presence(now); !s.is_ok()) {
+    return s;
+  }
   const bool amps_expected = state_ == ArmState::homing || state_ == ArmState::engaging || state_ == ArmState::ready;
   const bool powered = state_ != ArmState::powering || preload_sent_;
   for (int b = 0; b < fb_.board_count; ++b) {
@@ -364,6 +427,9 @@ Status PsmArm::run_state(std::int64_t now) noexcept {
               static_cast<unsigned>(bf.board_id), static_cast<double>(in_state) * 1e-9, bf.status);
         }
         return Status::ok();
+      }
+      if (!present_[0] || !present_[1]) {
+        return Status::ok();  // no amplifier before the adapter and the tool are in (check_presence)
       }
       if (!preload_sent_) {
         // Encoder preload from the potentiometers (the dVRK's start-up): counts = position / scale.

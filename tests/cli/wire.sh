@@ -18,6 +18,8 @@
 #                  and ultrasound stand in for the real ones, watching the emulator's arm through a side-
 #                  channel socket of their own, so the live path's loop closes: the probe reaches contact
 #                  (read off the ultrasound image) and holds (release builds: real time, as realtime_scan)
+#   no_tool        the emulator's arm has no tool in its sterile adapter (`board-emulator --no-tool`):
+#                  the scan's arm start-up is refused before any amplifier is on, naming the tool input
 #   hand_eye       `calibrate hand-eye --hal qla` against `board-emulator --lockstep --seed 3`: the arm
 #                  driven through its boards through the collection targets, the bench camera on the
 #                  emulator's arm; the solution against that arm's truth, the file read by a live scan
@@ -48,6 +50,7 @@ case "$CASE" in
   hand_eye) EMU_ARGS+=(--lockstep --seed 3) ;;
   live_scan) EMU_ARGS+=(--seed 1 --place 0,0,0.12,0,0,0) ;;
   seed_mismatch) EMU_ARGS+=(--lockstep --seed 2) ;;
+  no_tool) EMU_ARGS+=(--lockstep --seed 1 --no-tool) ;;
   realtime|realtime_scan) EMU_ARGS+=(--seed 1) ;;
   *) echo "wire.sh: unknown case $CASE" >&2; exit 2 ;;
 esac
@@ -89,6 +92,13 @@ case "$CASE" in
   seed_mismatch)
     if "$EXE" scan --hal qla --port "$SPEC" --seconds 5 >/dev/null 2>"$OUT/scan.err"; then fail "accepted another seed's arm"; fi
     grep -q "the board emulator's arm is not this run's (emulator seed 2, this run's seed 1)" "$OUT/scan.err" || fail "message: $(cat "$OUT/scan.err")"
+    ;;
+  no_tool)
+    rc=0
+    "$EXE" scan --hal qla --port "$SPEC" --seconds 5 --cycle-timeout-us 20000 >/dev/null 2>"$OUT/scan.err" || rc=$?
+    [[ $rc -eq 1 ]] || fail "exit $rc, expected 1: $(tail -3 "$OUT/scan.err")"
+    grep -q "arm start-up failed: no tool in the sterile adapter (its input, board 7 bit 7, reads released): insert the tool" \
+      "$OUT/scan.err" || fail "message: $(tail -3 "$OUT/scan.err")"
     ;;
   realtime)
     if "$EXE" scan --hal qla --port "$SPEC" --seconds 5 >/dev/null 2>"$OUT/scan.err"; then fail "accepted a real-time emulator"; fi

@@ -41,6 +41,7 @@ class JammedPlant final : public fw::Plant {
     }
   }
   [[nodiscard]] fw::MotorSense sense(std::uint8_t id, int axis) const noexcept override { return p_.sense(id, axis); }
+  [[nodiscard]] std::uint32_t digital_inputs(std::uint8_t id) const noexcept override { return p_.digital_inputs(id); }
 
  private:
   hal::mock::ActuatorPlant& p_;
@@ -53,7 +54,8 @@ struct Bench {
   hal::mock::MockArmIO io{plant, clock};
   control::PsmArm arm;
 
-  explicit Bench(control::PsmKinematics kin = control::PsmKinematics{}) : arm(io, std::move(kin), kPeriod_s) {
+  explicit Bench(control::PsmKinematics kin = control::PsmKinematics{}, control::PsmArmConfig config = {})
+      : arm(io, std::move(kin), kPeriod_s, std::move(config)) {
     actuators.set_position(0, 12 * kDeg);  // somewhere off home: the preload must find it
     actuators.set_position(1, -7 * kDeg);
     actuators.set_position(2, 0.004);
@@ -180,6 +182,108 @@ TEST_CASE("PsmArm starts up through the boards: power, preload from the pots, am
   b.arm.disable();
   CHECK(b.arm.state() == ArmState::disabled);
   CHECK(qla::status::amps_on(b.io.board(0).status(b.clock.now_ns())) == 0);
+}
+
+TEST_CASE("PsmArm powers nothing without the sterile adapter and the tool, and faults when one is removed",
+          "[control][arm]") {
+  // The amplifiers of every board, seen from the boards.
+  const auto amps_off = [](Bench& b) {
+    for (int k = 0; k < b.io.board_count(); ++k) {
+      if (qla::status::amps_on(b.io.board(k).status(b.clock.now_ns())) != 0) {
+        return false;
+      }
+    }
+    return true;
+  };
+  SECTION("no tool at start-up: refused before any amplifier is on, naming the input") {
+    Bench b;
+    b.actuators.set_tool_present(false);
+    REQUIRE(b.arm.enable().is_ok());
+    bool amps_stayed_off = true;
+    for (int i = 0; i < 1500 && b.arm.state() != ArmState::fault; ++i) {
+      (void)b.step();
+      amps_stayed_off = amps_stayed_off && amps_off(b);
+    }
+    CHECK(amps_stayed_off);
+    CHECK_FALSE(b.arm.tool_present());
+    CHECK(b.arm.adapter_present());
+    CHECK_THAT(std::string(b.arm.fault_reason()),
+               Catch::Contains("no tool in the sterile adapter (its input, board 7 bit 7, reads released)") &&
+                   Catch::Contains("insert the tool"));
+    // The debounce: refused 200 ms after the first read, not at once.
+    CHECK(b.arm.fault_time_ns() >= 200'000'000);
+    CHECK(b.arm.fault_time_ns() <= 200'000'000 + 3 * kPeriod);
+    b.check_safe();
+  }
+  SECTION("no sterile adapter at start-up") {
+    Bench b;
+    b.actuators.set_adapter_present(false);
+    b.actuators.set_tool_present(false);
+    REQUIRE(b.arm.enable().is_ok());
+    b.run(1.0);
+    CHECK_THAT(std::string(b.arm.fault_reason()),
+               Catch::Contains("no sterile adapter on the arm (its input, board 7 bit 10, reads released)"));
+    b.check_safe();
+  }
+  SECTION("a tool inserted within the debounce time: the start-up waits for it, then runs") {
+    Bench b;
+    b.actuators.set_tool_present(false);
+    REQUIRE(b.arm.enable().is_ok());
+    for (int i = 0; i < 150; ++i) {  // 100 ms
+      (void)b.step();
+      REQUIRE(amps_off(b));
+    }
+    CHECK(b.arm.state() == ArmState::powering);
+    b.actuators.set_tool_present(true);
+    b.start();
+    CHECK(b.arm.tool_present());
+  }
+  SECTION("removed while ready: a bounce shorter than the debounce is ridden out, a removal faults") {
+    Bench b;
+    b.start();
+    b.insert_to(0.08);
+    b.actuators.set_tool_present(false);
+    b.run(0.1);
+    b.actuators.set_tool_present(true);
+    b.run(0.5);
+    REQUIRE(b.arm.state() == ArmState::ready);
+    const std::int64_t t_removed = b.clock.now_ns();
+    b.actuators.set_tool_present(false);
+    b.run(1.0);
+    CHECK_THAT(std::string(b.arm.fault_reason()),
+               Catch::Contains("the tool was removed from the sterile adapter (its input, board 7 bit 7, released "
+                               "for 200 ms)") &&
+                   Catch::Contains("motion cancelled, amplifiers off"));
+    CHECK(b.arm.fault_time_ns() - t_removed >= 200'000'000);
+    CHECK(b.arm.fault_time_ns() - t_removed <= 200'000'000 + 3 * kPeriod);
+    b.check_safe();
+  }
+  SECTION("the adapter removed while ready") {
+    Bench b;
+    b.start();
+    b.actuators.set_adapter_present(false);
+    b.run(1.0);
+    CHECK_THAT(std::string(b.arm.fault_reason()), Catch::Contains("the sterile adapter was removed"));
+    b.check_safe();
+  }
+  SECTION("an arm without the switch wired does not check it; a switch off the boards is refused") {
+    control::PsmArmConfig config;
+    config.tool_input.used = false;
+    Bench b(control::PsmKinematics{}, config);
+    b.actuators.set_tool_present(false);
+    b.start();
+    CHECK(b.arm.tool_present());
+    config.tool_input = {true, 1, 40, true};
+    CHECK_THROWS_WITH(control::PsmArm(b.io, control::PsmKinematics{}, kPeriod_s, config),
+                      Catch::Contains("tool_input board 1 bit 40: the board must be 0 or 1"));
+    // An active-low wiring: pressed reads 0, so the bench's pressed switch (1) reads released.
+    control::PsmArmConfig low;
+    low.adapter_input.pressed_value = false;
+    Bench c(control::PsmKinematics{}, low);
+    REQUIRE(c.arm.enable().is_ok());
+    c.run(1.0);
+    CHECK_THAT(std::string(c.arm.fault_reason()), Catch::Contains("no sterile adapter"));
+  }
 }
 
 TEST_CASE("PsmArm refuses Cartesian motion inside the cannula and unsafe goals, and holds", "[control][arm]") {

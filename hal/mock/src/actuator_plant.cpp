@@ -46,6 +46,13 @@ int ActuatorPlant::actuator_of(std::uint8_t board_id, int axis) const noexcept {
   return -1;
 }
 
+std::uint32_t ActuatorPlant::digital_inputs(std::uint8_t board_id) const noexcept {
+  if (board_id != board_b_) {
+    return 0;
+  }
+  return (tool_present_ ? 1u << kToolBit : 0u) | (adapter_present_ ? 1u << kAdapterBit : 0u);
+}
+
 void ActuatorPlant::set_position(int actuator, double q) noexcept {
   const auto& s = kClassicPsm[static_cast<std::size_t>(actuator)];
   State& st = state_[static_cast<std::size_t>(actuator)];

@@ -10,8 +10,8 @@
 // States (CRTK operating_state in brackets):
 //   disabled  [DISABLED]  amplifiers off; enable() starts the start-up;
 //   powering  [DISABLED, busy]  safety relay and board power on; waits for motor voltage good on every
-//             board (power_timeout_ns), then preloads the encoders from the potentiometers and checks
-//             that both agree;
+//             board (power_timeout_ns) and for the presence switches (sterile adapter, tool) to read
+//             pressed, then preloads the encoders from the potentiometers and checks that both agree;
 //   enabling  [ENABLED, busy]   amplifiers on while the servo holds the measured position; waits for
 //             every used amplifier to report on (amp_timeout_ns);
 //   homing    [ENABLED, busy]   servo_jp to `home_jp` (or, home_to_measured, the measured joints)
@@ -30,6 +30,9 @@
 //   board status once powered: watchdog expired, motor power lost, current safety trip, an enabled
 //   amplifier that is off (amplifier fault), encoder overflow;
 //   pot / encoder disagreement beyond the tolerance for longer than its latency;
+//   a presence switch (PsmArmConfig::adapter_input, tool_input) reading released for longer than
+//   presence_debounce_ns: no adapter or no tool at start-up, or one removed later (the probe the
+//   tool holds is gone with it);
 //   actuator position beyond its soft limit + limit_margin; velocity beyond velocity_fault_factor x
 //   the joint velocity limit; an encoder step between two cycles no motion within the limits can
 //   make (a glitch);
@@ -78,6 +81,15 @@ struct PsmIoFile {
   std::array<std::uint8_t, 2> board_ids{};
 };
 
+/// A presence switch on one of the arm's boards (the dVRK's Classic PSM: the sterile adapter and
+/// the tool, dvrk_protocol.md section 6).
+struct PresenceInput {
+  bool used = true;           ///< false: the arm has no such switch wired; never checked
+  int board = 1;              ///< index into the arm's board ids (1 = board B)
+  int bit = 7;                ///< bit of that board's digital-input register (0..31)
+  bool pressed_value = true;  ///< the bit's value while the switch is pressed (fitted)
+};
+
 enum class ArmState : std::uint8_t { disabled, powering, enabling, homing, engaging, ready, fault };
 [[nodiscard]] const char* to_string(ArmState s) noexcept;
 /// CRTK operating_state: "DISABLED", "ENABLED" or "FAULT".
@@ -97,6 +109,13 @@ struct PsmArmConfig {
   /// After homing, the tool-engage sweep over the tool's engage range (ToolModel::engage_lower /
   /// engage_upper, from its dVRK file): roll and wrist to the upper positions, the lower ones, home.
   bool engage_tool = true;
+  /// The presence switches, the dVRK Classic PSM's wiring: board B, the adapter at bit 10 and the
+  /// tool at bit 7, pressed = 1. The start-up waits in powering until both read pressed (the
+  /// amplifiers stay off); either reading released for presence_debounce_ns faults the arm, naming
+  /// the switch, its board and bit.
+  PresenceInput adapter_input{true, 1, 10, true};
+  PresenceInput tool_input{true, 1, 7, true};
+  std::int64_t presence_debounce_ns = 200'000'000;
   double goal_tolerance_rad = 3.0 * kPi / 180.0;  ///< dVRK PSM goal tolerance
   double goal_tolerance_m = 0.001;
   double cannula_depth_m = 0.025;                 ///< servo_cp refused at smaller insertions
@@ -134,7 +153,8 @@ class PsmArm {
   static constexpr int kLogCycles = 1500;  ///< one second at the servo rate
 
   /// `io` must be configured (inactive or active); the arm activates it on enable(). Throws
-  /// std::invalid_argument for a jaw effort beyond the tool's.
+  /// std::invalid_argument for a jaw effort beyond the tool's, an engage range with lower above
+  /// upper, or a presence input off the arm's boards (board not 0..1, bit not 0..31).
   PsmArm(hal::ArmIO& io, PsmKinematics kinematics, double period_s, PsmArmConfig config = {},
          CartesianLimits limits = {});
 
@@ -164,6 +184,9 @@ class PsmArm {
     return state_ == ArmState::powering || state_ == ArmState::enabling || state_ == ArmState::homing ||
            state_ == ArmState::engaging;
   }
+  /// The presence switches as the last fresh read showed them (true when the input is not used).
+  [[nodiscard]] bool adapter_present() const noexcept { return present_[0]; }
+  [[nodiscard]] bool tool_present() const noexcept { return present_[1]; }
   [[nodiscard]] std::string_view fault_reason() const noexcept { return fault_.reason(); }
   [[nodiscard]] std::int64_t fault_time_ns() const noexcept { return fault_time_ns_; }
 
@@ -189,6 +212,7 @@ class PsmArm {
   void fault(std::int64_t now, const Status& why) noexcept;
   void convert(const hal::ArmFeedback& fb) noexcept;
   [[nodiscard]] Status check(std::int64_t now) noexcept;
+  [[nodiscard]] Status check_presence(std::int64_t now) noexcept;
   [[nodiscard]] Status run_state(std::int64_t now) noexcept;
   [[nodiscard]] bool reached(const JointVector& target) const noexcept;
   void command_safe() noexcept;  ///< amplifiers off, zero current, board power off
@@ -223,6 +247,10 @@ class PsmArm {
   double goal_jaw_ = 0.0;
   Pose goal_cp_ = Pose::Identity();
   int engage_leg_ = 0;
+  /// Per presence switch (adapter, tool): pressed on the last fresh read, pressed at least once since
+  /// enable(), and since when it has read released (-1: pressed).
+  std::array<bool, 2> present_{true, true}, seen_present_{};
+  std::array<std::int64_t, 2> released_since_{-1, -1};
 
   std::array<ArmCycleRecord, kLogCycles> log_{};
   std::size_t log_next_ = 0, log_count_ = 0;

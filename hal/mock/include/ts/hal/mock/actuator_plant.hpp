@@ -8,6 +8,8 @@
 // quantised); potentiometer on the joint with seeded noise; measured current with seeded noise.
 // Layout as on the dVRK: board A (first id, default 6) axes 0-3 = outer yaw, outer pitch,
 // insertion, disc 1; board B (default 7) axes 0-2 = discs 2-4; board B axis 3 is not connected.
+// The arm's two presence switches are on board B's digital inputs as the dVRK wires them
+// (dvrk_protocol.md section 6): the tool at bit 7, the sterile adapter at bit 10, 1 = pressed.
 //
 // What it is not (yet): the full PSM plant of the bench world, which adds the kinematic chain,
 // the tool's actuator-to-joint coupling, gravity, backlash and the seeded model errors. This is
@@ -61,6 +63,15 @@ class ActuatorPlant final : public fw::Plant {
   void set_external_effort(int actuator, double effort) noexcept {
     state_[static_cast<std::size_t>(actuator)].external = effort;
   }
+  /// The presence switches: a sterile adapter on the arm, a tool in the adapter. Both fitted unless
+  /// changed (the bench's tool is in and holds the probe); the switch follows at once (no bounce).
+  static constexpr int kToolBit = 7;
+  static constexpr int kAdapterBit = 10;
+  void set_adapter_present(bool present) noexcept { adapter_present_ = present; }
+  void set_tool_present(bool present) noexcept { tool_present_ = present; }
+  /// Board B's digital inputs: the presence bits (the home and limit switches read 0); 0 on board A.
+  [[nodiscard]] std::uint32_t digital_inputs(std::uint8_t board_id) const noexcept override;
+
   /// The board id carrying actuator i (0-3 on board A, 4-6 on board B).
   [[nodiscard]] std::uint8_t board_of(int actuator) const noexcept { return actuator < 4 ? board_a_ : board_b_; }
   /// Actuator index of (board, axis), or -1 when not connected.
@@ -80,6 +91,8 @@ class ActuatorPlant final : public fw::Plant {
   std::uint8_t board_b_;
   std::array<State, 7> state_{};
   std::mt19937_64 rng_;
+  bool adapter_present_ = true;
+  bool tool_present_ = true;
 };
 
 /// Joint-space access to the plant for bench loops that run without the board model, converting

@@ -80,6 +80,11 @@ class PsmPlant final : public fw::Plant {
   [[nodiscard]] fw::MotorSense sense(std::uint8_t board_id, int axis) const noexcept override {
     return actuators_.sense(board_id, axis);
   }
+  /// The presence switches (ActuatorPlant: tool and sterile adapter on board B; set them through
+  /// actuators()).
+  [[nodiscard]] std::uint32_t digital_inputs(std::uint8_t board_id) const noexcept override {
+    return actuators_.digital_inputs(board_id);
+  }
 
   /// The probe held in the jaws: closing the jaw below `contact_rad` squeezes the probe, which
   /// pushes back with stiffness_Nm_per_rad x the overlap (plus damping while in contact), through
