@@ -43,9 +43,24 @@ struct Options {
   std::string tool;
   std::string kinematics;
   bool engage = false;
+  bool setup = false;
+  double fit_adapter_at = -1.0;  ///< s into the run; < 0: the mock's adapter is fitted from the start
+  double insert_tool_at = -1.0;  ///< s into the run; < 0: the mock's tool is in from the start
+};
+
+/// One state change of the set-up, as the servo thread records it (preallocated; printed after the run).
+struct SetupEvent {
+  double t_s = 0.0;
+  control::ArmState state = control::ArmState::disabled;
+  const char* waiting_for = "";
 };
 
 int run(const Options& o) {
+  if (o.link.hal == "qla" && (o.fit_adapter_at >= 0.0 || o.insert_tool_at >= 0.0)) {
+    throw io::InputError(
+        "servo-bench: --fit-adapter-at and --insert-tool-at fit the mock's switches; over the wire the arm's own "
+        "switches say when: use --setup (`board-emulator --no-adapter` / `--no-tool` serves an arm without them)");
+  }
   hal::mock::ActuatorPlant plant(6, 7, 1);
   // Start inside the body (insertion 120 mm), tool straight. The arm runs as on the robot, through
   // the boards (the mock boards' register model in front of the plant, on the real clock): power,
@@ -100,7 +115,31 @@ int run(const Options& o) {
   if (wire) config.board_ids = io_file.board_ids;
   config.home_jp = start_jp;
   config.engage_tool = o.engage;
+  const bool setup = o.setup || o.fit_adapter_at >= 0.0 || o.insert_tool_at >= 0.0;
+  if (setup) {
+    config.presence_policy = control::PresencePolicy::setup;
+    // The mock arm without what is fitted later (a tool cannot be in before its adapter).
+    plant.set_adapter_present(o.fit_adapter_at < 0.0);
+    plant.set_tool_present(o.fit_adapter_at < 0.0 && o.insert_tool_at < 0.0);
+  }
   control::PsmArm psm(arm_io, kin, 1.0 / o.rate, config);
+  if (setup) {
+    std::string when;
+    if (o.fit_adapter_at >= 0.0 || o.insert_tool_at >= 0.0) {
+      const auto at = [](double t, const char* otherwise) {
+        char buf[32];
+        if (t < 0.0) return std::string(otherwise);
+        std::snprintf(buf, sizeof buf, "at %.1f s", t);
+        return std::string(buf);
+      };
+      when = " (the mock's adapter " + at(o.fit_adapter_at, "in") + ", its tool " +
+             at(o.insert_tool_at, o.fit_adapter_at >= 0.0 ? "never" : "in") + ")";
+    }
+    std::fprintf(stderr,
+                 "servo-bench: the dVRK arm set-up: power and home, then wait for the sterile adapter and the tool, "
+                 "engaging each as it is fitted%s\n",
+                 when.c_str());
+  }
   if (o.engage) {
     const control::ToolModel& tool = kin.tool();
     std::fprintf(stderr,
@@ -116,20 +155,54 @@ int run(const Options& o) {
   const Pose hold = kin.forward(start_jp);
   double worst_mm = 0.0;
   std::uint64_t ready_cycles = 0;
+  // The set-up ends where the tool went in (the insertion retracted by an adapter engage): the arm
+  // moves back to the hold pose in joint space first, since Cartesian goals need the tool past the
+  // cannula.
+  bool moving_in = setup;
+  std::array<SetupEvent, 32> events{};
+  std::size_t n_events = 0;
+  double ready_s = -1.0;
+  const std::int64_t t0 = clock.now_ns();
   char fault[Status::kReasonCapacity] = {};
   control::Executive ex;
   ex.add(group, [&](std::int64_t /*deadline*/) {
-    if (psm.state() == control::ArmState::ready) {
+    const double t_s = static_cast<double>(clock.now_ns() - t0) * 1e-9;
+    if (!wire && o.fit_adapter_at >= 0.0 && t_s >= o.fit_adapter_at) {
+      plant.set_adapter_present(true);
+    }
+    if (!wire && o.insert_tool_at >= 0.0 && t_s >= o.insert_tool_at) {
+      plant.set_tool_present(true);
+    }
+    if (psm.state() == control::ArmState::ready && moving_in) {
+      (void)psm.servo_jp(start_jp, 0.0);
+      const auto& q = psm.measured_jp();
+      const auto& sp = psm.setpoint_jp();
+      double err = 0.0;
+      for (std::size_t i = 0; i < q.size(); ++i) {  // mm or deg, the setpoint there and the arm near it
+        err = std::max(
+            {err, std::abs(q[i] - start_jp[i]) * (i == 2 ? 1e3 : 180.0 / kPi), std::abs(sp[i] - start_jp[i]) * 1e5});
+      }
+      moving_in = err > 0.1;
+    } else if (psm.state() == control::ArmState::ready) {
       (void)psm.servo_cp(hold, 0.0);
     }
     const Status st = psm.cycle(clock.now_ns());
+    if (setup &&
+        (n_events == 0 || events[n_events - 1].state != psm.state() ||
+         events[n_events - 1].waiting_for != psm.waiting_for()) &&
+        n_events < events.size()) {
+      events[n_events++] = {t_s, psm.state(), psm.waiting_for()};
+      if (psm.state() == control::ArmState::ready && ready_s < 0.0) {
+        ready_s = t_s;
+      }
+    }
     if (st.code() == StatusCode::deactivate && fault[0] == '\0') {
       const auto r = st.reason();
       std::snprintf(fault, sizeof fault, "%.*s", static_cast<int>(r.size()), r.data());
       ex.stop();
     }
     if (!wire) plant.advance(group.period_ns);
-    if (psm.state() == control::ArmState::ready) {
+    if (psm.state() == control::ArmState::ready && !moving_in) {
       ++ready_cycles;
       worst_mm = std::max(worst_mm, (psm.measured_cp().translation() - hold.translation()).norm() * 1e3);
     }
@@ -147,10 +220,24 @@ int run(const Options& o) {
     std::fprintf(stderr, "servo-bench: %s\n",
                  psm.write_log_csv(path, error) ? ("the arm's last cycles are in " + path).c_str() : error.c_str());
   }
+  const control::ArmState end_state = psm.state();  // before disable(): where the run left the arm
+  const char* const end_waiting = psm.waiting_for();
   psm.disable();
   arm_io.finalize();
   for (const auto& n : report.notes) {
     std::fprintf(stderr, "servo-bench: %s\n", n.c_str());
+  }
+  if (setup) {
+    std::string line;
+    for (std::size_t k = 0; k < n_events; ++k) {
+      const SetupEvent& e = events[k];
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "%s%s%s%s at %.2f s", k > 0 ? ", " : "", control::to_string(e.state),
+                    e.waiting_for[0] != '\0' ? " for " : "", e.waiting_for, e.t_s);
+      line += buf;
+    }
+    std::fprintf(stderr, "servo-bench: set-up: %s; %d adapter engage(s), %d tool engage(s)\n", line.c_str(),
+                 psm.adapter_engages(), psm.tool_engages());
   }
   const auto& s = ex.stats(0);
   auto us = [](std::int64_t ns) { return static_cast<double>(ns) * 1e-3; };
@@ -176,6 +263,14 @@ int run(const Options& o) {
   if (fault[0] != '\0') {
     std::fprintf(stderr, "servo-bench: FAULT: %s (amplifiers and board power off)\n", fault);
   }
+  const bool setup_unfinished = setup && fault[0] == '\0' && ready_s < 0.0;
+  if (setup_unfinished) {
+    std::fprintf(
+        stderr, "servo-bench: the set-up did not finish in %.1f s: %s%s%s\n", o.seconds,
+        end_state == control::ArmState::waiting ? "still waiting for " : "still ",
+        end_state == control::ArmState::waiting ? end_waiting : control::to_string(end_state),
+        end_state == control::ArmState::waiting ? " (fit it, or give more --seconds)" : " (give more --seconds)");
+  }
   if (o.json) {
     nlohmann::json wire_stats = nullptr;
     if (wire) {
@@ -184,28 +279,34 @@ int run(const Options& o) {
                     {"timeouts", wire->port().stats().timeouts},
                     {"discarded_replies", wire->port().stats().discarded}};
     }
-    io::emit_json_object({{"hal", o.link.hal},
-                          {"wire", wire_stats},
-                          {"rate_hz", o.rate},
-                          {"cycles", s.cycles},
-                          {"missed", s.missed},
-                          {"max_burst", s.max_burst},
-                          {"jitter_us",
-                           {{"p50", us(s.jitter.percentile(0.5))},
-                            {"p99", us(s.jitter.percentile(0.99))},
-                            {"p999", us(s.jitter.percentile(0.999))},
-                            {"max", us(s.jitter.max())}}},
-                          {"exec_us", {{"p50", us(s.exec.percentile(0.5))}, {"p99", us(s.exec.percentile(0.99))}}},
-                          {"sched_fifo", report.fifo},
-                          {"memory_locked", report.memory_locked},
-                          {"pinned", report.pinned},
-                          {"tip_hold_error_max_mm", worst_mm},
-                          {"arm_state", control::to_string(psm.state())},
-                          {"holding_cycles", ready_cycles},
-                          {"tool_engaged", o.engage && ready_cycles > 0},
-                          {"fault", fault[0] != '\0' ? nlohmann::json(fault) : nlohmann::json(nullptr)}});
+    io::emit_json_object(
+        {{"hal", o.link.hal},
+         {"wire", wire_stats},
+         {"rate_hz", o.rate},
+         {"cycles", s.cycles},
+         {"missed", s.missed},
+         {"max_burst", s.max_burst},
+         {"jitter_us",
+          {{"p50", us(s.jitter.percentile(0.5))},
+           {"p99", us(s.jitter.percentile(0.99))},
+           {"p999", us(s.jitter.percentile(0.999))},
+           {"max", us(s.jitter.max())}}},
+         {"exec_us", {{"p50", us(s.exec.percentile(0.5))}, {"p99", us(s.exec.percentile(0.99))}}},
+         {"sched_fifo", report.fifo},
+         {"memory_locked", report.memory_locked},
+         {"pinned", report.pinned},
+         {"tip_hold_error_max_mm", worst_mm},
+         {"arm_state", control::to_string(psm.state())},
+         {"holding_cycles", ready_cycles},
+         {"tool_engaged", psm.tool_engages() > 0 && ready_cycles > 0},
+         {"setup", setup ? nlohmann::json{{"adapter_engages", psm.adapter_engages()},
+                                          {"tool_engages", psm.tool_engages()},
+                                          {"ready_s", ready_s >= 0.0 ? nlohmann::json(ready_s) : nullptr},
+                                          {"waiting_for", end_waiting}}
+                         : nlohmann::json(nullptr)},
+         {"fault", fault[0] != '\0' ? nlohmann::json(fault) : nlohmann::json(nullptr)}});
   }
-  return fault[0] != '\0' ? kExitFailure : kExitOk;
+  return fault[0] != '\0' || setup_unfinished ? kExitFailure : kExitOk;
 }
 
 }  // namespace
@@ -240,6 +341,18 @@ Subcommand servo_bench_subcommand() {
         sub.add_flag("--engage", o->engage,
                      "Engage the tool after homing, as a newly inserted tool needs (roll and wrist through the "
                      "tool file's \"tool-engage-position\" range and back; the jaws must be empty), then hold");
+        sub.add_flag("--setup", o->setup,
+                     "The dVRK's arm set-up: power and home without the sterile adapter or the tool, wait for each "
+                     "(the arm's presence switches), engage a newly fitted adapter (its discs through +-170 deg) and "
+                     "a newly inserted tool, then move to the hold pose and hold");
+        sub.add_option("--fit-adapter-at", o->fit_adapter_at,
+                       "Mock: the arm starts without its sterile adapter (and tool), fitted this many seconds into "
+                       "the run (implies --setup)")
+            ->check(CLI::NonNegativeNumber);
+        sub.add_option("--insert-tool-at", o->insert_tool_at,
+                       "Mock: the arm starts without its tool, inserted this many seconds into the run (implies "
+                       "--setup)")
+            ->check(CLI::NonNegativeNumber);
         return [o] { return run(*o); };
       }};
 }

@@ -68,6 +68,10 @@ const char* to_string(ArmState s) noexcept {
       return "enabling";
     case ArmState::homing:
       return "homing";
+    case ArmState::waiting:
+      return "waiting";
+    case ArmState::engaging_adapter:
+      return "engaging_adapter";
     case ArmState::engaging:
       return "engaging";
     case ArmState::ready:
@@ -140,7 +144,7 @@ Status PsmArm::enable() noexcept {
   if (state_ != ArmState::disabled) {
     return Status::ok();  // already on its way
   }
-  if (c_.engage_tool && !kin_.tool().has_engage) {
+  if ((c_.engage_tool || c_.presence_policy == PresencePolicy::setup) && !kin_.tool().has_engage) {
     return Status::error(
         "PSM: the tool %s has no engage range (\"tool-engage-position\" in its dVRK tool file): "
         "add it to the file, or start without the tool engage",
@@ -162,8 +166,11 @@ Status PsmArm::enable() noexcept {
   fresh_ns_ = -1;
   engage_leg_ = 0;
   present_ = {!c_.adapter_input.used, !c_.tool_input.used};  // until a fresh read shows them
-  seen_present_ = {false, false};
-  released_since_ = {-1, -1};
+  seen_present_ = seen_released_ = {false, false};
+  released_since_ = pressed_since_ = {-1, -1};
+  engage_base_ = c_.home_jp;
+  adapter_new_ = tool_new_ = false;
+  adapter_engages_ = tool_engages_ = 0;
   goal_kind_ = Goal::hold;
   state_ = ArmState::powering;
   state_since_ns_ = -1;  // set by the first cycle
@@ -239,15 +246,23 @@ Status PsmArm::check_presence(std::int64_t now) noexcept {
     const hal::BoardFeedback& bf = fb_.boards[static_cast<std::size_t>(in.board)];
     present_[k] = (((bf.digital_inputs >> in.bit) & 1u) != 0) == in.pressed_value;
     if (present_[k]) {
+      const bool first_look = !seen_present_[k] && !seen_released_[k];
       seen_present_[k] = true;
       released_since_[k] = -1;
+      if (pressed_since_[k] < 0) {
+        // In at the first read after enable(): fitted before the arm was on, so fitted already.
+        pressed_since_[k] = first_look ? now - c_.presence_debounce_ns : now;
+      }
       continue;
     }
+    pressed_since_[k] = -1;
+    seen_released_[k] = true;
     if (released_since_[k] < 0) {
       released_since_[k] = now;
     }
-    if (now - released_since_[k] < c_.presence_debounce_ns) {
-      continue;
+    if (now - released_since_[k] < c_.presence_debounce_ns ||
+        (c_.presence_policy == PresencePolicy::setup && state_ != ArmState::ready)) {
+      continue;  // setup: before ready the start-up waits for it (run_state)
     }
     const unsigned id = bf.board_id;
     const double ms = static_cast<double>(c_.presence_debounce_ns) * 1e-6;
@@ -278,7 +293,9 @@ Status PsmArm::check(std::int64_t now) noexcept {
   if (Status s = check_presence(now); !s.is_ok()) {
     return s;
   }
-  const bool amps_expected = state_ == ArmState::homing || state_ == ArmState::engaging || state_ == ArmState::ready;
+  const bool amps_expected = state_ == ArmState::homing || state_ == ArmState::waiting ||
+                             state_ == ArmState::engaging_adapter || state_ == ArmState::engaging ||
+                             state_ == ArmState::ready;
   const bool powered = state_ != ArmState::powering || preload_sent_;
   for (int b = 0; b < fb_.board_count; ++b) {
     const hal::BoardFeedback& bf = fb_.boards[static_cast<std::size_t>(b)];
@@ -360,6 +377,17 @@ Status PsmArm::check(std::int64_t now) noexcept {
   return Status::ok();
 }
 
+bool PsmArm::reached_actuators(const std::array<double, 7>& target) const noexcept {
+  const std::array<double, 7>& sp = servo_.setpoint_ap();
+  for (std::size_t i = 0; i < 7; ++i) {
+    const double tol = i == 2 ? c_.goal_tolerance_m : c_.goal_tolerance_rad;
+    if (std::abs(sp[i] - target[i]) > 1e-9 || std::abs(q_[i] - target[i]) > tol) {
+      return false;
+    }
+  }
+  return true;
+}
+
 bool PsmArm::reached(const JointVector& target) const noexcept {
   const JointVector& m = servo_.measured_jp();
   const JointVector& sp = servo_.setpoint_jp();
@@ -383,6 +411,47 @@ void PsmArm::command_efforts() noexcept {
     const double bits = std::clamp(std::round(amps * a.current_to_bits_scale + a.current_to_bits_offset), 0.0, 65535.0);
     cmd_.boards[static_cast<std::size_t>(a.board)].dac_bits[static_cast<std::size_t>(a.axis)] =
         static_cast<std::uint16_t>(bits);
+  }
+}
+
+bool PsmArm::fitted(std::size_t k, std::int64_t now) const noexcept {
+  return present_[k] && (pressed_since_[k] < 0 || now - pressed_since_[k] >= c_.presence_debounce_ns);
+}
+
+const char* PsmArm::waiting_for() const noexcept {
+  if (state_ != ArmState::waiting) {
+    return "";
+  }
+  return waiting_adapter_ ? "the sterile adapter" : "the tool";
+}
+
+void PsmArm::next_setup_step(std::int64_t now) noexcept {
+  const auto wait = [&](bool adapter) {
+    if (state_ != ArmState::waiting || waiting_adapter_ != adapter) {
+      waiting_adapter_ = adapter;
+      (void)servo_.servo_jp(engage_base_, 0.0);  // hold where the last step ended
+      enter(ArmState::waiting, now);
+    }
+  };
+  if (!fitted(0, now)) {
+    adapter_new_ = tool_new_ = true;  // a new adapter: whatever tool follows is new too
+    wait(true);
+  } else if (adapter_new_) {
+    adapter_new_ = false;
+    const std::array<double, 7> base =
+        kin_.joint_to_actuator({engage_base_[0], engage_base_[1], 0.0, 0.0, 0.0, 0.0, 0.0});
+    adapter_target_ = base;  // yaw and pitch kept, the insertion retracted to 0 (the adapter raised)
+    engage_leg_ = 0;
+    enter(ArmState::engaging_adapter, now);
+  } else if (!fitted(1, now)) {
+    tool_new_ = true;
+    wait(false);
+  } else if (tool_new_) {
+    tool_new_ = false;
+    engage_leg_ = 0;
+    enter(ArmState::engaging, now);
+  } else {
+    become_ready(now);
   }
 }
 
@@ -428,7 +497,7 @@ Status PsmArm::run_state(std::int64_t now) noexcept {
         }
         return Status::ok();
       }
-      if (!present_[0] || !present_[1]) {
+      if (c_.presence_policy == PresencePolicy::require && (!present_[0] || !present_[1])) {
         return Status::ok();  // no amplifier before the adapter and the tool are in (check_presence)
       }
       if (!preload_sent_) {
@@ -484,9 +553,44 @@ Status PsmArm::run_state(std::int64_t now) noexcept {
       }
       return Status::ok();
     }
+    case ArmState::waiting:
+      next_setup_step(now);  // stays while what it waits for is not in
+      return Status::ok();
+    case ArmState::engaging_adapter: {
+      if (!fitted(0, now)) {
+        next_setup_step(now);  // the adapter came off: wait for it again
+        return Status::ok();
+      }
+      std::array<double, 7> target = adapter_target_;
+      const double a = c_.adapter_engage_rad;
+      for (std::size_t i = 3; i < 7; ++i) {
+        target[i] = engage_leg_ >= 4 ? 0.0 : engage_leg_ % 2 == 0 ? -a : a;
+      }
+      if (Status s = servo_.servo_ap(target); !s.is_ok()) {
+        return Status::deactivate("engaging_adapter: %.*s", static_cast<int>(s.reason().size()), s.reason().data());
+      }
+      if (reached_actuators(target)) {
+        state_since_ns_ = now;
+        if (++engage_leg_ > 4) {
+          ++adapter_engages_;
+          const auto j = kin_.actuator_to_joint(target);
+          std::copy(j.begin(), j.begin() + 6, engage_base_.begin());  // the tool goes in here
+          next_setup_step(now);
+        }
+      } else if (in_state > c_.move_timeout_ns) {
+        return Status::deactivate("engaging_adapter: the discs did not reach %.0f deg within %.0f s",
+                                  target[3] * 180.0 / kPi, static_cast<double>(c_.move_timeout_ns) * 1e-9);
+      }
+      return Status::ok();
+    }
     case ArmState::homing:
     case ArmState::engaging: {
-      JointVector target = c_.home_jp;
+      if (state_ == ArmState::engaging && c_.presence_policy == PresencePolicy::setup &&
+          (!fitted(0, now) || !fitted(1, now))) {
+        next_setup_step(now);  // the tool came off during its engage: wait for it again
+        return Status::ok();
+      }
+      JointVector target = state_ == ArmState::engaging ? engage_base_ : c_.home_jp;
       if (state_ == ArmState::engaging && engage_leg_ < 2) {
         // The tool's engage positions (upper, then lower), within the joint limits.
         const auto& rows = kin_.rows();
@@ -501,9 +605,18 @@ Status PsmArm::run_state(std::int64_t now) noexcept {
                                   s.reason().data());
       }
       if (reached(target)) {
-        if (state_ == ArmState::homing && c_.engage_tool) {
+        if (state_ == ArmState::homing && c_.presence_policy == PresencePolicy::setup) {
+          engage_base_ = c_.home_jp;
+          adapter_new_ = !fitted(0, now);  // in at homing: taken as engaged, as the dVRK does
+          tool_new_ = !fitted(1, now) || c_.engage_tool;
+          next_setup_step(now);
+        } else if (state_ == ArmState::homing && c_.engage_tool) {
+          engage_base_ = c_.home_jp;
           enter(ArmState::engaging, now);
-        } else if (state_ == ArmState::homing || ++engage_leg_ > 2) {
+        } else if (state_ == ArmState::homing) {
+          become_ready(now);
+        } else if (++engage_leg_ > 2) {
+          ++tool_engages_;
           become_ready(now);
         } else {
           state_since_ns_ = now;  // the next engage leg
@@ -594,7 +707,8 @@ Status PsmArm::cycle(std::int64_t now_ns) noexcept {
   } else {
     command_safe();
   }
-  const bool servoing = state_ == ArmState::enabling || state_ == ArmState::homing || state_ == ArmState::engaging ||
+  const bool servoing = state_ == ArmState::enabling || state_ == ArmState::homing || state_ == ArmState::waiting ||
+                        state_ == ArmState::engaging_adapter || state_ == ArmState::engaging ||
                         state_ == ArmState::ready;
   if (servoing) {
     servo_.measure(q_, qd_);

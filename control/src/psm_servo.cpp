@@ -45,6 +45,34 @@ void PsmServo::reset() noexcept {
   setpoint_v_.fill(0.0);
   have_setpoint_ = true;
   faulted_ = false;
+  actuator_mode_ = false;
+}
+
+Status PsmServo::servo_ap(const std::array<double, 7>& goal) noexcept {
+  for (std::size_t i = 0; i < goal.size(); ++i) {
+    if (!std::isfinite(goal[i])) {
+      return Status::error("servo_ap: actuator %zu's goal is not finite", i + 1);
+    }
+  }
+  if (!actuator_mode_) {
+    ap_setpoint_ = previous_actuator_setpoint_;
+    setpoint_v_.fill(0.0);
+    actuator_mode_ = true;
+  }
+  ap_goal_ = goal;
+  return Status::ok();
+}
+
+void PsmServo::leave_actuator_mode() noexcept {
+  if (!actuator_mode_) {
+    return;
+  }
+  const auto j = kin_.actuator_to_joint(ap_setpoint_);
+  std::copy(j.begin(), j.begin() + 6, setpoint_.begin());
+  setpoint_jaw_ = j[6];
+  setpoint_v_.fill(0.0);
+  cartesian_stale_ = true;
+  actuator_mode_ = false;
 }
 
 Status PsmServo::servo_jp(const JointVector& goal, double jaw) noexcept {
@@ -62,6 +90,7 @@ Status PsmServo::set_joint_goal(const JointVector& goal, double jaw) noexcept {
   if (!std::isfinite(jaw) || jaw < kin_.tool().jaw_min || jaw > kin_.tool().jaw_max) {
     return Status::error("jaw %.3f rad is outside %.3f..%.3f", jaw, kin_.tool().jaw_min, kin_.tool().jaw_max);
   }
+  leave_actuator_mode();
   goal_ = goal;
   goal_jaw_ = jaw;
   return Status::ok();
@@ -75,6 +104,7 @@ Status PsmServo::servo_cp(const Pose& goal, double jaw) noexcept {
     return Status::error("servo_cp: goal %.1f mm from the remote centre of motion is outside the %.0f mm workspace",
                          goal.translation().norm() * 1e3, limits_.max_radius_m * 1e3);
   }
+  leave_actuator_mode();  // the inverse kinematics starts from the joint setpoint
   // The goal itself must be legal (RCM rules, reach, joint limits) before the setpoint moves to it.
   JointVector q_goal{};
   if (const Status s = kin_.inverse(goal, setpoint_, q_goal); !s) {
@@ -144,14 +174,22 @@ Status PsmServo::compute(std::array<double, 7>& actuator_effort) noexcept {
     setpoint_v_[i] += std::clamp(v_want - setpoint_v_[i], -dv, dv);
     sp += setpoint_v_[i] * period_s_;
   };
-  for (std::size_t i = 0; i < 6; ++i) {
-    advance(i, goal_[i], setpoint_[i]);
+  std::array<double, 7> a{};
+  if (actuator_mode_) {
+    for (std::size_t i = 0; i < 7; ++i) {
+      advance(i, ap_goal_[i], ap_setpoint_[i]);
+    }
+    a = ap_setpoint_;
+  } else {
+    for (std::size_t i = 0; i < 6; ++i) {
+      advance(i, goal_[i], setpoint_[i]);
+    }
+    advance(6, goal_jaw_, setpoint_jaw_);
+    std::array<double, 7> j{};
+    std::copy(setpoint_.begin(), setpoint_.end(), j.begin());
+    j[6] = setpoint_jaw_;
+    a = kin_.joint_to_actuator(j);
   }
-  advance(6, goal_jaw_, setpoint_jaw_);
-  std::array<double, 7> j{};
-  std::copy(setpoint_.begin(), setpoint_.end(), j.begin());
-  j[6] = setpoint_jaw_;
-  const std::array<double, 7> a = kin_.joint_to_actuator(j);
   std::array<double, 7> v{};
   for (std::size_t i = 0; i < 7; ++i) {
     v[i] = (a[i] - previous_actuator_setpoint_[i]) / period_s_;
@@ -163,7 +201,7 @@ Status PsmServo::compute(std::array<double, 7>& actuator_effort) noexcept {
     actuator_effort.fill(0.0);
     return s;
   }
-  if (jaw_effort_mode_) {
+  if (jaw_effort_mode_ && !actuator_mode_) {
     // Disc efforts -> joint efforts (tau_j = A2J^-T tau_a), the jaw's replaced, and back.
     const Eigen::Matrix4d& A2J = kin_.tool().actuator_to_joint;
     Eigen::Vector4d ta(actuator_effort[3], actuator_effort[4], actuator_effort[5], actuator_effort[6]);

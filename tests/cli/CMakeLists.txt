@@ -101,6 +101,17 @@ ts_cli_test(servo_bench_engage 0 ARGS servo-bench --engage --seconds 8 --watchdo
             --tool ${PROJECT_SOURCE_DIR}/tests/data/dvrk/CADIERE_FORCEPS_400049.json --json
             STDOUT "\"tool_engaged\":true"
             STDERR "engages the tool CADIERE_FORCEPS_400049: roll -260..260 deg, wrist pitch -10..10 deg")
+# The dVRK arm set-up on the mock: the sterile adapter fitted at 0.5 s and the tool at 1 s, each engaged
+# as it comes (about 11 s), then the hold; unfinished when the run ends first (exit 1); the mock's
+# switch times refused over the wire.
+ts_cli_test(servo_bench_setup 0 ARGS servo-bench --fit-adapter-at 0.5 --insert-tool-at 1 --seconds 18 --watchdog-ms 300
+            --json
+            STDOUT "\"setup\":{\"adapter_engages\":1,\"ready_s\":[0-9.]+,\"tool_engages\":1,\"waiting_for\":\"\"},.*\"tool_engaged\":true"
+            STDERR "set-up: powering at [0-9.]+ s, enabling at [0-9.]+ s, homing at [0-9.]+ s, waiting for the sterile adapter at [0-9.]+ s, engaging_adapter at [0-9.]+ s, engaging at [0-9.]+ s, ready at [0-9.]+ s; 1 adapter engage\\(s\\), 1 tool engage\\(s\\)")
+ts_cli_test(servo_bench_setup_unfinished 1 ARGS servo-bench --fit-adapter-at 100 --seconds 0.5 --watchdog-ms 300 --json
+            STDOUT "\"waiting_for\":\"the sterile adapter\""
+            STDERR "the set-up did not finish in 0.5 s: still waiting for the sterile adapter \\(fit it, or give more --seconds\\)")
+ts_cli_test(servo_bench_setup_wire 1 ARGS servo-bench --hal qla --insert-tool-at 1 STDERR "fit the mock's switches")
 ts_cli_test(servo_bench_bad_tool 1 ARGS servo-bench --tool ${CMAKE_CURRENT_SOURCE_DIR}/data/plan_outside.yaml
             STDERR "plan_outside.yaml: not a dVRK tool JSON file")
 ts_cli_test(servo_bench_bad_fault 2 ARGS servo-bench --fault bogus@1 STDERR "unknown kind 'bogus' \\(kinds: read_failure")

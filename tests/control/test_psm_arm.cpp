@@ -286,6 +286,117 @@ TEST_CASE("PsmArm powers nothing without the sterile adapter and the tool, and f
   }
 }
 
+TEST_CASE("PsmArm set-up: powers and homes without adapter or tool, then engages each as it is fitted",
+          "[control][arm]") {
+  control::PsmArmConfig config;
+  config.presence_policy = control::PresencePolicy::setup;
+  const auto run_until = [](Bench& b, double seconds, auto&& done, std::vector<ArmState>* seen = nullptr) {
+    for (int i = 0; i < static_cast<int>(seconds * 1500) && !done(); ++i) {
+      (void)b.step();
+      REQUIRE(b.arm.state() != ArmState::fault);
+      if (seen != nullptr && (seen->empty() || seen->back() != b.arm.state())) {
+        seen->push_back(b.arm.state());
+      }
+    }
+    REQUIRE(done());
+  };
+  // Enabled with neither the adapter nor the tool: powered, homed, waiting.
+  const auto start_bare = [&](Bench& b) {
+    b.actuators.set_adapter_present(false);
+    b.actuators.set_tool_present(false);
+    REQUIRE(b.arm.enable().is_ok());
+    run_until(b, 15.0, [&] { return b.arm.state() == ArmState::waiting; });
+  };
+  SECTION("adapter, then tool: both engaged, then ready; a removal after ready faults") {
+    Bench b(control::PsmKinematics{}, config);
+    start_bare(b);
+    CHECK(std::string(b.arm.waiting_for()) == "the sterile adapter");
+    CHECK(std::string(b.arm.operating_state()) == "ENABLED");
+    CHECK(b.arm.is_busy());
+    b.run(1.0);
+    REQUIRE(b.arm.state() == ArmState::waiting);  // no timeout: the operator fits it when ready
+    CHECK(b.arm.adapter_engages() == 0);
+
+    b.actuators.set_adapter_present(true);
+    std::vector<ArmState> seen;
+    double disc_min = 0.0, disc_max = 0.0, insertion_max_in_engage = 0.0;
+    bool left_waiting = false;
+    for (int i = 0; i < 40 * 1500; ++i) {
+      (void)b.step();
+      REQUIRE(b.arm.state() != ArmState::fault);
+      if (seen.empty() || seen.back() != b.arm.state()) {
+        seen.push_back(b.arm.state());
+      }
+      if (b.arm.state() == ArmState::engaging_adapter) {
+        for (int d = 3; d < 7; ++d) {
+          disc_min = std::min(disc_min, b.arm.measured_actuators()[static_cast<std::size_t>(d)]);
+          disc_max = std::max(disc_max, b.arm.measured_actuators()[static_cast<std::size_t>(d)]);
+        }
+        insertion_max_in_engage = std::max(insertion_max_in_engage, b.arm.measured_actuators()[2]);
+      }
+      left_waiting = left_waiting || b.arm.state() != ArmState::waiting;
+      if (left_waiting && b.arm.state() == ArmState::waiting) {
+        break;
+      }
+    }
+    // Fitted for the debounce time, then engaged: every disc to -170 and +170 deg (within the 3 deg
+    // goal tolerance) and back to 0, then waiting for the tool.
+    CHECK(seen == std::vector<ArmState>{ArmState::waiting, ArmState::engaging_adapter, ArmState::waiting});
+    CHECK(disc_min < -167 * kDeg);
+    CHECK(disc_max > 167 * kDeg);
+    CHECK(insertion_max_in_engage < 0.005);  // homed at 0, kept there (the adapter raised)
+    CHECK(b.arm.adapter_engages() == 1);
+    CHECK(std::string(b.arm.waiting_for()) == "the tool");
+    for (int d = 3; d < 7; ++d) {
+      CHECK(std::abs(b.arm.measured_actuators()[static_cast<std::size_t>(d)]) < 3 * kDeg);
+    }
+
+    b.actuators.set_tool_present(true);
+    seen.clear();
+    run_until(
+        b, 30.0, [&] { return b.arm.state() == ArmState::ready; }, &seen);
+    CHECK(seen == std::vector<ArmState>{ArmState::waiting, ArmState::engaging, ArmState::ready});
+    CHECK(b.arm.tool_engages() == 1);
+    CHECK(b.arm.measured_jp()[2] == Approx(0.0).margin(1e-3));
+    b.insert_to(0.08);  // the arm is the user's now
+    b.actuators.set_tool_present(false);
+    b.run(1.0);
+    CHECK_THAT(std::string(b.arm.fault_reason()), Catch::Contains("the tool was removed"));
+    b.check_safe();
+  }
+  SECTION("both in at homing: taken as engaged, ready at once (without engage_tool)") {
+    config.engage_tool = false;
+    Bench b(control::PsmKinematics{}, config);
+    std::vector<ArmState> seen;
+    REQUIRE(b.arm.enable().is_ok());
+    run_until(
+        b, 15.0, [&] { return b.arm.state() == ArmState::ready; }, &seen);
+    CHECK(seen == std::vector<ArmState>{ArmState::powering, ArmState::enabling, ArmState::homing, ArmState::ready});
+    CHECK(b.arm.adapter_engages() == 0);
+    CHECK(b.arm.tool_engages() == 0);
+  }
+  SECTION("the adapter taken off during its engage: back to waiting for it, engaged from the start") {
+    Bench b(control::PsmKinematics{}, config);
+    start_bare(b);
+    b.actuators.set_adapter_present(true);
+    run_until(b, 5.0, [&] { return b.arm.state() == ArmState::engaging_adapter; });
+    b.run(0.5);
+    b.actuators.set_adapter_present(false);
+    run_until(b, 1.0, [&] { return b.arm.state() == ArmState::waiting; });
+    CHECK(std::string(b.arm.waiting_for()) == "the sterile adapter");
+    CHECK(b.arm.adapter_engages() == 0);
+    b.actuators.set_adapter_present(true);
+    b.actuators.set_tool_present(true);  // fitted together: the adapter's engage first, then the tool's
+    std::vector<ArmState> seen;
+    run_until(
+        b, 40.0, [&] { return b.arm.state() == ArmState::ready; }, &seen);
+    CHECK(seen ==
+          std::vector<ArmState>{ArmState::waiting, ArmState::engaging_adapter, ArmState::engaging, ArmState::ready});
+    CHECK(b.arm.adapter_engages() == 1);
+    CHECK(b.arm.tool_engages() == 1);
+  }
+}
+
 TEST_CASE("PsmArm refuses Cartesian motion inside the cannula and unsafe goals, and holds", "[control][arm]") {
   Bench b;
   const control::JointVector nan_goal{std::numeric_limits<double>::quiet_NaN(), 0, 0.1, 0, 0, 0};

@@ -10,14 +10,21 @@
 // States (CRTK operating_state in brackets):
 //   disabled  [DISABLED]  amplifiers off; enable() starts the start-up;
 //   powering  [DISABLED, busy]  safety relay and board power on; waits for motor voltage good on every
-//             board (power_timeout_ns) and for the presence switches (sterile adapter, tool) to read
-//             pressed, then preloads the encoders from the potentiometers and checks that both agree;
+//             board (power_timeout_ns) and (PresencePolicy::require) for the presence switches (sterile
+//             adapter, tool) to read pressed, then preloads the encoders from the potentiometers and
+//             checks that both agree;
 //   enabling  [ENABLED, busy]   amplifiers on while the servo holds the measured position; waits for
 //             every used amplifier to report on (amp_timeout_ns);
 //   homing    [ENABLED, busy]   servo_jp to `home_jp` (or, home_to_measured, the measured joints)
 //             within the velocity/acceleration limits;
+//   waiting   [ENABLED, busy]   (PresencePolicy::setup) holding, until the sterile adapter is fitted
+//             or the tool inserted (waiting_for() says which);
+//   engaging_adapter [ENABLED, busy]  (setup) a newly fitted sterile adapter's engage: insertion
+//             retracted to 0, the four discs in actuator space to -a, +a, -a, +a and 0
+//             (adapter_engage_rad), as the dVRK does it, then waiting for the tool;
 //   engaging  [ENABLED, busy]   tool engage: roll and wrist to the tool's engage upper positions, its
-//             lower ones (within the joint limits) and back home;
+//             lower ones (within the joint limits) and back home (in setup: back to where the tool
+//             was inserted);
 //   ready     [ENABLED, homed]  servo_jp / servo_cp / hold accepted; servo_cp only with the tool
 //             inserted past the cannula (insertion >= cannula_depth_m); the jaw held closed by
 //             effort when jaw_effort_Nm is set (it holds the pick-up probe);
@@ -90,7 +97,27 @@ struct PresenceInput {
   bool pressed_value = true;  ///< the bit's value while the switch is pressed (fitted)
 };
 
-enum class ArmState : std::uint8_t { disabled, powering, enabling, homing, engaging, ready, fault };
+enum class ArmState : std::uint8_t {
+  disabled,
+  powering,
+  enabling,
+  homing,
+  waiting,
+  engaging_adapter,
+  engaging,
+  ready,
+  fault
+};
+
+/// What the start-up does about the presence switches.
+///   require  both in before any amplifier is on; missing: the start-up faults (a scan: the tool
+///            holds the probe already);
+///   setup    the dVRK's arm set-up: power and home without them, then wait; a sterile adapter fitted
+///            while waiting is engaged, then a tool inserted while waiting is engaged (the tool
+///            engage sweep), then ready. An adapter and a tool already in at homing are taken as
+///            engaged (as the dVRK does), unless engage_tool asks for the tool engage. A switch
+///            released before ready sends the arm back to waiting for it; after ready it faults.
+enum class PresencePolicy : std::uint8_t { require, setup };
 [[nodiscard]] const char* to_string(ArmState s) noexcept;
 /// CRTK operating_state: "DISABLED", "ENABLED" or "FAULT".
 [[nodiscard]] const char* crtk_operating_state(ArmState s) noexcept;
@@ -115,7 +142,13 @@ struct PsmArmConfig {
   /// the switch, its board and bit.
   PresenceInput adapter_input{true, 1, 10, true};
   PresenceInput tool_input{true, 1, 7, true};
+  /// A switch counts as released (require: fault) or, in setup, as fitted (the engage starts) once it
+  /// has read so for this long.
   std::int64_t presence_debounce_ns = 200'000'000;
+  PresencePolicy presence_policy = PresencePolicy::require;
+  /// The sterile adapter engage's disc positions, +-a (rad, actuator space): within the discs' soft
+  /// limits (174 deg) less the limit margin. The dVRK sweeps +-175 deg with its limit checks off.
+  double adapter_engage_rad = 170.0 * kPi / 180.0;
   double goal_tolerance_rad = 3.0 * kPi / 180.0;  ///< dVRK PSM goal tolerance
   double goal_tolerance_m = 0.001;
   double cannula_depth_m = 0.025;                 ///< servo_cp refused at smaller insertions
@@ -182,8 +215,13 @@ class PsmArm {
   [[nodiscard]] bool is_homed() const noexcept { return state_ == ArmState::ready; }
   [[nodiscard]] bool is_busy() const noexcept {
     return state_ == ArmState::powering || state_ == ArmState::enabling || state_ == ArmState::homing ||
-           state_ == ArmState::engaging;
+           state_ == ArmState::waiting || state_ == ArmState::engaging_adapter || state_ == ArmState::engaging;
   }
+  /// In waiting: "the sterile adapter" or "the tool"; "" otherwise.
+  [[nodiscard]] const char* waiting_for() const noexcept;
+  /// Engages run since enable(): the sterile adapter's and the tool's.
+  [[nodiscard]] int adapter_engages() const noexcept { return adapter_engages_; }
+  [[nodiscard]] int tool_engages() const noexcept { return tool_engages_; }
   /// The presence switches as the last fresh read showed them (true when the input is not used).
   [[nodiscard]] bool adapter_present() const noexcept { return present_[0]; }
   [[nodiscard]] bool tool_present() const noexcept { return present_[1]; }
@@ -215,6 +253,12 @@ class PsmArm {
   [[nodiscard]] Status check_presence(std::int64_t now) noexcept;
   [[nodiscard]] Status run_state(std::int64_t now) noexcept;
   [[nodiscard]] bool reached(const JointVector& target) const noexcept;
+  [[nodiscard]] bool reached_actuators(const std::array<double, 7>& target) const noexcept;
+  /// Setup: after homing or an engage, what comes next (waiting, the tool engage, or ready).
+  void next_setup_step(std::int64_t now) noexcept;
+  /// Presence switch k (0 adapter, 1 tool) pressed, and for the debounce time since it was last
+  /// released (an unused input always counts as fitted).
+  [[nodiscard]] bool fitted(std::size_t k, std::int64_t now) const noexcept;
   void command_safe() noexcept;  ///< amplifiers off, zero current, board power off
   void command_efforts() noexcept;
   void record(std::int64_t now) noexcept;
@@ -249,8 +293,14 @@ class PsmArm {
   int engage_leg_ = 0;
   /// Per presence switch (adapter, tool): pressed on the last fresh read, pressed at least once since
   /// enable(), and since when it has read released (-1: pressed).
-  std::array<bool, 2> present_{true, true}, seen_present_{};
-  std::array<std::int64_t, 2> released_since_{-1, -1};
+  std::array<bool, 2> present_{true, true}, seen_present_{}, seen_released_{};
+  std::array<std::int64_t, 2> released_since_{-1, -1}, pressed_since_{-1, -1};
+  /// Setup: the joints the engages start from and return to (home_jp, or where the adapter engage
+  /// left the arm), and the adapter engage's targets.
+  JointVector engage_base_{};
+  std::array<double, 7> adapter_target_{};
+  int adapter_engages_ = 0, tool_engages_ = 0;
+  bool adapter_new_ = false, tool_new_ = false, waiting_adapter_ = false;
 
   std::array<ArmCycleRecord, kLogCycles> log_{};
   std::size_t log_next_ = 0, log_count_ = 0;

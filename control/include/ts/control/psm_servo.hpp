@@ -47,6 +47,15 @@ class PsmServo {
   /// Tip goal B_T_tip, approached within the Cartesian limits; error when it is outside the
   /// workspace or inverse kinematics refuses the next setpoint (the reason says why).
   [[nodiscard]] Status servo_cp(const Pose& goal, double jaw) noexcept;
+  /// Actuator goal (yaw, pitch, insertion, discs 1-4; rad or m), bypassing the tool's coupling and
+  /// joint limits: the sterile adapter's engage, when no tool is on the discs. The actuator
+  /// setpoint approaches it within the joint velocity and acceleration limits of the same index
+  /// (the discs take the wrist's). Error for a non-finite value. The next servo_jp / servo_cp leaves
+  /// the mode, its joint setpoint starting where the actuators' stands.
+  [[nodiscard]] Status servo_ap(const std::array<double, 7>& goal) noexcept;
+  [[nodiscard]] bool actuator_mode() const noexcept { return actuator_mode_; }
+  /// The actuator setpoint of the last compute() (any mode).
+  [[nodiscard]] const std::array<double, 7>& setpoint_ap() const noexcept { return previous_actuator_setpoint_; }
   /// Efforts for the actuators (Nm / N). deactivate on a tracking error or a non-finite value.
   [[nodiscard]] Status compute(std::array<double, 7>& actuator_effort) noexcept;
   /// Leaves the fault state; the setpoint becomes the measured position.
@@ -64,6 +73,7 @@ class PsmServo {
 
  private:
   [[nodiscard]] Status set_joint_goal(const JointVector& goal, double jaw) noexcept;
+  void leave_actuator_mode() noexcept;
 
   PsmKinematics kin_;
   JointPid<7> pid_;
@@ -85,6 +95,8 @@ class PsmServo {
   bool jaw_effort_mode_ = false;
   double jaw_effort_ = 0.0;  ///< servo_jp moved the joints: the Cartesian setpoint restarts there
   bool faulted_ = false;
+  bool actuator_mode_ = false;
+  std::array<double, 7> ap_goal_{}, ap_setpoint_{};
 };
 
 }  // namespace ts::control
