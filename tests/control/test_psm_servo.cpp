@@ -128,3 +128,38 @@ TEST_CASE("servo_cp approaches a far goal at the Cartesian speed limit and refus
   CHECK(s.code() == StatusCode::error);
   CHECK_THAT(std::string(s.reason()), Catch::Contains("workspace"));
 }
+
+TEST_CASE("servo_ap drives the actuators past the coupled joints' limits; servo_jp takes over from there",
+          "[control][servo]") {
+  Rig rig({0.0, 0.0, 0.05, 0.0, 0.0, 0.0});
+  const double deg = kPi / 180.0;
+  CHECK(rig.servo.servo_ap({0, 0, 0.05, 0, 0, NAN, 0}).code() == StatusCode::error);
+  CHECK_FALSE(rig.servo.actuator_mode());
+  // Every disc to -170 deg: the roll this makes through the coupling (1.5632 x 170 = 266 deg) is beyond
+  // the tool's +-260 deg, which servo_jp would refuse.
+  std::array<double, 7> goal{0.0, 0.0, 0.0, -170 * deg, -170 * deg, -170 * deg, -170 * deg};
+  REQUIRE(rig.servo.servo_ap(goal).is_ok());
+  CHECK(rig.servo.actuator_mode());
+  for (int k = 0; k < 3 * 1500; ++k) {
+    REQUIRE(rig.cycle().is_ok());
+  }
+  for (std::size_t i = 0; i < 7; ++i) {
+    CHECK(rig.servo.setpoint_ap()[i] == Approx(goal[i]).margin(1e-12));
+    CHECK(rig.aq[i] == Approx(goal[i]).margin(i == 2 ? 5e-4 : 1.5 * deg));
+  }
+  // Back to zero, then joint control resumes from the actuators' setpoint without a jump.
+  goal = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+  REQUIRE(rig.servo.servo_ap(goal).is_ok());
+  for (int k = 0; k < 3 * 1500; ++k) {
+    REQUIRE(rig.cycle().is_ok());
+  }
+  REQUIRE(rig.servo.servo_jp({0.0, 0.0, 0.03, 0.0, 0.0, 0.0}, 0.0).is_ok());
+  CHECK_FALSE(rig.servo.actuator_mode());
+  for (std::size_t i = 0; i < 6; ++i) {
+    CHECK(rig.servo.setpoint_jp()[i] == Approx(0.0).margin(1e-9));
+  }
+  for (int k = 0; k < 1500; ++k) {
+    REQUIRE(rig.cycle().is_ok());
+  }
+  CHECK(rig.servo.measured_jp()[2] == Approx(0.03).margin(5e-4));
+}
