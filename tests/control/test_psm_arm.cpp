@@ -55,7 +55,7 @@ struct Bench {
   control::PsmArm arm;
 
   explicit Bench(control::PsmKinematics kin = control::PsmKinematics{}, control::PsmArmConfig config = {})
-      : arm(io, std::move(kin), kPeriod_s, std::move(config)) {
+      : arm(io, std::move(kin), kPeriod_s, config) {
     actuators.set_position(0, 12 * kDeg);  // somewhere off home: the preload must find it
     actuators.set_position(1, -7 * kDeg);
     actuators.set_position(2, 0.004);
