@@ -418,6 +418,10 @@ bool PsmArm::fitted(std::size_t k, std::int64_t now) const noexcept {
   return present_[k] && (pressed_since_[k] < 0 || now - pressed_since_[k] >= c_.presence_debounce_ns);
 }
 
+bool PsmArm::gone(std::size_t k, std::int64_t now) const noexcept {
+  return !present_[k] && released_since_[k] >= 0 && now - released_since_[k] >= c_.presence_debounce_ns;
+}
+
 const char* PsmArm::waiting_for() const noexcept {
   if (state_ != ArmState::waiting) {
     return "";
@@ -557,7 +561,7 @@ Status PsmArm::run_state(std::int64_t now) noexcept {
       next_setup_step(now);  // stays while what it waits for is not in
       return Status::ok();
     case ArmState::engaging_adapter: {
-      if (!fitted(0, now)) {
+      if (gone(0, now)) {
         next_setup_step(now);  // the adapter came off: wait for it again
         return Status::ok();
       }
@@ -586,7 +590,7 @@ Status PsmArm::run_state(std::int64_t now) noexcept {
     case ArmState::homing:
     case ArmState::engaging: {
       if (state_ == ArmState::engaging && c_.presence_policy == PresencePolicy::setup &&
-          (!fitted(0, now) || !fitted(1, now))) {
+          (gone(0, now) || gone(1, now))) {
         next_setup_step(now);  // the tool came off during its engage: wait for it again
         return Status::ok();
       }

@@ -375,6 +375,22 @@ TEST_CASE("PsmArm set-up: powers and homes without adapter or tool, then engages
     CHECK(b.arm.adapter_engages() == 0);
     CHECK(b.arm.tool_engages() == 0);
   }
+  SECTION("a 50 ms bounce of the adapter switch mid-engage is ridden out") {
+    Bench b(control::PsmKinematics{}, config);
+    start_bare(b);
+    b.actuators.set_adapter_present(true);
+    run_until(b, 5.0, [&] { return b.arm.state() == ArmState::engaging_adapter; });
+    b.run(1.0);
+    b.actuators.set_adapter_present(false);
+    b.run(0.05);
+    b.actuators.set_adapter_present(true);
+    std::vector<ArmState> seen;
+    run_until(
+        b, 20.0, [&] { return b.arm.state() == ArmState::waiting; }, &seen);
+    CHECK(seen == std::vector<ArmState>{ArmState::engaging_adapter, ArmState::waiting});
+    CHECK(b.arm.adapter_engages() == 1);
+    CHECK(std::string(b.arm.waiting_for()) == "the tool");
+  }
   SECTION("the adapter taken off during its engage: back to waiting for it, engaged from the start") {
     Bench b(control::PsmKinematics{}, config);
     start_bare(b);

@@ -114,9 +114,10 @@ enum class ArmState : std::uint8_t {
 ///            holds the probe already);
 ///   setup    the dVRK's arm set-up: power and home without them, then wait; a sterile adapter fitted
 ///            while waiting is engaged, then a tool inserted while waiting is engaged (the tool
-///            engage sweep), then ready. An adapter and a tool already in at homing are taken as
-///            engaged (as the dVRK does), unless engage_tool asks for the tool engage. A switch
-///            released before ready sends the arm back to waiting for it; after ready it faults.
+///            engage sweep), then ready. An adapter and a tool already in at the first read are
+///            taken as engaged (as the dVRK does), unless engage_tool asks for the tool engage. A
+///            switch released for presence_debounce_ns before ready sends the arm back to waiting
+///            for it; after ready it faults.
 enum class PresencePolicy : std::uint8_t { require, setup };
 [[nodiscard]] const char* to_string(ArmState s) noexcept;
 /// CRTK operating_state: "DISABLED", "ENABLED" or "FAULT".
@@ -259,6 +260,8 @@ class PsmArm {
   /// Presence switch k (0 adapter, 1 tool) pressed, and for the debounce time since it was last
   /// released (an unused input always counts as fitted).
   [[nodiscard]] bool fitted(std::size_t k, std::int64_t now) const noexcept;
+  /// Presence switch k released for the debounce time (an engage under way stops only then).
+  [[nodiscard]] bool gone(std::size_t k, std::int64_t now) const noexcept;
   void command_safe() noexcept;  ///< amplifiers off, zero current, board power off
   void command_efforts() noexcept;
   void record(std::int64_t now) noexcept;
