@@ -307,6 +307,13 @@ TEST_CASE("PsmArm set-up: powers and homes without adapter or tool, then engages
     REQUIRE(b.arm.enable().is_ok());
     run_until(b, 15.0, [&] { return b.arm.state() == ArmState::waiting; });
   };
+  // The adapter fitted while waiting, and its engage under way for `seconds`.
+  const auto engage_adapter_for = [&](Bench& b, double seconds) {
+    start_bare(b);
+    b.actuators.set_adapter_present(true);
+    run_until(b, 5.0, [&] { return b.arm.state() == ArmState::engaging_adapter; });
+    b.run(seconds);
+  };
   SECTION("adapter, then tool: both engaged, then ready; a removal after ready faults") {
     Bench b(control::PsmKinematics{}, config);
     start_bare(b);
@@ -377,10 +384,7 @@ TEST_CASE("PsmArm set-up: powers and homes without adapter or tool, then engages
   }
   SECTION("a 50 ms bounce of the adapter switch mid-engage is ridden out") {
     Bench b(control::PsmKinematics{}, config);
-    start_bare(b);
-    b.actuators.set_adapter_present(true);
-    run_until(b, 5.0, [&] { return b.arm.state() == ArmState::engaging_adapter; });
-    b.run(1.0);
+    engage_adapter_for(b, 1.0);
     b.actuators.set_adapter_present(false);
     b.run(0.05);
     b.actuators.set_adapter_present(true);
@@ -393,10 +397,7 @@ TEST_CASE("PsmArm set-up: powers and homes without adapter or tool, then engages
   }
   SECTION("the adapter taken off during its engage: back to waiting for it, engaged from the start") {
     Bench b(control::PsmKinematics{}, config);
-    start_bare(b);
-    b.actuators.set_adapter_present(true);
-    run_until(b, 5.0, [&] { return b.arm.state() == ArmState::engaging_adapter; });
-    b.run(0.5);
+    engage_adapter_for(b, 0.5);
     b.actuators.set_adapter_present(false);
     run_until(b, 1.0, [&] { return b.arm.state() == ArmState::waiting; });
     CHECK(std::string(b.arm.waiting_for()) == "the sterile adapter");
