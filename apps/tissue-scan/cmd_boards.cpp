@@ -38,6 +38,7 @@ int run_boards(const Options& o) {
                       {"firmware", b.firmware},
                       {"fpga", b.fpga_major()},
                       {"status", b.status},
+                      {"digital_inputs", b.digital_inputs},
                       {"status_text", fw::describe_status(b.status)}});
     }
     io::emit_json_object({{"port", port.target_text()}, {"mode", mode}, {"boards", list}});
@@ -46,10 +47,13 @@ int run_boards(const Options& o) {
   std::printf("%zu board(s) on %s (%s mode)\n", boards.size(), port.target_text().c_str(),
               port.mode() == fw::PortMode::ethernet_only ? "Ethernet-only" : "Ethernet/Firewire bridge");
   for (const fw::BoardInfo& b : boards) {
-    std::printf("board %2u  %s  firmware Rev %u  FPGA V%d  node %u  status 0x%08X: %s\n",
+    std::printf("board %2u  %s  firmware Rev %u  FPGA V%d  node %u  status 0x%08X: %s; digital inputs 0x%08X\n",
                 static_cast<unsigned>(b.board_id), b.hardware_text().c_str(), b.firmware, b.fpga_major(),
-                static_cast<unsigned>(b.node), b.status, fw::describe_status(b.status).c_str());
+                static_cast<unsigned>(b.node), b.status, fw::describe_status(b.status).c_str(), b.digital_inputs);
   }
+  std::printf(
+      "(a Classic PSM's second board shows its tool at digital input bit 7 and its sterile adapter at bit 10, "
+      "1 = in)\n");
   return kExitOk;
 }
 

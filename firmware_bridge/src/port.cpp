@@ -277,6 +277,7 @@ Status Port::discover(std::vector<BoardInfo>& out) {
     }
     (void)read_quadlet_init(node, reg(qla::BoardReg::ethernet_status), b.fpga);
     (void)read_quadlet_init(node, reg(qla::BoardReg::git_description), b.git);
+    (void)read_quadlet_init(node, reg(qla::BoardReg::digital_inputs), b.digital_inputs);
     b.board_id = static_cast<std::uint8_t>(qla::status::board_id(b.status));
     out.push_back(b);
   }

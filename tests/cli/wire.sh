@@ -75,8 +75,12 @@ case "$CASE" in
     "$EXE" boards --port "$SPEC" >"$OUT/boards.txt" 2>"$OUT/boards.err" || fail "boards exited $?: $(cat "$OUT/boards.err")"
     grep -q '^board  6  QLA1  firmware Rev 8  FPGA V2  node 0  status 0x' "$OUT/boards.txt" || fail "no board 6 line: $(cat "$OUT/boards.txt")"
     grep -q '^board  7  QLA1  firmware Rev 8' "$OUT/boards.txt" || fail "no board 7 line"
+    # The emulator's arm has its sterile adapter and tool in: board 7's bits 10 and 7.
+    grep -q '^board  7  .*digital inputs 0x00000480$' "$OUT/boards.txt" || fail "board 7's inputs: $(cat "$OUT/boards.txt")"
+    grep -q '^board  6  .*digital inputs 0x00000000$' "$OUT/boards.txt" || fail "board 6's inputs: $(cat "$OUT/boards.txt")"
     "$EXE" boards --port "$SPEC" --json >"$OUT/boards.json" 2>/dev/null || fail "boards --json failed"
     grep -q '"board_id":7' "$OUT/boards.json" && grep -q '"mode":"bridge"' "$OUT/boards.json" || fail "JSON: $(cat "$OUT/boards.json")"
+    grep -q '"digital_inputs":1152' "$OUT/boards.json" || fail "JSON without board 7's inputs: $(cat "$OUT/boards.json")"
     ;;
   scan)
     # The scan runs in virtual time against the lockstep emulator; the read budget only bounds how

@@ -69,13 +69,15 @@ struct PortConfig {
 
 /// One board found by discover().
 struct BoardInfo {
-  std::uint8_t node = 0;       ///< the node requests address (bus order, or the board id)
-  std::uint8_t board_id = 0;   ///< rotary switch, from the status register
-  std::uint32_t hardware = 0;  ///< register 4 ("QLA1" = 0x514C4131)
-  std::uint32_t firmware = 0;  ///< register 7
-  std::uint32_t fpga = 0;      ///< register 12 (FPGA version, Ethernet status)
-  std::uint32_t status = 0;    ///< register 0 at discovery
-  std::uint32_t git = 0;       ///< register 15 (git description)
+  std::uint8_t node = 0;             ///< the node requests address (bus order, or the board id)
+  std::uint8_t board_id = 0;         ///< rotary switch, from the status register
+  std::uint32_t hardware = 0;        ///< register 4 ("QLA1" = 0x514C4131)
+  std::uint32_t firmware = 0;        ///< register 7
+  std::uint32_t fpga = 0;            ///< register 12 (FPGA version, Ethernet status)
+  std::uint32_t status = 0;          ///< register 0 at discovery
+  std::uint32_t git = 0;             ///< register 15 (git description)
+  std::uint32_t digital_inputs = 0;  ///< register 10 at discovery (home/limit switches; a Classic PSM's
+                                     ///< board B: the tool at bit 7, the sterile adapter at bit 10)
   /// The hardware word as its four ASCII characters ("QLA1"), or 0x... when not printable.
   [[nodiscard]] std::string hardware_text() const;
   /// 1, 2 or 3 (register 12: bit 31 = V2, bits 31-30 = 01 = V3, else V1).
