@@ -2150,7 +2150,8 @@ Subcommand scan_subcommand() {
         sub.add_option("--fault", o->faults,
                        "Bench fault (repeatable): marker_hidden@START:DURATION, instrument@START:DURATION, or an "
                        "arm fault KIND@SECONDS[:BOARD[:AXIS[:MAGNITUDE]]] (read_failure, write_failure, "
-                       "link_lost, encoder_freeze, encoder_glitch, pot_offset, watchdog_starve, amplifier_fault)")
+                       "link_lost, encoder_freeze, encoder_glitch, pot_offset, watchdog_starve, amplifier_fault, "
+                       "over_temperature)")
             ->check(parses_as("FAULT", parse_scan_fault));
         return [o] { return run_scan(*o); };
       }};

@@ -304,6 +304,15 @@ Status PsmArm::check(std::int64_t now) noexcept {
       return Status::deactivate("board %u: watchdog expired (no command reached it for more than %.0f ms)", id,
                                 static_cast<double>(rates::kBoardWatchdog_ns) * 1e-6);
     }
+    for (int sensor = 0; sensor < 2; ++sensor) {
+      const double t = 0.5 * static_cast<double>((bf.temperature >> (sensor == 0 ? 8 : 0)) & 0xFFu);
+      if (t > c_.max_temperature_C) {
+        return Status::deactivate(
+            "board %u: amplifier temperature %.1f degC (sensor %d, axes %d-%d) above %.0f degC: let the board cool "
+            "and check its fan and heat sink",
+            id, t, sensor + 1, 2 * sensor + 1, 2 * sensor + 2, c_.max_temperature_C);
+      }
+    }
     if (powered && (bf.status & qla::status::kMotorVoltageGood) == 0) {
       return Status::deactivate("board %u: motor power lost (status 0x%08x): check the E-stop chain", id, bf.status);
     }
@@ -416,6 +425,14 @@ void PsmArm::command_efforts() noexcept {
 
 bool PsmArm::fitted(std::size_t k, std::int64_t now) const noexcept {
   return present_[k] && (pressed_since_[k] < 0 || now - pressed_since_[k] >= c_.presence_debounce_ns);
+}
+
+double PsmArm::temperature_C(int b) const noexcept {
+  if (b < 0 || b >= fb_.board_count) {
+    return 0.0;
+  }
+  const std::uint32_t t = fb_.boards[static_cast<std::size_t>(b)].temperature;
+  return 0.5 * static_cast<double>(std::max((t >> 8) & 0xFFu, t & 0xFFu));
 }
 
 bool PsmArm::gone(std::size_t k, std::int64_t now) const noexcept {

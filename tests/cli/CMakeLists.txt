@@ -92,6 +92,10 @@ ts_cli_test(servo_bench_qla_no_board 1 ARGS servo-bench --hal qla --port udp:127
 # A scripted bench fault: the arm faults with its reason (amplifiers off), the JSON says so, exit 1.
 ts_cli_test(servo_bench_fault 1 ARGS servo-bench --seconds 1 --watchdog-ms 300 --fault amplifier_fault@0.5:0:1 --json
             STDOUT "\"arm_state\":\"fault\".*\"fault\":\"[^\"]*amplifier" STDERR "FAULT: .*amplifiers and board power off")
+# An amplifier overheating (a bench fault on board 7's second sensor): the arm faults naming it.
+ts_cli_test(servo_bench_over_temperature 1 ARGS servo-bench --seconds 1 --watchdog-ms 300
+            --fault over_temperature@0.5:1:3:70 --json
+            STDOUT "\"fault\":\"board 7: amplifier temperature 70.0 degC \\(sensor 2, axes 3-4\\) above 65 degC")
 # The tool from a dVRK tool JSON file; a file that is not one is refused naming it.
 ts_cli_test(servo_bench_tool 0 ARGS servo-bench --seconds 0.3 --watchdog-ms 300
             --tool ${PROJECT_SOURCE_DIR}/tests/data/dvrk/CADIERE_FORCEPS_400049.json --json

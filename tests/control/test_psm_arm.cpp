@@ -524,6 +524,20 @@ TEST_CASE("PsmArm: each scripted fault ends in the safe state with its reason", 
     CHECK_THAT(std::string(b.arm.fault_reason()), Catch::Contains("outer_pitch") && Catch::Contains("amplifier"));
     b.check_safe();
   }
+  SECTION("an amplifier overheating: 64 degC is tolerated, 66 degC faults") {
+    b.io.schedule({ArmFaultKind::over_temperature, t_fault, 1'000'000'000, 1, 3, 64.0});
+    b.io.schedule({ArmFaultKind::over_temperature, t_fault + 1'000'000'000, 0, 1, 3, 66.0});
+    start_then_wait();
+    b.run(0.5);
+    REQUIRE(b.arm.state() == ArmState::ready);
+    CHECK(b.arm.temperature_C(1) == 64.0);
+    CHECK(b.arm.temperature_C(0) == 35.0);
+    b.run(1.0);
+    CHECK_THAT(std::string(b.arm.fault_reason()),
+               Catch::Contains("board 7: amplifier temperature 66.0 degC (sensor 2, axes 3-4) above 65 degC"));
+    CHECK(b.arm.fault_time_ns() - (t_fault + 1'000'000'000) <= 2 * kPeriod);
+    b.check_safe();
+  }
   SECTION("encoder glitch") {
     b.io.schedule({ArmFaultKind::encoder_glitch, t_fault, 0, 0, 0, 3000});
     start_then_wait();

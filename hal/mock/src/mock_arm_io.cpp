@@ -27,15 +27,17 @@ std::string_view to_string(ArmFaultKind k) noexcept {
       return "watchdog_starve";
     case ArmFaultKind::amplifier_fault:
       return "amplifier_fault";
+    case ArmFaultKind::over_temperature:
+      return "over_temperature";
   }
   return "unknown";
 }
 
 bool parse_arm_fault(std::string_view spec, ArmFault& out, std::string& error) {
-  constexpr ArmFaultKind kKinds[] = {ArmFaultKind::read_failure,    ArmFaultKind::write_failure,
-                                     ArmFaultKind::link_lost,       ArmFaultKind::encoder_freeze,
-                                     ArmFaultKind::encoder_glitch,  ArmFaultKind::pot_offset,
-                                     ArmFaultKind::watchdog_starve, ArmFaultKind::amplifier_fault};
+  constexpr ArmFaultKind kKinds[] = {
+      ArmFaultKind::read_failure,    ArmFaultKind::write_failure,   ArmFaultKind::link_lost,
+      ArmFaultKind::encoder_freeze,  ArmFaultKind::encoder_glitch,  ArmFaultKind::pot_offset,
+      ArmFaultKind::watchdog_starve, ArmFaultKind::amplifier_fault, ArmFaultKind::over_temperature};
   std::string kinds;
   for (const ArmFaultKind k : kKinds) {
     kinds += (kinds.empty() ? "" : ", ") + std::string(to_string(k));
@@ -236,6 +238,11 @@ Status MockArmIO::read(ArmFeedback& out) noexcept {
       } else if (f.kind == ArmFaultKind::pot_offset) {
         const double bits = static_cast<double>(ax.pot_bits) + f.magnitude / qla::adc::kPotVoltsPerBit;
         ax.pot_bits = static_cast<std::uint16_t>(std::clamp(std::lround(bits), 0L, 65535L));
+      } else if (f.kind == ArmFaultKind::over_temperature) {
+        // Sensor 1 (bits 15-8) sits by axes 1-2, sensor 2 (bits 7-0) by axes 3-4; 0.5 degC per bit.
+        const auto t = static_cast<std::uint32_t>(std::clamp(std::lround(f.magnitude / 0.5), 0L, 255L));
+        const int shift = f.axis < 2 ? 8 : 0;
+        block.temperature = (block.temperature & ~(0xFFu << shift)) | t << shift;
       }
     }
     for (int a = 0; a < kAxesPerBoard; ++a) {

@@ -37,6 +37,7 @@
 //   board status once powered: watchdog expired, motor power lost, current safety trip, an enabled
 //   amplifier that is off (amplifier fault), encoder overflow;
 //   pot / encoder disagreement beyond the tolerance for longer than its latency;
+//   a board's amplifier temperature (either of its two sensors) above max_temperature_C;
 //   a presence switch (PsmArmConfig::adapter_input, tool_input) reading released for longer than
 //   presence_debounce_ns: no adapter or no tool at start-up, or one removed later (the probe the
 //   tool holds is gone with it);
@@ -150,6 +151,10 @@ struct PsmArmConfig {
   /// The sterile adapter engage's disc positions, +-a (rad, actuator space): within the discs' soft
   /// limits (174 deg) less the limit margin. The dVRK sweeps +-175 deg with its limit checks off.
   double adapter_engage_rad = 170.0 * kPi / 180.0;
+  /// The QLA's amplifier temperature sensors (two per board, 0.5 degC per bit): above this the arm
+  /// faults, as the dVRK IO powers off above 65 degC (it warns above 60: temperature_C() gives the
+  /// reading to whoever watches).
+  double max_temperature_C = 65.0;
   double goal_tolerance_rad = 3.0 * kPi / 180.0;  ///< dVRK PSM goal tolerance
   double goal_tolerance_m = 0.001;
   double cannula_depth_m = 0.025;                 ///< servo_cp refused at smaller insertions
@@ -223,6 +228,8 @@ class PsmArm {
   /// Engages run since enable(): the sterile adapter's and the tool's.
   [[nodiscard]] int adapter_engages() const noexcept { return adapter_engages_; }
   [[nodiscard]] int tool_engages() const noexcept { return tool_engages_; }
+  /// The hotter of board b's two temperature sensors on the last fresh read, degC.
+  [[nodiscard]] double temperature_C(int b) const noexcept;
   /// The presence switches as the last fresh read showed them (true when the input is not used).
   [[nodiscard]] bool adapter_present() const noexcept { return present_[0]; }
   [[nodiscard]] bool tool_present() const noexcept { return present_[1]; }

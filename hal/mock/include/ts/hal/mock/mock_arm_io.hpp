@@ -25,14 +25,16 @@
 namespace ts::hal::mock {
 
 enum class ArmFaultKind : std::uint8_t {
-  read_failure,     ///< the board does not answer: read() returns error, its feedback is not valid
-  write_failure,    ///< write() returns error; the command does not reach the board
-  link_lost,        ///< the port is gone: read() and write() return deactivate
-  encoder_freeze,   ///< the axis' encoder word stops changing (a stale or disconnected encoder)
-  encoder_glitch,   ///< the axis' encoder counter jumps by `magnitude` counts (noise on the lines)
-  pot_offset,       ///< the axis' potentiometer reads `magnitude` volts off (pot/encoder disagreement)
-  watchdog_starve,  ///< writes are lost on the way while write() reports success: the watchdog trips
-  amplifier_fault,  ///< the axis' amplifier stops driving; its on bit drops, the enable stays
+  read_failure,      ///< the board does not answer: read() returns error, its feedback is not valid
+  write_failure,     ///< write() returns error; the command does not reach the board
+  link_lost,         ///< the port is gone: read() and write() return deactivate
+  encoder_freeze,    ///< the axis' encoder word stops changing (a stale or disconnected encoder)
+  encoder_glitch,    ///< the axis' encoder counter jumps by `magnitude` counts (noise on the lines)
+  pot_offset,        ///< the axis' potentiometer reads `magnitude` volts off (pot/encoder disagreement)
+  watchdog_starve,   ///< writes are lost on the way while write() reports success: the watchdog trips
+  amplifier_fault,   ///< the axis' amplifier stops driving; its on bit drops, the enable stays
+  over_temperature,  ///< the board's temperature sensor of the axis (axes 0-1: sensor 1, 2-3: sensor 2)
+                     ///< reads `magnitude` degC (the amplifiers overheating; the boards idle at 35)
 };
 [[nodiscard]] std::string_view to_string(ArmFaultKind k) noexcept;
 
@@ -42,7 +44,7 @@ struct ArmFault {
   std::int64_t duration_ns = 0;  ///< how long it lasts; 0: until the end of the run
   int board = 0;                 ///< index into ArmIOConfig::board_ids
   int axis = 0;                  ///< 0..3 on that board (axis faults)
-  double magnitude = 0.0;        ///< counts (encoder_glitch) or volts (pot_offset)
+  double magnitude = 0.0;        ///< counts (encoder_glitch), volts (pot_offset) or degC (over_temperature)
 
   [[nodiscard]] bool active(std::int64_t now_ns) const noexcept {
     return now_ns >= start_ns && (duration_ns <= 0 || now_ns < start_ns + duration_ns);
