@@ -58,6 +58,14 @@ const std::array<ActuatorIO, 7>& classic_psm_io() {
   return kClassicPsmIO;
 }
 
+namespace {
+// The states past enabling, in which every used amplifier must be on and the servo runs.
+bool amplifiers_on_in(ArmState s) noexcept {
+  return s == ArmState::homing || s == ArmState::waiting || s == ArmState::engaging_adapter ||
+         s == ArmState::engaging || s == ArmState::ready;
+}
+}  // namespace
+
 const char* to_string(ArmState s) noexcept {
   switch (s) {
     case ArmState::disabled:
@@ -168,7 +176,6 @@ Status PsmArm::enable() noexcept {
   present_ = {!c_.adapter_input.used, !c_.tool_input.used};  // until a fresh read shows them
   seen_present_ = seen_released_ = {false, false};
   released_since_ = pressed_since_ = {-1, -1};
-  engage_base_ = c_.home_jp;
   adapter_new_ = tool_new_ = false;
   adapter_engages_ = tool_engages_ = 0;
   goal_kind_ = Goal::hold;
@@ -293,9 +300,7 @@ Status PsmArm::check(std::int64_t now) noexcept {
   if (Status s = check_presence(now); !s.is_ok()) {
     return s;
   }
-  const bool amps_expected = state_ == ArmState::homing || state_ == ArmState::waiting ||
-                             state_ == ArmState::engaging_adapter || state_ == ArmState::engaging ||
-                             state_ == ArmState::ready;
+  const bool amps_expected = amplifiers_on_in(state_);
   const bool powered = state_ != ArmState::powering || preload_sent_;
   for (int b = 0; b < fb_.board_count; ++b) {
     const hal::BoardFeedback& bf = fb_.boards[static_cast<std::size_t>(b)];
@@ -305,7 +310,7 @@ Status PsmArm::check(std::int64_t now) noexcept {
                                 static_cast<double>(rates::kBoardWatchdog_ns) * 1e-6);
     }
     for (int sensor = 0; sensor < 2; ++sensor) {
-      const double t = 0.5 * static_cast<double>((bf.temperature >> (sensor == 0 ? 8 : 0)) & 0xFFu);
+      const double t = qla::temperature::sensor_C(bf.temperature, sensor);
       if (t > c_.max_temperature_C) {
         return Status::deactivate(
             "board %u: amplifier temperature %.1f degC (sensor %d, axes %d-%d) above %.0f degC: let the board cool "
@@ -432,7 +437,7 @@ double PsmArm::temperature_C(int b) const noexcept {
     return 0.0;
   }
   const std::uint32_t t = fb_.boards[static_cast<std::size_t>(b)].temperature;
-  return 0.5 * static_cast<double>(std::max((t >> 8) & 0xFFu, t & 0xFFu));
+  return std::max(qla::temperature::sensor_C(t, 0), qla::temperature::sensor_C(t, 1));
 }
 
 bool PsmArm::gone(std::size_t k, std::int64_t now) const noexcept {
@@ -626,13 +631,14 @@ Status PsmArm::run_state(std::int64_t now) noexcept {
                                   s.reason().data());
       }
       if (reached(target)) {
+        if (state_ == ArmState::homing) {
+          engage_base_ = c_.home_jp;  // the engages start from and return to home
+        }
         if (state_ == ArmState::homing && c_.presence_policy == PresencePolicy::setup) {
-          engage_base_ = c_.home_jp;
           adapter_new_ = !fitted(0, now);  // in at homing: taken as engaged, as the dVRK does
           tool_new_ = !fitted(1, now) || c_.engage_tool;
           next_setup_step(now);
         } else if (state_ == ArmState::homing && c_.engage_tool) {
-          engage_base_ = c_.home_jp;
           enter(ArmState::engaging, now);
         } else if (state_ == ArmState::homing) {
           become_ready(now);
@@ -728,9 +734,7 @@ Status PsmArm::cycle(std::int64_t now_ns) noexcept {
   } else {
     command_safe();
   }
-  const bool servoing = state_ == ArmState::enabling || state_ == ArmState::homing || state_ == ArmState::waiting ||
-                        state_ == ArmState::engaging_adapter || state_ == ArmState::engaging ||
-                        state_ == ArmState::ready;
+  const bool servoing = state_ == ArmState::enabling || amplifiers_on_in(state_);
   if (servoing) {
     servo_.measure(q_, qd_);
     if (Status s = servo_.compute(effort_); !s.is_ok()) {

@@ -239,10 +239,7 @@ Status MockArmIO::read(ArmFeedback& out) noexcept {
         const double bits = static_cast<double>(ax.pot_bits) + f.magnitude / qla::adc::kPotVoltsPerBit;
         ax.pot_bits = static_cast<std::uint16_t>(std::clamp(std::lround(bits), 0L, 65535L));
       } else if (f.kind == ArmFaultKind::over_temperature) {
-        // Sensor 1 (bits 15-8) sits by axes 1-2, sensor 2 (bits 7-0) by axes 3-4; 0.5 degC per bit.
-        const auto t = static_cast<std::uint32_t>(std::clamp(std::lround(f.magnitude / 0.5), 0L, 255L));
-        const int shift = f.axis < 2 ? 8 : 0;
-        block.temperature = (block.temperature & ~(0xFFu << shift)) | t << shift;
+        block.temperature = qla::temperature::with_sensor(block.temperature, f.axis / 2, f.magnitude);
       }
     }
     for (int a = 0; a < kAxesPerBoard; ++a) {

@@ -161,4 +161,20 @@ inline constexpr double kSecondsPerTick = 256.0 / kSysClock_Hz;
 }
 }  // namespace watchdog
 
+/// Temperature register (5, block quadlet 3): two 8-bit sensors at 0.5 degC per bit, sensor 0 in
+/// bits 15-8 (by axes 1-2), sensor 1 in bits 7-0 (by axes 3-4).
+namespace temperature {
+inline constexpr double kDegCPerBit = 0.5;
+[[nodiscard]] constexpr int shift(int sensor) noexcept { return sensor == 0 ? 8 : 0; }
+[[nodiscard]] constexpr double sensor_C(std::uint32_t word, int sensor) noexcept {
+  return kDegCPerBit * static_cast<double>((word >> shift(sensor)) & 0xFFu);
+}
+/// `word` with `sensor` reading `degC` (rounded to the bit, clamped to 0..127.5 degC).
+[[nodiscard]] constexpr std::uint32_t with_sensor(std::uint32_t word, int sensor, double degC) noexcept {
+  const double bits = degC / kDegCPerBit + 0.5;
+  const std::uint32_t b = bits <= 0.0 ? 0u : bits >= 255.0 ? 255u : static_cast<std::uint32_t>(bits);
+  return (word & ~(0xFFu << shift(sensor))) | b << shift(sensor);
+}
+}  // namespace temperature
+
 }  // namespace ts::fw::qla
